@@ -1,0 +1,20 @@
+# Sourced by the quick-start scripts: creates ./.venv and installs the package
+# (with its test extra) when pyproject.toml changed since the last install.
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$REPO"
+PY="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+  echo "[setup] creating .venv with $($PY --version)"
+  "$PY" -m venv .venv
+fi
+stamp=".venv/.setup-stamp"
+want="$(sha1sum pyproject.toml | cut -d' ' -f1)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  echo "[setup] installing scenex_drake and its dependencies into .venv"
+  .venv/bin/python -m pip install --quiet --upgrade pip
+  .venv/bin/python -m pip install --quiet -e ".[test]"
+  echo "$want" > "$stamp"
+fi
+export DRAKE_ALLOW_NETWORK=none
+export PATH="$REPO/.venv/bin:$PATH"
