@@ -1,0 +1,161 @@
+"""The measurement sequencing of Algorithm 1 for a robot that moves cell by cell.
+
+The synthetic benchmark (``core.exploration``) observes a cell instantly; a
+real arm needs time to reach each cell, may fail to reach it (IK), and feels a
+contact while moving into a cell. :class:`ExplorationSession` holds that
+book-keeping as plain arrays so that a Drake LeafSystem can store it in a
+discrete state vector (``to_vector`` / ``from_vector``) and stay thin.
+
+One step of Algorithm 1 maps onto the methods as follows:
+
+* ``plan(...)``: ``p_j = planNextMeasurements(P, P_hat)``, from the arm's cell;
+* ``target_cell()``: the next cell of p_j the finger must sweep into;
+* ``on_measured(contact, ...)``: ``z_t = observe(P, p_j)``; returns the
+  measurement for ``P = update(P, z_t)``. On contact the arm stays in (falls
+  back to) the cell it came from and a re-plan is requested (``until z_t = occ``);
+* ``on_unreachable()``: IK could not reach the target: the cell is excluded and
+  a re-plan is requested.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenex_drake.errors import ScenexError
+
+# scalar slots of the state vector, in order
+_SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_contacts",
+            "n_replans", "n_unreachable", "needs_plan", "done")
+
+
+@dataclass
+class Measurement:
+    """One haptic measurement z_t of one planning cell with its sensor model."""
+
+    seq: int
+    row: int
+    col: int
+    contact: bool
+    p_z_given_occ: float
+    p_z_given_emp: float
+
+
+class ExplorationSession:
+    """Path following, measurement counting and re-planning state.
+
+    Args:
+        shape: planning grid (rows, cols).
+        start: the arm's initial cell (row, col).
+        reachable: bool mask of cells the finger may be sent to (workspace).
+        budget: maximum number of haptic measurements (None: unlimited).
+        max_path: capacity of the stored path (cells).
+    """
+
+    def __init__(self, shape, start, reachable, budget=None, max_path=None):
+        self.shape = (int(shape[0]), int(shape[1]))
+        n = self.shape[0] * self.shape[1]
+        self.max_path = int(max_path or 4 * n + 4)
+        self.reachable = np.asarray(reachable, dtype=bool).reshape(self.shape)
+        if budget is not None and budget < 0:
+            raise ScenexError(f"measurement budget must be >= 0, got {budget}")
+        self.budget = budget
+        r, c = int(start[0]), int(start[1])
+        if not (0 <= r < self.shape[0] and 0 <= c < self.shape[1]):
+            raise ScenexError(f"start cell {start} lies outside the planning grid of shape {self.shape}")
+        self.path = np.zeros((self.max_path, 2), dtype=np.int64)
+        self.unreachable = ~self.reachable.copy()
+        self.row, self.col = r, c
+        self.path_len = self.path_idx = 0
+        self.seq = self.n_measurements = self.n_contacts = self.n_replans = self.n_unreachable = 0
+        self.needs_plan = 1
+        self.done = 0
+
+    # --- state vector ------------------------------------------------------------
+    def vector_size(self) -> int:
+        return len(_SCALARS) + 2 * self.max_path + self.unreachable.size
+
+    def to_vector(self) -> np.ndarray:
+        scalars = np.array([getattr(self, k) for k in _SCALARS], dtype=float)
+        return np.concatenate([scalars, self.path.ravel().astype(float), self.unreachable.ravel().astype(float)])
+
+    def from_vector(self, v) -> "ExplorationSession":
+        v = np.asarray(v, dtype=float)
+        ns = len(_SCALARS)
+        for k, x in zip(_SCALARS, v[:ns]):
+            setattr(self, k, int(round(x)))
+        self.path = v[ns:ns + 2 * self.max_path].reshape(self.max_path, 2).round().astype(np.int64)
+        self.unreachable = v[ns + 2 * self.max_path:].reshape(self.shape) > 0.5
+        return self
+
+    # --- Algorithm 1 ---------------------------------------------------------------
+    def blocked(self, prob, known, occupied_threshold=0.5) -> np.ndarray:
+        """Cells the finger may not enter: known occupied, or unreachable."""
+        return (np.asarray(known, bool) & (np.asarray(prob) > occupied_threshold)) | self.unreachable
+
+    def budget_left(self) -> bool:
+        return self.budget is None or self.n_measurements < self.budget
+
+    def plan(self, planner, prob, known, variance, rng) -> np.ndarray:
+        """Plan the next measurement path from the arm's cell; sets ``done`` when none is left."""
+        known = np.asarray(known, bool).reshape(self.shape)
+        blocked = self.blocked(np.asarray(prob).reshape(self.shape), known)
+        unknown = ~known & ~blocked
+        self.needs_plan = 0
+        if not self.budget_left() or not unknown.any():
+            self.done, self.path_len, self.path_idx = 1, 0, 0
+            return np.zeros((0, 2), dtype=np.int64)
+        var = None if variance is None else np.asarray(variance).reshape(self.shape)
+        path = np.asarray(planner.plan((self.row, self.col), unknown, blocked, var, rng), dtype=np.int64)
+        path = path.reshape(-1, 2)[: self.max_path]
+        self.n_replans += 1
+        if len(path) == 0:
+            self.done, self.path_len, self.path_idx = 1, 0, 0
+            return path
+        self.path[: len(path)] = path
+        self.path_len, self.path_idx = len(path), 0
+        return path
+
+    def current_path(self) -> np.ndarray:
+        return self.path[self.path_idx: self.path_len].copy()
+
+    def target_cell(self) -> tuple[int, int]:
+        """Where the finger should be now: the next path cell, or its own cell."""
+        if self.done or self.needs_plan or self.path_idx >= self.path_len:
+            return self.row, self.col
+        r, c = self.path[self.path_idx]
+        return int(r), int(c)
+
+    def moving(self) -> bool:
+        return not (self.done or self.needs_plan or self.path_idx >= self.path_len)
+
+    def on_measured(self, contact: bool, p_z_given_occ: float, p_z_given_emp: float) -> Measurement:
+        """The finger swept into the target cell and the detector gave z_t."""
+        if not self.moving():
+            raise RuntimeError("on_measured called with no target cell")
+        r, c = self.target_cell()
+        self.seq += 1
+        self.n_measurements += 1
+        m = Measurement(self.seq, r, c, bool(contact), float(p_z_given_occ), float(p_z_given_emp))
+        if contact:
+            # the finger stays in the cell it came from; the path is void
+            self.n_contacts += 1
+            self.needs_plan = 1
+        else:
+            self.row, self.col = r, c
+            self.path_idx += 1
+            if self.path_idx >= self.path_len:
+                self.needs_plan = 1
+        if not self.budget_left():
+            self.done = 1
+        return m
+
+    def on_unreachable(self) -> None:
+        """IK failed for the target cell: exclude it and re-plan."""
+        if not self.moving():
+            return
+        r, c = self.target_cell()
+        self.unreachable[r, c] = True
+        self.n_unreachable += 1
+        self.needs_plan = 1
