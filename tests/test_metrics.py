@@ -1,0 +1,40 @@
+"""ROC / AUC against scikit-learn, with ties."""
+
+import numpy as np
+import pytest
+from sklearn.metrics import roc_auc_score, roc_curve as sk_roc_curve
+
+from scenex_drake.core.metrics import auc, roc_curve, roc_on_grid
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_auc_matches_sklearn_with_ties(seed):
+    rng = np.random.default_rng(seed)
+    truth = rng.random((40, 50)) < rng.uniform(0.1, 0.6)
+    # coarse scores give many ties, some correlated with the labels
+    prob = np.round(np.clip(0.3 * truth + rng.random(truth.shape), 0, 1), 1)
+    assert abs(auc(prob, truth) - roc_auc_score(truth.ravel(), prob.ravel())) <= 1e-12
+    fpr, tpr, thr = roc_curve(prob, truth)
+    sk_fpr, sk_tpr, sk_thr = sk_roc_curve(truth.ravel(), prob.ravel(), drop_intermediate=False)
+    np.testing.assert_allclose(fpr, sk_fpr, atol=1e-12)
+    np.testing.assert_allclose(tpr, sk_tpr, atol=1e-12)
+    np.testing.assert_array_equal(thr[1:], sk_thr[1:])
+
+
+def test_auc_known_values_and_mask():
+    truth = np.array([[True, False], [True, False]])
+    assert auc(np.array([[0.9, 0.1], [0.8, 0.2]]), truth) == 1.0
+    assert auc(np.array([[0.1, 0.9], [0.2, 0.8]]), truth) == 0.0
+    assert auc(np.full((2, 2), 0.5), truth) == 0.5
+    # positives {0.6, 0.1} vs negatives {0.7, 0.5}: 1 of 4 pairs ordered right
+    prob = np.array([[0.6, 0.7], [0.1, 0.5]])
+    assert auc(prob, truth) == pytest.approx(0.25)
+    mask = np.array([[True, True], [False, True]])
+    assert auc(prob, truth, mask) == pytest.approx(0.5)  # 0.6 vs {0.7, 0.5}
+    assert np.isnan(auc(prob, np.zeros((2, 2), bool)))
+
+
+def test_roc_on_grid_interpolates():
+    truth = np.array([True, True, False, False])
+    prob = np.array([0.9, 0.4, 0.6, 0.1])
+    np.testing.assert_allclose(roc_on_grid(prob, truth, [0.0, 0.5, 1.0]), [0.5, 1.0, 1.0])

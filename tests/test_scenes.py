@@ -1,0 +1,83 @@
+"""Synthetic scene generator and user map loading."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from scenex_drake.core.metrics import auc
+from scenex_drake.core.scenes import SceneConfig, draw_objects, load_maps, make_scene
+from scenex_drake.errors import ScenexError
+
+
+def test_same_seed_same_scene_and_paper_protocol():
+    a, b, c = make_scene(7), make_scene(7), make_scene(8)
+    np.testing.assert_array_equal(a.truth, b.truth)
+    np.testing.assert_array_equal(a.camera_grid.logodds, b.camera_grid.logodds)
+    assert not np.array_equal(a.truth, c.truth)
+    assert a.truth.shape == (70, 70)
+    assert len(a.poses) == 3
+    # one fixed position left of the map, three different directions into it
+    assert len({p.position for p in a.poses}) == 1
+    assert a.poses[0].position[1] < 0
+    assert len({p.direction for p in a.poses}) == 3
+    assert all(abs(p.direction) <= np.deg2rad(30) for p in a.poses)
+    # the camera saw part of the map, not all, and saw some object surface
+    known = a.camera_grid.known_mask()
+    assert 0.1 < known.mean() < 0.9
+    assert (a.camera_grid.prob()[known & a.truth] > 0.5).any()
+    # camera evidence agrees with the truth better than chance
+    assert auc(a.camera_grid.prob(), a.truth) > 0.6
+
+
+def test_objects_are_ten_shapes_of_plausible_size():
+    rng = np.random.default_rng(0)
+    cfg = SceneConfig(n_objects=1)
+    areas = [draw_objects(rng, (70, 70), cfg).sum() for _ in range(200)]
+    # one object: area between a thin rectangle's and the largest circle's
+    lo, hi = 2 * 3 * 2 * 3 * 0.3, 4 * 9 * 9 + 10
+    assert min(areas) > 0 and max(areas) <= hi
+    assert np.median(areas) > lo
+    full = draw_objects(np.random.default_rng(1), (70, 70), SceneConfig())
+    assert 0.05 < full.mean() < 0.5
+    # non-square maps work
+    assert make_scene(3, truth=np.eye(30, 50, dtype=bool) | np.eye(30, 50, 5, dtype=bool)).camera_grid.spec.shape == (30, 50)
+
+
+def test_load_maps_png_and_npy(tmp_path):
+    a = np.zeros((12, 20), dtype=bool)
+    a[3:6, 4:9] = True
+    np.save(tmp_path / "b.npy", a)
+    img = np.zeros((9, 5, 3), dtype=np.uint8)
+    img[2, 3] = (0, 0, 200)
+    mpimg.imsave(tmp_path / "a.png", img)
+    (tmp_path / "notes.txt").write_text("ignored")
+    maps = load_maps(tmp_path)
+    assert [name for name, _ in maps] == ["a.png", "b.npy"]
+    png = maps[0][1]
+    assert png.shape == (9, 5) and png.sum() == 1 and png[2, 3]
+    np.testing.assert_array_equal(maps[1][1], a)
+
+
+@pytest.mark.parametrize("case", ["missing", "empty", "unreadable", "three_d", "all_occupied", "all_free"])
+def test_load_maps_errors_name_the_problem(tmp_path, case):
+    folder = tmp_path / "maps"
+    if case != "missing":
+        folder.mkdir()
+    if case == "unreadable":
+        (folder / "bad.png").write_bytes(b"not a png")
+    elif case == "three_d":
+        np.save(folder / "cube.npy", np.zeros((2, 3, 4), bool))
+    elif case == "all_occupied":
+        np.save(folder / "full.npy", np.ones((4, 4), bool))
+    elif case == "all_free":
+        np.save(folder / "free.npy", np.zeros((4, 4), bool))
+    with pytest.raises(ScenexError) as err:
+        load_maps(folder)
+    msg = str(err.value)
+    assert "\n" not in msg
+    expected = {"missing": "does not exist", "empty": "no .png or .npy", "unreadable": "bad.png",
+                "three_d": "2-D", "all_occupied": "no free cell", "all_free": "no occupied cell"}[case]
+    assert expected in msg
