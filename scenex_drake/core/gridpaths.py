@@ -1,0 +1,148 @@
+"""4-connected cell graphs and shortest cell paths shared by the planners.
+
+Cells are flattened row-major (``node = row * cols + col``) so that the
+scipy.sparse.csgraph routines can work on them. Every edge joins two
+4-neighbouring *free* cells and has weight 1, so a shortest path is a shortest
+finger sweep measured in cells.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
+
+from scenex_drake.errors import ScenexError
+
+#: the four neighbour offsets (d_row, d_col)
+NEIGHBOURS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1)], dtype=np.int64)
+
+EMPTY_PATH = np.zeros((0, 2), dtype=np.int64)
+
+
+def check_plan_inputs(start, unknown, blocked, variance=None, needs_variance=False):
+    """Validates the arguments of ``Planner.plan`` and returns them as arrays.
+
+    Returns:
+        (start, unknown, free, variance): ``start`` as a (row, col) tuple of
+        ints, ``unknown`` a bool array, ``free = ~blocked`` with the start cell
+        forced free (the finger is there, so it can be there), and ``variance``
+        a float array or None.
+    """
+    unknown = np.asarray(unknown, dtype=bool)
+    blocked = np.asarray(blocked, dtype=bool)
+    if unknown.ndim != 2:
+        raise ScenexError(f"unknown must be a 2-D bool array [rows, cols], got shape {unknown.shape}")
+    if blocked.shape != unknown.shape:
+        raise ScenexError(f"blocked must have the shape of unknown {unknown.shape}, got {blocked.shape}")
+    if len(start) != 2:
+        raise ScenexError(f"start must be a (row, col) cell, got {start!r}")
+    r, c = int(start[0]), int(start[1])
+    if not (0 <= r < unknown.shape[0] and 0 <= c < unknown.shape[1]):
+        raise ScenexError(f"start cell {(r, c)} lies outside the planning grid of shape {unknown.shape}")
+    if variance is not None:
+        variance = np.asarray(variance, dtype=float)
+        if variance.shape != unknown.shape:
+            raise ScenexError(f"variance must have the shape of unknown {unknown.shape}, got {variance.shape}")
+        if not np.all(np.isfinite(variance)):
+            raise ScenexError("variance must be finite in every cell")
+    elif needs_variance:
+        raise ScenexError("this planner needs the GP predictive variance, got variance=None")
+    free = ~blocked
+    free[r, c] = True
+    return (r, c), unknown, free, variance
+
+
+def grid_graph(free: np.ndarray) -> csr_matrix:
+    """Symmetric 4-connected graph over the free cells, unit weights."""
+    rows, cols = free.shape
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    h = free[:, :-1] & free[:, 1:]
+    v = free[:-1, :] & free[1:, :]
+    a = np.concatenate([idx[:, :-1][h], idx[:-1, :][v]])
+    b = np.concatenate([idx[:, 1:][h], idx[1:, :][v]])
+    n = rows * cols
+    w = np.ones(2 * a.size)
+    return coo_matrix((w, (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n)).tocsr()
+
+
+def reachable_from(graph: csr_matrix, shape, start) -> np.ndarray:
+    """Bool mask of the cells connected to ``start`` through free cells."""
+    s = start[0] * shape[1] + start[1]
+    order = breadth_first_order(graph, s, directed=True, return_predecessors=False)
+    mask = np.zeros(shape[0] * shape[1], dtype=bool)
+    mask[order] = True
+    return mask.reshape(shape)
+
+
+def path_from_predecessors(pred: np.ndarray, src: int, dst: int) -> np.ndarray:
+    """Flat node path ``src .. dst`` (both included) from a predecessor row."""
+    out = [dst]
+    node = dst
+    while node != src:
+        node = int(pred[node])
+        if node < 0:
+            raise ValueError(f"node {dst} is not reachable from {src}")
+        out.append(node)
+    return np.array(out[::-1], dtype=np.int64)
+
+
+def cell_distances(graph: csr_matrix, src: int):
+    """Unit-step distances and predecessors from one flat node (inf: unreachable)."""
+    return dijkstra(graph, directed=True, indices=src, unweighted=True, return_predecessors=True)
+
+
+def stitch(seq: np.ndarray, graph: csr_matrix, cols: int, local_limit: int = 8,
+           chunk: int = 128) -> np.ndarray:
+    """Joins a sequence of flat cells into a 4-adjacent sweep.
+
+    Consecutive cells that are not 4-neighbours are joined by a shortest path
+    through free cells (every cell of ``seq`` must lie in one free component).
+    The gaps are usually a couple of cells long, so a search bounded by
+    ``local_limit`` steps is tried first for all gaps at once, and only the
+    remaining gaps get an unbounded search.
+
+    Returns:
+        The flat cell sequence with the gaps filled (consecutive duplicates
+        removed).
+    """
+    seq = np.asarray(seq, dtype=np.int64)
+    if seq.size == 0:
+        return seq
+    seq = seq[np.r_[True, seq[1:] != seq[:-1]]]
+    r, c = np.divmod(seq, cols)
+    adjacent = (np.abs(np.diff(r)) + np.abs(np.diff(c))) == 1
+    gaps = np.flatnonzero(~adjacent)
+    if gaps.size == 0:
+        return seq
+    src, dst = seq[gaps], seq[gaps + 1]
+    fills: list[np.ndarray | None] = [None] * gaps.size
+    for limit in (local_limit, np.inf):
+        todo = [k for k in range(gaps.size) if fills[k] is None]
+        if not todo:
+            break
+        usrc, inv = np.unique(src[todo], return_inverse=True)
+        for lo in range(0, usrc.size, chunk):
+            block = usrc[lo:lo + chunk]
+            dist, pred = dijkstra(graph, directed=True, indices=block, unweighted=True,
+                                  return_predecessors=True, limit=limit)
+            for t, k in enumerate(todo):
+                j = inv[t] - lo
+                if 0 <= j < block.size and np.isfinite(dist[j, dst[k]]):
+                    fills[k] = path_from_predecessors(pred[j], int(src[k]), int(dst[k]))[1:-1]
+    if any(f is None for f in fills):
+        raise ValueError("stitch: a gap joins two cells in different free components")
+    pieces = []
+    prev = 0
+    for k, g in enumerate(gaps):
+        pieces.append(seq[prev:g + 1])
+        pieces.append(fills[k])
+        prev = g + 1
+    pieces.append(seq[prev:])
+    return np.concatenate(pieces)
+
+
+def to_cells(flat: np.ndarray, cols: int) -> np.ndarray:
+    """(K,) flat nodes -> (K, 2) int (row, col) cells."""
+    flat = np.asarray(flat, dtype=np.int64)
+    return np.stack(np.divmod(flat, cols), axis=1) if flat.size else EMPTY_PATH.copy()
