@@ -1,0 +1,166 @@
+"""The measurement-path planners behind one interface, their settings and a factory.
+
+``planNextMeasurements`` of Algorithm 1 is :meth:`Planner.plan`:
+
+* ``start``: the arm's current cell (row, col) of the planning grid;
+* ``unknown``: bool [rows, cols], the unknown set P_u;
+* ``blocked``: bool [rows, cols], cells the finger may not enter (known
+  occupied or unreachable); the start cell is treated as free;
+* ``variance``: GP predictive variance per cell (needed when
+  ``needs_variance``; ignored otherwise, may be None);
+* ``rng``: the seeded generator for every random choice.
+
+It returns the measurement path, an (K, 2) int array of (row, col) cells
+*excluding* the start, each 4-adjacent to the previous one (the first to the
+start), never entering ``blocked``; shape (0, 2) when no unknown cell is
+reachable any more. The finger sweeps it cell by cell, each cell is measured,
+and after a contact the loop simply calls ``plan`` again from the arm's cell.
+
+Strategies: ``stc`` (:class:`~scenex_drake.core.coverage.SpanningTreeCoverage`),
+``u1``/``u2``/``u3`` (:class:`~scenex_drake.core.roadmap.RoadmapPlanner`) and
+``random`` (:class:`RandomWalkPlanner`, the baseline).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from scenex_drake.core.coverage import MST_METHODS, SpanningTreeCoverage
+from scenex_drake.core.gridpaths import EMPTY_PATH, NEIGHBOURS, check_plan_inputs, grid_graph, reachable_from
+from scenex_drake.core.roadmap import RoadmapPlanner
+from scenex_drake.errors import ScenexError
+
+STRATEGIES = ("stc", "u1", "u2", "u3", "random")
+
+
+class Planner(Protocol):
+    """What the exploration loop needs from a planner."""
+
+    name: str
+    needs_variance: bool
+
+    def plan(self, start: tuple[int, int], unknown: np.ndarray, blocked: np.ndarray,
+             variance: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
+        ...
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Every planner setting in one place (the paper leaves all values open).
+
+    Attributes:
+        strategy: ``"stc"``, ``"u1"``, ``"u2"``, ``"u3"`` or ``"random"``.
+        alpha: U2 weight of the normalised variance against the normalised
+            path length (Eq. 9), 0 < alpha < 1; 0.5 weighs them equally.
+        delta: U3 discount per measurement (Eq. 10), 0 < delta < 1; 0.9 halves
+            a cell's weight about every 6.6 cells.
+        n_samples: PRM nodes drawn in proportion to predictive variance (150:
+            about one node per 33 cells of a 70x70 grid, ~5.7 cells apart).
+        connect_radius: PRM edge radius in cells (10: ~10 neighbours per node
+            at the default density).
+        random_walk_length: steps of one random-walk path.
+        random_unknown_weight: relative weight of an unknown, not yet visited
+            neighbour against any other free neighbour in the random walk (>= 1;
+            1 is an unbiased walk).
+        stc_mst: spanning-tree algorithm for STC, ``"prim"`` or ``"scipy"``.
+    """
+
+    strategy: str = "stc"
+    alpha: float = 0.5
+    delta: float = 0.9
+    n_samples: int = 150
+    connect_radius: float = 10.0
+    random_walk_length: int = 30
+    random_unknown_weight: float = 4.0
+    stc_mst: str = "prim"
+
+    def __post_init__(self):
+        if self.strategy not in STRATEGIES:
+            raise ScenexError(f"strategy must be one of {', '.join(STRATEGIES)}, got {self.strategy!r}")
+
+        def number(field, value):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(value):
+                raise ScenexError(f"{field} must be a finite number, got {value!r}")
+
+        for f in ("alpha", "delta", "connect_radius", "random_unknown_weight"):
+            number(f, getattr(self, f))
+        if not 0.0 < self.alpha < 1.0:
+            raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
+        if not 0.0 < self.delta < 1.0:
+            raise ScenexError(f"delta must lie strictly between 0 and 1 (Eq. 10), got {self.delta!r}")
+        for f in ("n_samples", "random_walk_length"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ScenexError(f"{f} must be a positive integer, got {v!r}")
+        if self.connect_radius < 1.0:
+            raise ScenexError(f"connect_radius must be at least 1 cell, got {self.connect_radius!r}")
+        if self.random_unknown_weight < 1.0:
+            raise ScenexError(f"random_unknown_weight must be >= 1, got {self.random_unknown_weight!r}")
+        if self.stc_mst not in MST_METHODS:
+            raise ScenexError(f"stc_mst must be one of {', '.join(MST_METHODS)}, got {self.stc_mst!r}")
+
+
+class RandomWalkPlanner:
+    """Baseline: a seeded random walk over free cells, biased towards the unknown.
+
+    Each step goes to a 4-neighbour that is inside the grid and not blocked,
+    drawn with weight ``unknown_weight`` if it is unknown and not yet visited by
+    this walk, else 1. The walk has ``length`` steps (it may revisit cells).
+
+    Args:
+        length: number of steps of one path.
+        unknown_weight: bias towards unknown unvisited neighbours (>= 1).
+    """
+
+    name = "random"
+    needs_variance = False
+
+    def __init__(self, length: int = 30, unknown_weight: float = 4.0):
+        if int(length) < 1:
+            raise ScenexError(f"random_walk_length must be a positive integer, got {length!r}")
+        if not unknown_weight >= 1.0:
+            raise ScenexError(f"random_unknown_weight must be >= 1, got {unknown_weight!r}")
+        self.length, self.unknown_weight = int(length), float(unknown_weight)
+
+    def plan(self, start, unknown, blocked, variance, rng) -> np.ndarray:
+        """A random walk of ``length`` steps; shape (0, 2) when no unknown cell is reachable."""
+        start, unknown, free, _ = check_plan_inputs(start, unknown, blocked)
+        rows, cols = unknown.shape
+        reach = reachable_from(grid_graph(free), unknown.shape, start)
+        targets = unknown & reach
+        targets[start] = False
+        if not targets.any():
+            return EMPTY_PATH.copy()
+        fresh = targets.copy()
+        out = np.empty((self.length, 2), dtype=np.int64)
+        here = np.array(start, dtype=np.int64)
+        u = rng.random(self.length)
+        for k in range(self.length):
+            nb = here + NEIGHBOURS
+            inside = (nb[:, 0] >= 0) & (nb[:, 0] < rows) & (nb[:, 1] >= 0) & (nb[:, 1] < cols)
+            nb = nb[inside]
+            nb = nb[free[nb[:, 0], nb[:, 1]]]
+            if nb.shape[0] == 0:  # a lone free cell: nowhere to go
+                return out[:k]
+            w = np.where(fresh[nb[:, 0], nb[:, 1]], self.unknown_weight, 1.0)
+            cdf = np.cumsum(w)
+            here = nb[min(int(np.searchsorted(cdf, u[k] * cdf[-1], side="right")), nb.shape[0] - 1)]
+            fresh[here[0], here[1]] = False
+            out[k] = here
+        return out
+
+
+def make_planner(config: PlannerConfig) -> Planner:
+    """The planner for ``config.strategy`` with the config's settings."""
+    if not isinstance(config, PlannerConfig):
+        raise ScenexError(f"make_planner expects a PlannerConfig, got {type(config).__name__}")
+    if config.strategy == "stc":
+        return SpanningTreeCoverage(mst=config.stc_mst)
+    if config.strategy == "random":
+        return RandomWalkPlanner(config.random_walk_length, config.random_unknown_weight)
+    return RoadmapPlanner(config.strategy, alpha=config.alpha, delta=config.delta,
+                          n_samples=config.n_samples, connect_radius=config.connect_radius)
