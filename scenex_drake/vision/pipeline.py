@@ -87,9 +87,16 @@ class ViewResult:
     seconds: dict
 
 
-def labelled_cloud(view, segmentation: seg.Segmentation, object_index: int, view_index: int = 0) -> LabelledCloud:
-    """Valid, segmented pixels of a StereoView as labelled world points."""
-    lab = segmentation.labels
+def labelled_cloud(view, labels: np.ndarray, object_index: int, view_index: int = 0) -> LabelledCloud:
+    """Valid, segmented pixels of a StereoView as labelled world points.
+
+    Args:
+        view: the StereoView.
+        labels: its (H, W) segmentation label image (segmentation.FIGURE, ...).
+        object_index: k of the fixated object (points labelled LABEL_OBJECT + k).
+        view_index: stored with every point.
+    """
+    lab = labels
     m = view.valid & (lab != seg.UNSEEN)
     pl = lab[m]
     labels = np.where(pl == seg.FIGURE, LABEL_OBJECT + object_index,
@@ -120,7 +127,7 @@ def process_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_W
         fix_px = seg.fixation_pixel(p_WFix, X_WC, intrinsics)
     s = seg.segment(sv.rgb, sv.disparity, intrinsics, baseline, fix_px, params.segmentation)
     t2 = time.perf_counter()
-    cloud = labelled_cloud(sv, s, object_index, view_index)
+    cloud = labelled_cloud(sv, s.labels, object_index, view_index)
     return ViewResult(sv, s, cloud, {"stereo": t1 - t0, "segmentation": t2 - t1})
 
 

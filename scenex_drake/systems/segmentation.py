@@ -1,0 +1,89 @@
+"""Segmentation: figure / background / supporting surface of one fixated view."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from scenex_drake.vision import segmentation as seg
+from scenex_drake.vision.pipeline import labelled_cloud
+from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
+
+
+class Segmentation(LeafSystem):
+    """Björkman–Kragic figure/ground/plane segmentation around the fixation.
+
+    Runs in a discrete update (forced, and periodic when ``period`` is given)
+    on the current stereo view and stores the label image as discrete state;
+    one object hypothesis per fixation.
+
+    Input ports:
+        stereo_view: StereoView (abstract), e.g. StereoDepth's output.
+        fixation: BasicVector(4): the fixation point p_WFix in world (m;
+            NaN = the image centre, i.e. along the optical axis) and the
+            object index k of this fixation's hypothesis.
+
+    Output ports:
+        label_image: ndarray (H, W) int8 of segmentation labels (FIGURE=0,
+            BACKGROUND=1, SURFACE=2, UNSEEN=-1) of the last update.
+        labelled_points: ndarray (N, 8) [x, y, z (m, world), r, g, b (0..1),
+            label, view]: the valid segmented pixels of the current stereo
+            view; label = 0 background, 1 supporting surface, 2 + k object k.
+        segment_count: BasicVector(1), segmentations run so far.
+    """
+
+    def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
+                 params: seg.SegmentationParams = seg.SegmentationParams(), period: float | None = None,
+                 name: str = "segmentation"):
+        super().__init__()
+        self.set_name(name)
+        self.intrinsics, self.baseline, self.params = intrinsics, float(baseline), params
+        h, w = intrinsics.height, intrinsics.width
+        self._hw = (h, w)
+        self._view = self.DeclareAbstractInputPort("stereo_view", AbstractValue.Make(
+            StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
+                       np.full((h, w, 3), np.nan), np.eye(4))))
+        self._fix = self.DeclareVectorInputPort("fixation", 4)
+        # [labels (h*w) | object index | count]
+        self._labels = self.DeclareDiscreteState(np.full(h * w, float(seg.UNSEEN)))
+        self._meta = self.DeclareDiscreteState(np.array([0.0, 0.0]))
+        self.DeclareForcedDiscreteUpdateEvent(self._segment)
+        if period is not None:
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._segment)
+        labels_ticket = self.discrete_state_ticket(self._labels)
+        self.DeclareAbstractOutputPort("label_image", lambda: AbstractValue.Make(np.zeros((h, w), np.int8)),
+                                       self._calc_labels, prerequisites_of_calc={labels_ticket})
+        self.DeclareAbstractOutputPort(
+            "labelled_points", lambda: AbstractValue.Make(np.zeros((0, 8))), self._calc_points,
+            prerequisites_of_calc={labels_ticket, self.discrete_state_ticket(self._meta),
+                                   self._view.ticket()})
+        self.DeclareVectorOutputPort("segment_count", 1, self._calc_count,
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._meta)})
+
+    def _segment(self, context, discrete_state):
+        view: StereoView = self._view.Eval(context)
+        fix = self._fix.Eval(context)
+        if np.all(np.isfinite(fix[:3])):
+            fix_px = seg.fixation_pixel(fix[:3], view.X_WC, self.intrinsics)
+        else:
+            fix_px = np.array([self.intrinsics.cx, self.intrinsics.cy])
+        result = seg.segment(view.rgb, view.disparity, self.intrinsics, self.baseline, fix_px, self.params)
+        discrete_state.set_value(self._labels, result.labels.ravel().astype(float))
+        count = context.get_discrete_state(self._meta).get_value()[1]
+        discrete_state.set_value(self._meta, np.array([float(fix[3]), count + 1]))
+
+    def _label_image(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._labels).get_value().reshape(self._hw).astype(np.int8)
+
+    def _calc_labels(self, context, output):
+        output.set_value(self._label_image(context))
+
+    def _calc_points(self, context, output):
+        view = self._view.Eval(context)
+        meta = context.get_discrete_state(self._meta).get_value()
+        cloud = labelled_cloud(view, self._label_image(context), int(meta[0]), view_index=max(int(meta[1]) - 1, 0))
+        output.set_value(cloud.as_array())
+
+    def _calc_count(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._meta).get_value()[1])
