@@ -117,6 +117,11 @@ def model_path(filename: str) -> Path:
     return MODELS_DIR / filename
 
 
+#: grey speckle texture (scenex_drake.vision.textures) multiplied into the table
+#: top's colour so that stereo matching finds texture on it.
+SPECKLE_URI = "package://scenex/textures/speckle.png"
+
+
 def table_sdf(length: float = 1.0, width: float = 0.8, thickness: float = 0.04,
               leg_height: float = 0.71, color=(0.72, 0.6, 0.45, 1.0)) -> str:
     """SDF text of a static table: a rigid-hydroelastic top on four legs.
@@ -139,7 +144,8 @@ def table_sdf(length: float = 1.0, width: float = 0.8, thickness: float = 0.04,
     <link name="table_link">
       <visual name="top_visual"><pose>0 0 {-thickness / 2:.6g} 0 0 0</pose>
         <geometry><box><size>{length:.6g} {width:.6g} {thickness:.6g}</size></box></geometry>
-        <material><diffuse>{r} {g} {b} {a}</diffuse></material></visual>
+        <material><diffuse>{r} {g} {b} {a}</diffuse>
+          <drake:diffuse_map>{SPECKLE_URI}</drake:diffuse_map></material></visual>
       <collision name="top_collision"><pose>0 0 {-thickness / 2:.6g} 0 0 0</pose>
         <geometry><box><size>{length:.6g} {width:.6g} {thickness:.6g}</size></box></geometry>
         <drake:proximity_properties><drake:rigid_hydroelastic/>
