@@ -253,18 +253,20 @@ def profile_threshold(profile: NoiseProfile, config: HapticConfig | None = None)
 def log_likelihoods(d, phi: float, config: HapticConfig | None = None):
     """Natural logs of (P(h | occ), P(h | emp)); safe for large d.
 
+    ``d`` and ``phi`` broadcast against each other (one phi per pad is fine).
+
     ``log P(h | emp) = -d / 2`` (Eq. 3). ``log P(h | occ)`` per
     ``config.occ_model`` (module docstring).
     """
     cfg = config or HapticConfig()
-    d = np.asarray(d, dtype=float)
+    d, phi = np.broadcast_arrays(np.asarray(d, dtype=float), np.asarray(phi, dtype=float))
     log_emp = -0.5 * d
     if cfg.occ_model == "flat":
-        log_occ = np.full_like(d, -0.5 * float(phi))
+        log_occ = -0.5 * phi
     elif cfg.occ_model == "complement":
         log_occ = np.log(np.maximum(-np.expm1(log_emp), cfg.floor))
     else:
-        s = scipy.special.expit((d - float(phi)) / cfg.logistic_scale)
+        s = scipy.special.expit((d - phi) / cfg.logistic_scale)
         log_occ = np.log(np.maximum(s, cfg.floor))
     return log_occ, log_emp
 

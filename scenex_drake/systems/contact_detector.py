@@ -1,0 +1,174 @@
+"""ContactDetector: Mahalanobis outlier test on tactile frames (Sec. IV-B, Eq. 1, 3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from scenex_drake.core.haptic import (
+    HapticConfig,
+    NoiseProfile,
+    log_likelihoods,
+    mahalanobis,
+    profile_threshold,
+)
+from scenex_drake.errors import ScenexError
+
+
+class ContactDetector(LeafSystem):
+    """Calibrates a noise profile per pad at start-up, then flags contacts.
+
+    From ``calibration_start`` on, the first ``n_calibration`` frames of each
+    pad, sampled every ``period`` seconds, are taken as no-contact frames;
+    when the last one arrives the profile N(mu, Sigma) and the threshold phi
+    of each pad are fitted (``core.haptic``) and kept in discrete state (mean,
+    Cholesky factor, phi). From then on every output is computed from the
+    current input frames. Before that, the outputs say "no contact" and the
+    likelihoods are uninformative (1, 1).
+
+    The combined measurement z_t is "contact" when any pad's distance
+    exceeds its phi. The likelihoods reported are those of the pad with the
+    largest log-likelihood ratio log P(h|occ) - log P(h|emp) (the pad that
+    fired, or the one closest to firing).
+
+    Input ports:
+        <name>_pressure: BasicVector(k_i), pad i's taxel frame (Pa).
+
+    Output ports:
+        contact: BasicVector(1), z_t (1.0 contact, 0.0 no contact).
+        pad_contact: BasicVector(n_pads), per pad d_i > phi_i (1.0 / 0.0).
+        distances: BasicVector(n_pads), Mahalanobis distances d_i (Eq. 1).
+        likelihoods: BasicVector(2), [P(h|occ), P(h|emp)] (Eq. 3) of the
+            deciding pad, for Eq. 2. P(h|emp) underflows to 0 for d > ~1490.
+        thresholds: BasicVector(n_pads), phi_i (0 before calibration).
+        calibrated: BasicVector(1), 1.0 once the profiles are fitted.
+    """
+
+    def __init__(
+        self,
+        pad_sizes: dict[str, int],
+        period: float = 0.01,
+        n_calibration: int = 50,
+        calibration_start: float | None = None,
+        config: HapticConfig | None = None,
+    ):
+        """
+        Args:
+            pad_sizes: {pad name: number of taxels}, in output order, e.g.
+                ``{"proximal": 84, "distal": 78}``.
+            period: frame period (s); match the TactileArray's.
+            n_calibration: N, no-contact frames per pad for the profile (>= 6).
+            calibration_start: time of the first calibration frame (s);
+                default one period, so the first frame read is the sensor's
+                sample at t = 0.
+            config: haptic model choices (threshold, covariance rule, P(h|occ)).
+        """
+        super().__init__()
+        self.set_name("contact_detector")
+        if not pad_sizes:
+            raise ScenexError("contact detector needs at least one pad")
+        if not period > 0:
+            raise ScenexError(f"contact detector period must be positive seconds, got {period!r}")
+        if int(n_calibration) < 6:
+            raise ScenexError(f"contact detector n_calibration must be >= 6 frames, got {n_calibration!r}")
+        self._names = tuple(pad_sizes)
+        self._sizes = tuple(int(pad_sizes[n]) for n in self._names)
+        self._n_cal = int(n_calibration)
+        self._cfg = config or HapticConfig()
+        start = period if calibration_start is None else float(calibration_start)
+        if start < 0:
+            raise ScenexError(f"contact detector calibration_start must be >= 0 s, got {calibration_start!r}")
+
+        self._inputs = [self.DeclareVectorInputPort(f"{n}_pressure", k) for n, k in zip(self._names, self._sizes)]
+        # [frames collected, calibrated flag]
+        self._meta = self.DeclareDiscreteState(2)
+        # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
+        self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
+        self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
+
+        deps = {self.input_port_ticket(p.get_index()) for p in self._inputs} | {self.xd_ticket()}
+        n = len(self._names)
+        self.DeclareVectorOutputPort("contact", 1, self._calc_contact, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("pad_contact", n, self._calc_pad_contact, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("distances", n, self._calc_distances, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("likelihoods", 2, self._calc_likelihoods, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("thresholds", n, self._calc_thresholds, prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("calibrated", 1, self._calc_calibrated, prerequisites_of_calc={self.xd_ticket()})
+
+    @property
+    def pad_names(self) -> tuple[str, ...]:
+        return self._names
+
+    # --- calibration -----------------------------------------------------------
+    def _calibrate(self, context, discrete_state):
+        meta = context.get_discrete_state(self._meta).get_value()
+        count, done = int(meta[0]), meta[1] > 0
+        if done:
+            return
+        for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
+            s = discrete_state.get_mutable_value(idx)
+            s[count * k : (count + 1) * k] = port.Eval(context)
+        count += 1
+        if count == self._n_cal:
+            for idx, k in zip(self._pad_state, self._sizes):
+                s = discrete_state.get_mutable_value(idx)
+                frames = s[: self._n_cal * k].reshape(self._n_cal, k)
+                prof = NoiseProfile.fit(frames, self._cfg)
+                o = self._n_cal * k
+                s[o : o + k] = prof.mean
+                s[o + k : o + k + k * k] = prof.chol.ravel()
+                s[-2] = profile_threshold(prof, self._cfg)
+                s[-1] = prof.shrinkage
+        discrete_state.set_value(self._meta, [count, 1.0 if count == self._n_cal else 0.0])
+
+    def profiles(self, context) -> list[NoiseProfile] | None:
+        """The fitted noise profiles, or None before calibration completes."""
+        if context.get_discrete_state(self._meta).get_value()[1] <= 0:
+            return None
+        out = []
+        for idx, k in zip(self._pad_state, self._sizes):
+            s = context.get_discrete_state(idx).get_value()
+            o = self._n_cal * k
+            out.append(NoiseProfile.from_cholesky(s[o : o + k], s[o + k : o + k + k * k], self._n_cal, s[-1]))
+        return out
+
+    def _thresholds(self, context) -> np.ndarray:
+        return np.array([context.get_discrete_state(idx).get_value()[-2] for idx in self._pad_state])
+
+    # --- per-frame evaluation ----------------------------------------------------
+    def _evaluate(self, context):
+        """(calibrated, d (n,), phi (n,), log P(h|occ) (n,), log P(h|emp) (n,))."""
+        profiles = self.profiles(context)
+        n = len(self._names)
+        if profiles is None:
+            z = np.zeros(n)
+            return False, z, z, z, z
+        d = np.array([mahalanobis(p.Eval(context), prof) for p, prof in zip(self._inputs, profiles)])
+        phi = self._thresholds(context)
+        lo, le = log_likelihoods(d, phi, self._cfg)
+        return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
+
+    def _calc_contact(self, context, output):
+        ok, d, phi, _, _ = self._evaluate(context)
+        output.SetAtIndex(0, float(ok and np.any(d > phi)))
+
+    def _calc_pad_contact(self, context, output):
+        ok, d, phi, _, _ = self._evaluate(context)
+        output.SetFromVector((d > phi).astype(float) if ok else np.zeros(len(d)))
+
+    def _calc_distances(self, context, output):
+        output.SetFromVector(self._evaluate(context)[1])
+
+    def _calc_likelihoods(self, context, output):
+        ok, _, _, lo, le = self._evaluate(context)
+        if not ok:
+            output.SetFromVector([1.0, 1.0])
+            return
+        i = int(np.argmax(lo - le))
+        output.SetFromVector([np.exp(lo[i]), np.exp(le[i])])
+
+    def _calc_thresholds(self, context, output):
+        output.SetFromVector(self._thresholds(context))
+
+    def _calc_calibrated(self, context, output):
+        output.SetAtIndex(0, float(context.get_discrete_state(self._meta).get_value()[1] > 0))

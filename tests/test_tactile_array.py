@@ -1,0 +1,114 @@
+"""TactileArray LeafSystem: fixed inputs, and a pad pressed on a box in a tiny plant."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.geometry import Box
+
+from scenex_drake.systems.tactile_array import TactileArray, _box_pad_frame, finger_pads
+from scenex_drake.errors import ScenexError
+
+from tactile_rig import PADS, build_rig
+
+PITCH = 3.4e-3
+
+
+def _isolated(noise_std, seed):
+    builder, plant, ta, _, _ = build_rig(noise_std=noise_std, seed=seed, detector=False)
+    ctx = ta.CreateDefaultContext()
+    ta.GetInputPort("contact_results").FixValue(ctx, ContactResults())
+    ta.GetInputPort("body_poses").FixValue(ctx, [RigidTransform()] * plant.num_bodies())
+    return ta, ctx
+
+
+def test_ports_and_names():
+    _, _, ta, _, _ = build_rig(detector=False)
+    assert ta.get_name() == "tactile_array"
+    assert [ta.get_output_port(i).get_name() for i in range(ta.num_output_ports())] == [
+        "proximal_pressure", "distal_pressure"]
+    assert ta.GetOutputPort("proximal_pressure").size() == 84
+    assert ta.GetOutputPort("distal_pressure").size() == 78
+    assert [(p.geometry, p.rows, p.cols) for p in finger_pads("f3")] == [
+        ("f3_proximal_pad", 14, 6), ("f3_distal_pad", 13, 6)]
+
+
+def test_no_contact_frames_are_seeded_noise():
+    ta, ctx = _isolated(noise_std=20.0, seed=3)
+    values = ta.EvalUniquePeriodicDiscreteUpdate(ctx)
+    expect = np.random.default_rng((3, 0)).normal(0.0, 20.0, 84 + 78)
+    np.testing.assert_array_equal(values.get_vector(0).get_value(), expect[:84])
+    np.testing.assert_array_equal(values.get_vector(1).get_value(), expect[84:])
+    ctx.SetTime(0.05)  # sample k = 5 draws new noise
+    later = ta.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(1).get_value()
+    np.testing.assert_array_equal(later, np.random.default_rng((3, 5)).normal(0.0, 20.0, 162)[84:])
+    other = _isolated(noise_std=20.0, seed=4)
+    assert not np.allclose(other[0].EvalUniquePeriodicDiscreteUpdate(other[1]).get_vector(0).get_value(),
+                           expect[:84])
+    quiet, qctx = _isolated(noise_std=0.0, seed=3)
+    assert np.all(quiet.EvalUniquePeriodicDiscreteUpdate(qctx).get_vector(0).get_value() == 0.0)
+
+
+def test_box_pad_frame_puts_rows_along_the_longest_edge():
+    R = _box_pad_frame(Box(0.0442, 0.0204, 0.004)).rotation().matrix()
+    np.testing.assert_array_equal(R[:, 0], [0, 1, 0])  # across = geometry y
+    np.testing.assert_array_equal(R[:, 1], [1, 0, 0])  # along = geometry x
+    np.testing.assert_array_equal(R[:, 2], [0, 0, -1])
+
+
+@pytest.mark.parametrize("representation", ["polygon", "triangle"])
+def test_pad_pressed_on_box_reads_the_applied_force(representation):
+    builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, representation=representation)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    joint.set_translation(pctx, 1e-4)
+    plant.get_actuation_input_port().FixValue(pctx, [-0.5])
+    sim.AdvanceTo(0.4)
+    tctx = ta.GetMyContextFromRoot(ctx)
+    distal = ta.GetOutputPort("distal_pressure").Eval(tctx).reshape(13, 6)
+    proximal = ta.GetOutputPort("proximal_pressure").Eval(tctx)
+    assert distal.sum() * PITCH**2 == pytest.approx(0.5, rel=0.02)
+    assert np.all(proximal == 0.0)
+    # flat pad on a flat box: every taxel near the mean of 0.5 N / (20.4 x 44.2 mm) = 554.5 Pa
+    assert distal.mean() == pytest.approx(0.5 / (0.0204 * 0.0442), rel=0.02)
+    assert distal.min() > 0.85 * distal.mean() and distal.max() < 1.15 * distal.mean()
+    np.testing.assert_allclose(distal, distal[::-1, ::-1], rtol=0.1)  # symmetric about the centre
+
+
+def test_point_contact_lands_under_the_contact_point():
+    # rigid pad on a rigid sphere: no hydroelastic surface, point-pair fallback
+    builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, compliant=False, obstacle="sphere",
+                                             long_along_x=True)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    joint.set_translation(pctx, 1e-4)
+    plant.get_actuation_input_port().FixValue(pctx, [-0.5])
+    sim.AdvanceTo(0.4)
+    cr = plant.get_contact_results_output_port().Eval(pctx)
+    assert cr.num_hydroelastic_contacts() == 0 and cr.num_point_pair_contacts() == 1
+    distal = ta.GetOutputPort("distal_pressure").Eval(ta.GetMyContextFromRoot(ctx)).reshape(13, 6)
+    # pad frame: y (rows) = body x, x (cols) = body y; the sphere touches at body (15, -5) mm:
+    # row floor((15 + 22.1) / 3.4) = 10, col floor((-5 + 10.2) / 3.4) = 1
+    r, c = np.unravel_index(np.argmax(distal), distal.shape)
+    assert np.count_nonzero(distal) == 1
+    assert r == 10
+    assert c == 1
+    assert distal[r, c] * PITCH**2 == pytest.approx(0.5, rel=0.02)
+
+
+def test_unknown_pad_geometry_is_reported():
+    builder, plant, ta, _, _ = build_rig(detector=False)
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    b2 = DiagramBuilder()
+    p2, sg2 = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), b2)
+    p2.Finalize()
+    with pytest.raises(ScenexError, match="f1_proximal_pad"):
+        TactileArray(p2, sg2.model_inspector(), PADS)
+    with pytest.raises(ScenexError, match="period"):
+        TactileArray(p2, sg2.model_inspector(), PADS, period=0.0)
