@@ -146,5 +146,5 @@ def build_scene(view_specs, objects=DEFAULT_OBJECTS, table_size=(1.0, 0.9)) -> S
 
 def default_views():
     """Three views from the robot's side (-x), each fixating one object, ~1 m away."""
-    eye = np.array([-0.05, 0.0, 0.65])
+    eye = np.array([-0.2, 0.0, 0.7])
     return [(eye + [0.0, 0.05 * k, 0.0], (o.xy[0], o.xy[1], o.height / 2)) for k, o in enumerate(DEFAULT_OBJECTS)]

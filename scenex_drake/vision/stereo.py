@@ -143,7 +143,9 @@ def disparity_to_camera_points(disp: np.ndarray, intrinsics: CameraIntrinsics, b
         raise ScenexError(f"stereo baseline must be a positive length in metres, got {baseline}")
     h, w = disp.shape
     v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    z = intrinsics.fx * baseline / disp.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = intrinsics.fx * baseline / disp.astype(np.float64)
+    z[~np.isfinite(z) | (z <= 0)] = np.nan
     x = (u - intrinsics.cx) * z / intrinsics.fx
     y = (v - intrinsics.cy) * z / intrinsics.fy
     return np.dstack([x, y, z])
@@ -151,7 +153,10 @@ def disparity_to_camera_points(disp: np.ndarray, intrinsics: CameraIntrinsics, b
 
 def depth_of_disparity(disp: np.ndarray, intrinsics: CameraIntrinsics, baseline: float) -> np.ndarray:
     """Depth Z (m) along the optical axis of a disparity map; NaN where invalid."""
-    return intrinsics.fx * baseline / disp.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = intrinsics.fx * baseline / disp.astype(np.float64)
+    z[~np.isfinite(z) | (z <= 0)] = np.nan
+    return z
 
 
 def transform_points(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:

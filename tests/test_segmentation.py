@@ -1,0 +1,122 @@
+"""Figure / background / surface segmentation: IoU against Drake's label image, BP, RANSAC."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from _vision_scene import build_scene, default_views
+from scenex_drake.errors import ScenexError
+from scenex_drake.systems.segmentation import Segmentation
+from scenex_drake.systems.stereo_depth import force_discrete_update
+from scenex_drake.vision import segmentation as seg
+from scenex_drake.vision.projection import LABEL_BACKGROUND, LABEL_OBJECT, LABEL_SURFACE
+from scenex_drake.vision.stereo import stereo_view
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_scene(default_views())
+
+
+@pytest.fixture(scope="module")
+def segmented(scene):
+    out = []
+    for v in scene.views:
+        sv = stereo_view(v.left, v.right, scene.intrinsics, scene.baseline, v.X_WC)
+        fix = seg.fixation_pixel(v.target, v.X_WC, scene.intrinsics)
+        out.append((sv, seg.segment(v.left, sv.disparity, scene.intrinsics, scene.baseline, fix)))
+    return out
+
+
+def _iou(a, b):
+    return (a & b).sum() / (a | b).sum()
+
+
+def test_each_fixated_object_iou_at_least_0_8(scene, segmented):
+    for k, (v, (_, s)) in enumerate(zip(scene.views, segmented)):
+        obj = scene.objects[k]
+        truth = v.label == scene.labels[obj.name]
+        iou = _iou(s.labels == seg.FIGURE, truth)
+        print(f"view {k} fixating {obj.name}: IoU {iou:.3f} ({truth.sum()} true px)")
+        assert iou >= 0.8
+
+
+def test_surface_label_covers_the_seen_table(scene, segmented):
+    v, (sv, s) = scene.views[0], segmented[0]
+    table = (v.label == scene.table_label) & (s.labels != seg.UNSEEN) & sv.valid
+    frac = np.mean(s.labels[table] == seg.SURFACE)
+    print(f"table pixels in the fovea labelled surface: {frac:.3f}")
+    assert frac > 0.9
+    # the fitted plane predicts the table's disparity to well under a pixel
+    vv, uu = np.nonzero(table)
+    pred = s.plane[0] * uu + s.plane[1] * vv + s.plane[2]
+    assert np.median(np.abs(pred - sv.disparity[table])) < 0.3
+
+
+def test_ransac_recovers_a_disparity_plane_among_outliers():
+    rng = np.random.default_rng(1)
+    u, v = rng.uniform(0, 640, 700), rng.uniform(0, 480, 700)
+    d = 0.01 * u + 0.1 * v + 20.0 + rng.normal(0, 0.05, 700)
+    d[:200] = rng.uniform(20, 120, 200)  # 29% outliers
+    coef, inl = seg.ransac_disparity_plane(u, v, d, threshold=0.3, seed=0)
+    assert np.allclose(coef, [0.01, 0.1, 20.0], atol=[1e-3, 1e-3, 0.05])
+    assert inl[200:].mean() > 0.99 and inl[:200].mean() < 0.05
+
+
+def test_bp_on_a_chain_gives_exact_marginals():
+    rng = np.random.default_rng(2)
+    data = rng.uniform(0.1, 1.0, (1, 5, 3))
+    lam = 0.8
+    got = seg.loopy_bp(data, lam, iterations=8)[0]
+    exact = np.zeros((5, 3))
+    for labels in itertools.product(range(3), repeat=5):
+        w = np.prod([data[0, i, l] for i, l in enumerate(labels)])
+        w *= np.exp(-lam * sum(a != b for a, b in zip(labels, labels[1:])))
+        for i, l in enumerate(labels):
+            exact[i, l] += w
+    exact /= exact.sum(axis=1, keepdims=True)
+    assert np.allclose(got, exact, atol=1e-10)
+
+
+def test_bp_smoothing_removes_label_noise():
+    rng = np.random.default_rng(4)
+    truth = np.zeros((40, 40), int)
+    truth[10:30, 12:28] = 1
+    flip = rng.random(truth.shape) < 0.25
+    noisy = np.where(flip, 1 - truth, truth)
+    data = np.where(noisy[..., None] == np.arange(2), 0.7, 0.3)
+    before = np.mean(noisy == truth)
+    after = np.mean(np.argmax(seg.loopy_bp(data, 1.5, 15), axis=-1) == truth)
+    print(f"pixel accuracy {before:.3f} -> {after:.3f}")
+    assert before < 0.8 and after > 0.95
+
+
+def test_bad_fixation_and_parameters_are_rejected(scene, segmented):
+    sv, _ = segmented[0]
+    with pytest.raises(ScenexError, match="outside"):
+        seg.segment(sv.rgb, sv.disparity, scene.intrinsics, scene.baseline, (900, 10))
+    with pytest.raises(ScenexError, match="downsample"):
+        seg.SegmentationParams(downsample=0)
+
+
+def test_segmentation_system_matches_plain_function(scene, segmented):
+    sv, s = segmented[1]
+    v = scene.views[1]
+    sys = Segmentation(scene.intrinsics, scene.baseline)
+    assert sys.get_name() == "segmentation"
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("stereo_view").FixValue(ctx, sv)
+    sys.GetInputPort("fixation").FixValue(ctx, np.r_[v.target, 4.0])
+    assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 0
+    force_discrete_update(sys, ctx)
+    assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 1
+    assert np.array_equal(sys.GetOutputPort("label_image").Eval(ctx), s.labels)
+    pts = sys.GetOutputPort("labelled_points").Eval(ctx)
+    m = sv.valid & (s.labels != seg.UNSEEN)
+    assert pts.shape == (m.sum(), 8)
+    assert set(np.unique(pts[:, 6])) == {LABEL_BACKGROUND, LABEL_SURFACE, LABEL_OBJECT + 4}
+    assert np.count_nonzero(pts[:, 6] == LABEL_OBJECT + 4) == np.count_nonzero(m & (s.labels == seg.FIGURE))
+    # figure points sit where the fixated object is (green can at (0.60, -0.12), r = 0.04 m)
+    obj = pts[pts[:, 6] == LABEL_OBJECT + 4]
+    assert np.median(np.hypot(obj[:, 0] - 0.60, obj[:, 1] + 0.12)) < 0.04
