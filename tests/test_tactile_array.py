@@ -6,9 +6,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.geometry import Box
+from pydrake.geometry import Box, Ellipsoid
 
-from scenex_drake.systems.tactile_array import TactileArray, _box_pad_frame, finger_pads
+from scenex_drake.systems.tactile_array import TactileArray, _shape_pad_frame, finger_pads
 from scenex_drake.errors import ScenexError
 
 from tactile_rig import PADS, build_rig
@@ -51,11 +51,14 @@ def test_no_contact_frames_are_seeded_noise():
     assert np.all(quiet.EvalUniquePeriodicDiscreteUpdate(qctx).get_vector(0).get_value() == 0.0)
 
 
-def test_box_pad_frame_puts_rows_along_the_longest_edge():
-    R = _box_pad_frame(Box(0.0442, 0.0204, 0.004)).rotation().matrix()
+def test_shape_pad_frame_puts_rows_along_the_longest_edge():
+    R = _shape_pad_frame(Box(0.0442, 0.0204, 0.004)).rotation().matrix()
     np.testing.assert_array_equal(R[:, 0], [0, 1, 0])  # across = geometry y
     np.testing.assert_array_equal(R[:, 1], [1, 0, 0])  # along = geometry x
     np.testing.assert_array_equal(R[:, 2], [0, 0, -1])
+    # sdh2_hand.sdf pads: x = normal (thin), y across, z along the finger
+    R = _shape_pad_frame(Ellipsoid(0.003, 0.0144, 0.0337)).rotation().matrix()
+    np.testing.assert_array_equal(R, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
 
 
 @pytest.mark.parametrize("representation", ["polygon", "triangle"])

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box, SceneGraphInspector
+from pydrake.geometry import Box, Ellipsoid, SceneGraphInspector
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.common.value import AbstractValue
@@ -33,8 +33,11 @@ class PadSpec:
         cols: taxels across the pad.
         pitch: taxel pitch (m).
         X_GP: pad frame P in the geometry frame G (P: x across, y along, z
-            normal). ``None``: for a Box, P sits at the box centre with z along
-            its thinnest and y along its longest edge; identity otherwise.
+            normal). ``None``: for a Box or an Ellipsoid, P sits at its centre
+            with z along its thinnest and y along its longest axis (for
+            ``models/sdh2_hand.sdf`` this is its pad frame with axes renamed:
+            x across, y along the finger, z = outward normal); identity for
+            other shapes.
     """
 
     name: str
@@ -49,18 +52,25 @@ class PadSpec:
         return TaxelGrid(self.rows, self.cols, self.pitch)
 
 
-def finger_pads(finger: str = "f1") -> tuple[PadSpec, PadSpec]:
+def finger_pads(finger: str = "f3") -> tuple[PadSpec, PadSpec]:
     """The proximal and distal pads of one SDH-2 finger (geometry names
-    ``<finger>_proximal_pad`` and ``<finger>_distal_pad``)."""
+    ``<finger>_proximal_pad`` and ``<finger>_distal_pad``); ``f3`` (the thumb)
+    is the exploring finger of ``models/sdh2_hand.sdf``."""
     return (
         PadSpec("proximal", f"{finger}_proximal_pad", *PROXIMAL_SHAPE),
         PadSpec("distal", f"{finger}_distal_pad", *DISTAL_SHAPE),
     )
 
 
-def _box_pad_frame(box: Box) -> RigidTransform:
-    """X_GP for a box pad: z along the thinnest edge, y along the longest."""
-    dims = np.array([box.width(), box.depth(), box.height()])
+def _shape_pad_frame(shape) -> RigidTransform:
+    """X_GP for a Box or Ellipsoid pad: z along the thinnest axis, y along the
+    longest, x = y cross z; identity for any other shape."""
+    if isinstance(shape, Box):
+        dims = np.array([shape.width(), shape.depth(), shape.height()])
+    elif isinstance(shape, Ellipsoid):
+        dims = np.array([shape.a(), shape.b(), shape.c()])
+    else:
+        return RigidTransform()
     order = np.argsort(dims)  # thin, middle, long
     R = np.zeros((3, 3))
     R[:, 0] = np.eye(3)[order[1]]
@@ -110,7 +120,7 @@ class TactileArray(LeafSystem):
         Args:
             plant: the finalized plant whose contact results are read.
             inspector: its SceneGraph's model inspector (pad geometries).
-            pads: PadSpecs; default ``finger_pads("f1")``.
+            pads: PadSpecs; default ``finger_pads("f3")``.
             period: sampling period (s).
             noise_std: std of the additive Gaussian noise per taxel (Pa).
             seed: noise seed; the noise of sample k is drawn from
@@ -124,7 +134,7 @@ class TactileArray(LeafSystem):
             raise ScenexError(f"tactile period must be positive seconds, got {period!r}")
         if not noise_std >= 0:
             raise ScenexError(f"tactile noise_std must be >= 0 Pa, got {noise_std!r}")
-        self._pads = tuple(pads) if pads is not None else finger_pads("f1")
+        self._pads = tuple(pads) if pads is not None else finger_pads("f3")
         self._period = float(period)
         self._noise_std = float(noise_std)
         self._seed = int(seed)
@@ -136,10 +146,7 @@ class TactileArray(LeafSystem):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None:
                 raise ScenexError(f"tactile pad geometry {pad.geometry!r} is not attached to a plant body")
-            X_GP = pad.X_GP
-            if X_GP is None:
-                shape = inspector.GetShape(gid)
-                X_GP = _box_pad_frame(shape) if isinstance(shape, Box) else RigidTransform()
+            X_GP = pad.X_GP if pad.X_GP is not None else _shape_pad_frame(inspector.GetShape(gid))
             X_BP = inspector.GetPoseInFrame(gid) @ X_GP
             self._by_geometry[gid] = (i, body.index(), X_BP)
 

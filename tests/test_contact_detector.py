@@ -1,0 +1,113 @@
+"""ContactDetector LeafSystem: calibration, Eq. 1 / Eq. 3 outputs, false alarms, a 0.5 N press."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.primitives import LogVectorOutput
+
+from scenex_drake.core.haptic import NoiseProfile, mahalanobis, threshold
+from scenex_drake.errors import ScenexError
+from scenex_drake.systems.contact_detector import ContactDetector
+
+from tactile_rig import build_rig
+
+
+def _out(det, ctx, name):
+    return det.GetOutputPort(name).Eval(ctx)
+
+
+def test_calibrates_then_reports_distances_and_likelihoods():
+    det = ContactDetector({"a": 3, "b": 2}, period=0.01, n_calibration=10)
+    assert det.get_name() == "contact_detector"
+    ctx = det.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    fa = rng.normal(100.0, 5.0, (10, 3))
+    fb = rng.normal(-20.0, 2.0, (10, 2))
+    for i in range(10):
+        det.GetInputPort("a_pressure").FixValue(ctx, fa[i])
+        det.GetInputPort("b_pressure").FixValue(ctx, fb[i])
+        # not calibrated yet: no contact, uninformative likelihoods, whatever the frame
+        assert _out(det, ctx, "calibrated")[0] == 0.0
+        assert _out(det, ctx, "contact")[0] == 0.0
+        np.testing.assert_array_equal(_out(det, ctx, "likelihoods"), [1.0, 1.0])
+        ctx.SetTime(0.01 * (i + 1))
+        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
+    assert _out(det, ctx, "calibrated")[0] == 1.0
+    phi = _out(det, ctx, "thresholds")
+    np.testing.assert_allclose(phi, [threshold(3, 0.999, 10), threshold(2, 0.999, 10)])
+    pa, pb = NoiseProfile.fit(fa), NoiseProfile.fit(fb)
+    prof = det.profiles(ctx)
+    np.testing.assert_allclose(prof[0].mean, fa.mean(axis=0))
+    np.testing.assert_allclose(prof[1].cov, pb.cov)
+    # a frame at the mean of a, and 12 sigma off on b's first taxel
+    ha = fa.mean(axis=0)
+    hb = fb.mean(axis=0) + np.array([12.0 * fb[:, 0].std(ddof=1), 0.0])
+    det.GetInputPort("a_pressure").FixValue(ctx, ha)
+    det.GetInputPort("b_pressure").FixValue(ctx, hb)
+    d = _out(det, ctx, "distances")
+    np.testing.assert_allclose(d, [mahalanobis(ha, pa), mahalanobis(hb, pb)], atol=1e-9)
+    assert d[0] == pytest.approx(0.0, abs=1e-9) and d[1] == pytest.approx(12.0)
+    np.testing.assert_array_equal(_out(det, ctx, "pad_contact"), [0.0, 1.0])
+    assert _out(det, ctx, "contact")[0] == 1.0
+    # Eq. 3 of the pad that fired, and the flat P(h|occ) = exp(-phi/2)
+    np.testing.assert_allclose(_out(det, ctx, "likelihoods"), [np.exp(-phi[1] / 2), np.exp(-12.0 / 2)])
+    # a further calibration event changes nothing
+    before = [ctx.get_discrete_state(i).CopyToVector() for i in range(3)]
+    ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
+    for i in range(3):
+        np.testing.assert_array_equal(ctx.get_discrete_state(i).CopyToVector(), before[i])
+
+
+def test_bad_arguments():
+    with pytest.raises(ScenexError, match="n_calibration"):
+        ContactDetector({"a": 3}, n_calibration=3)
+    with pytest.raises(ScenexError, match="period"):
+        ContactDetector({"a": 3}, period=-1.0)
+
+
+def test_false_contact_rate_over_1000_no_contact_frames():
+    period, n_cal, n_frames = 0.002, 50, 1000
+    builder, plant, ta, det, joint = build_rig(period=period, noise_std=200.0, seed=11, n_calibration=n_cal)
+    log = LogVectorOutput(det.GetOutputPort("pad_contact"), builder, publish_period=period)
+    cal_log = LogVectorOutput(det.GetOutputPort("calibrated"), builder, publish_period=period)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    joint.set_translation(plant.GetMyMutableContextFromRoot(ctx), 0.05)  # 5 cm above the box
+    plant.get_actuation_input_port().FixValue(plant.GetMyMutableContextFromRoot(ctx), [0.0])
+    sim.AdvanceTo((n_cal + 1 + n_frames) * period + 0.5 * period)
+    flags = log.FindLog(ctx).data()
+    calibrated = cal_log.FindLog(ctx).data()[0] > 0
+    frames = flags[:, calibrated]
+    assert frames.shape[1] >= n_frames
+    rate = frames.any(axis=0).mean()
+    assert rate <= 0.01
+    assert ta.GetOutputPort("distal_pressure").Eval(ta.GetMyContextFromRoot(ctx)).std() == pytest.approx(200, rel=0.2)
+
+
+def test_half_newton_press_detected_within_20_ms_on_the_pressed_pad():
+    builder, plant, ta, det, joint = build_rig(period=0.01, noise_std=200.0, seed=2, n_calibration=50)
+    log = LogVectorOutput(det.GetOutputPort("pad_contact"), builder, publish_period=1e-3)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    joint.set_translation(pctx, 1e-4)  # 0.1 mm above the box
+    plant.get_actuation_input_port().FixValue(pctx, [0.0])
+    t_press = 0.6
+    sim.AdvanceTo(t_press)
+    dctx = det.GetMyContextFromRoot(ctx)
+    assert det.GetOutputPort("calibrated").Eval(dctx)[0] == 1.0
+    plant.get_actuation_input_port().FixValue(pctx, [-0.5])
+    sim.AdvanceTo(t_press + 0.05)
+    data, t = log.FindLog(ctx).data(), log.FindLog(ctx).sample_times()
+    fired = data.any(axis=0)
+    assert not fired[t <= t_press].any()
+    t_detect = t[np.argmax(fired)]
+    assert fired.any() and t_detect - t_press <= 0.020
+    # the pressed pad is the distal one (port order: proximal, distal), never the side pad
+    assert not data[0].any()
+    assert data[1, t >= t_detect].all()
+    d = det.GetOutputPort("distances").Eval(dctx)
+    phi = det.GetOutputPort("thresholds").Eval(dctx)
+    assert d[1] > 2 * phi[1] and d[0] < phi[0]
