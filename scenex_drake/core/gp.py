@@ -224,7 +224,11 @@ class _SeKernel(_Kernel):
     def cross(self, a, b):
         ra, ca = self.rc(a)
         rb, cb = self.rc(b)
-        return self.s2 * self.gr[np.ix_(ra, rb)] * self.gc[np.ix_(ca, cb)]
+        # two row gathers from small (R x |b|), (C x |b|) tables: memcpy-speed, no exp
+        k = np.take(self.gr[:, rb], ra, axis=0)
+        k *= np.take(self.gc[:, cb], ca, axis=0)
+        k *= self.s2
+        return k
 
     def diag(self, a):
         return np.full(np.size(a), self.s2)
@@ -281,6 +285,8 @@ def _make_kernel(shape, config):
 
 def _chol(a):
     """Lower Cholesky factor in place (LAPACK potrf); ScenexError if not positive definite."""
+    if a.flags.c_contiguous:
+        a = a.T    # symmetric: the transpose is the same matrix in Fortran order (no copy)
     c, info = lapack.dpotrf(a, lower=1, clean=1, overwrite_a=1)
     if info != 0:
         raise ScenexError("GP kernel matrix is not positive definite; raise GpConfig.jitter or GpConfig.noise_var")
@@ -292,9 +298,10 @@ def _inv_from_chol(c):
     inv, info = lapack.dpotri(c, lower=1, overwrite_c=1)
     if info != 0:
         raise ScenexError("GP kernel matrix is singular; raise GpConfig.jitter or GpConfig.noise_var")
-    inv = np.tril(inv)
-    inv += np.tril(inv, -1).T
-    return inv
+    # potri fills the lower triangle; the upper one is zero (potrf clean=1)
+    full = np.add(inv, inv.T, out=np.empty(inv.shape))
+    full[np.diag_indices_from(full)] *= 0.5
+    return full
 
 
 def log_marginal_likelihood(shape, train_idx, y, config: GpConfig, return_grad: bool = False):
@@ -523,6 +530,8 @@ class GridGP:
 
     def _fit_dense(self, x, y):
         kern, m = self._kern, x.size
+        order = np.argsort(x, kind="stable")   # row-major order: _se_quad_diag relies on it
+        x, y = x[order], y[order]
         a = kern.cross(x, x)
         a[np.diag_indices_from(a)] += self.config.diag_var
         c = _chol(a)
@@ -545,22 +554,30 @@ class GridGP:
             self._kstar = kstar
             self._mean = kstar @ self._alpha
 
-    def _se_quad_diag(self, chunk: int = 256) -> np.ndarray:
-        """diag(K(*, X) B K(X, *)) for every cell, by separable filtering of B's columns."""
+    def _se_quad_diag(self) -> np.ndarray:
+        """diag(K(*, X) B K(X, *)) for every cell, exploiting K = s2 Gr (x) Gc.
+
+        term[j] = s2^2 sum_{u,v} Gr[rj,ru] Gc[cj,cu] B[u,v] Gr[rj,rv] Gc[cj,cv]; the
+        training cells are sorted row-major, so the cells of one grid row are
+        a contiguous block. Per grid row ru: T1 = Gc[:, c(u in ru)] @ B[u in ru, :]
+        (C x M), times Gc[cj, cv], summed over the cells v of each grid row rv
+        -> T2[ru, cj, rv]; then two small contractions with Gr. O(C M^2) flops.
+        """
         kern, m = self._kern, self._m
+        rows, cols = self.shape
         x = self._x[:m]
         rx, cx = kern.rc(x)
-        ra, ca = kern.rc(np.arange(self.size))
-        out = np.zeros(self.size)
-        for s in range(0, m, chunk):
-            e = min(s + chunk, m)
-            w = np.zeros((self.size, e - s))
-            w[x] = self._b[:m, s:e]
-            z = kern.filter(w.reshape(self.shape[0], self.shape[1], e - s)).reshape(self.size, e - s)
-            k = kern.gr[np.ix_(ra, rx[s:e])]
-            k *= kern.gc[np.ix_(ca, cx[s:e])]
-            out += kern.s2 * np.einsum("ij,ij->i", z, k)
-        return out
+        starts = np.flatnonzero(np.r_[True, rx[1:] != rx[:-1]])   # first training cell of each used row
+        used = rx[starts]
+        ends = np.r_[starts[1:], m]
+        gcx = kern.gc[:, cx]                                        # (C, M)
+        t2 = np.zeros((rows, cols, rows))
+        for ru, s, e in zip(used, starts, ends):
+            t1 = kern.gc[:, cx[s:e]] @ self._b[s:e, :m]             # (C, M)
+            t1 *= gcx
+            t2[ru][:, used] = np.add.reduceat(t1, starts, axis=1)
+        t3 = (kern.gr @ t2.reshape(rows, cols * rows)).reshape(rows, cols, rows)
+        return kern.s2 ** 2 * np.einsum("jcr,jr->jc", t3, kern.gr).ravel()
 
     def _apply(self, w) -> np.ndarray:
         """K(*, X) w for every cell (flat), w over the current training cells."""
@@ -678,11 +695,11 @@ class GridGP:
         self._m = m + 1
 
     def _ger(self, alpha, v):
-        """B += alpha v v' in place (B symmetric, C-contiguous: its transpose is Fortran-ordered)."""
-        bt = self._b.T
-        out = scipy.linalg.blas.dger(alpha, v, v, a=bt, overwrite_a=1)
-        if out is not bt and not np.shares_memory(out, self._b):
-            self._b = np.ascontiguousarray(out.T)
+        """B += alpha v v' in place (B symmetric, so a C-ordered B is its own Fortran-ordered transpose)."""
+        a = self._b if self._b.flags.f_contiguous else self._b.T
+        out = scipy.linalg.blas.dger(alpha, v, v, a=a, overwrite_a=1)
+        if not np.shares_memory(out, self._b):
+            self._b = out
 
     def _drop_one(self):
         """Remove one fit-drawn training cell (random, seeded), exactly (rank-one downdate)."""
