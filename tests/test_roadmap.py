@@ -183,15 +183,30 @@ def test_walled_off_targets_are_not_chosen():
     assert RoadmapPlanner("u3").plan((0, 0), u, b, var, np.random.default_rng(0)).shape == (0, 2)
 
 
-def test_fallback_when_the_roadmap_does_not_connect():
-    # one sampled node far from the start, radius 1: no edge; the planner walks the grid
-    # shortest path to the nearest unknown cell instead of giving up
+def test_isolated_start_is_joined_to_the_nearest_node():
+    # the only sampled node is far from the start and the radius is 1: no straight edge,
+    # so the start is linked to it by a grid shortest path (18 steps)
     u = np.zeros((10, 10), bool)
     u[9, 9] = u[5, 0] = True
     var = np.zeros((10, 10))
     var[9, 9] = 1.0
-    path = RoadmapPlanner("u1", n_samples=1, connect_radius=1.0).plan(
-        (0, 0), u, np.zeros_like(u), var, np.random.default_rng(0))
+    planner = RoadmapPlanner("u1", n_samples=1, connect_radius=1.0)
+    path = planner.plan((0, 0), u, np.zeros_like(u), var, np.random.default_rng(0))
+    assert planner.last_roadmap.edges.tolist() == [[0, 1]]
+    assert tuple(path[-1]) == (9, 9) and len(path) == 18
+    _check_sweep(path, (0, 0), np.zeros_like(u))
+
+
+def test_fallback_when_no_unknown_node_is_connected():
+    # the one sampled node is a known cell: no candidate target on the roadmap, so the
+    # planner walks the grid shortest path to the nearest unknown cell instead of giving up
+    u = np.zeros((10, 10), bool)
+    u[9, 9] = u[5, 0] = True
+    var = np.zeros((10, 10))
+    var[0, 2] = 1.0
+    planner = RoadmapPlanner("u3", n_samples=1, connect_radius=3.0)
+    path = planner.plan((0, 0), u, np.zeros_like(u), var, np.random.default_rng(0))
+    assert tuple(planner.last_roadmap.nodes[1]) == (0, 2)
     assert tuple(path[-1]) == (5, 0) and len(path) == 5
     _check_sweep(path, (0, 0), np.zeros_like(u))
 

@@ -55,8 +55,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order, minimum_spanning_tree
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, cell_distances, check_plan_inputs, grid_graph,
-                                         reachable_from, stitch, to_cells)
+from scenex_drake.core.gridpaths import (EMPTY_PATH, bfs, check_plan_inputs, grid_graph, reachable_from,
+                                         stitch, to_cells)
 from scenex_drake.errors import ScenexError
 
 MST_METHODS = ("prim", "scipy")
@@ -276,10 +276,12 @@ class SpanningTreeCoverage:
         seq = [np.array([start[0] * cols + start[1]])]
         here = seq[0][0]
         while remaining.size:
-            dist, _ = cell_distances(graph, here)
-            cand = np.flatnonzero(on_cycle & np.isin(label, remaining))
-            d = dist[to_real[cand]]
-            entry_v = int(cand[np.argmin(d)])
+            # the nearest cell of a cycle not toured yet (BFS order = distance order)
+            cand = np.zeros(rows * cols, dtype=bool)
+            cand[to_real[on_cycle & np.isin(label, remaining)]] = True
+            order, _ = bfs(graph, here)
+            entry = int(order[cand[order]][0])
+            entry_v = (entry // cols) * ec + entry % cols
             order = _oriented_cycle(cyc, entry_v, ec)
             tour = to_real[order]
             tour = tour[tour >= 0]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, dijkstra
+from scipy.sparse.csgraph import breadth_first_order
 
 from scenex_drake.errors import ScenexError
 
@@ -87,20 +87,39 @@ def path_from_predecessors(pred: np.ndarray, src: int, dst: int) -> np.ndarray:
     return np.array(out[::-1], dtype=np.int64)
 
 
-def cell_distances(graph: csr_matrix, src: int):
-    """Unit-step distances and predecessors from one flat node (inf: unreachable)."""
-    return dijkstra(graph, directed=True, indices=src, unweighted=True, return_predecessors=True)
+def bfs(graph: csr_matrix, src: int):
+    """Breadth-first search from one flat node.
+
+    Returns:
+        (order, pred): the reached nodes in order of non-decreasing step
+        distance from ``src`` (so the first node of a set in ``order`` is its
+        nearest), and the predecessor array of a shortest-path tree (-9999 for
+        ``src`` and unreached nodes). Much cheaper than Dijkstra on unit weights.
+    """
+    return breadth_first_order(graph, int(src), directed=True, return_predecessors=True)
 
 
-def stitch(seq: np.ndarray, graph: csr_matrix, cols: int, local_limit: int = 8,
-           chunk: int = 128) -> np.ndarray:
+def nearest(graph: csr_matrix, src: int, mask_flat: np.ndarray):
+    """Nearest node of ``mask_flat`` (bool over flat nodes) from ``src`` and the path to it.
+
+    Returns:
+        (node, path) with ``path`` the flat nodes src .. node, or (None, None)
+        when no node of the mask is reachable.
+    """
+    order, pred = bfs(graph, src)
+    hit = order[mask_flat[order]]
+    if hit.size == 0:
+        return None, None
+    return int(hit[0]), path_from_predecessors(pred, int(src), int(hit[0]))
+
+
+def stitch(seq: np.ndarray, graph: csr_matrix, cols: int) -> np.ndarray:
     """Joins a sequence of flat cells into a 4-adjacent sweep.
 
     Consecutive cells that are not 4-neighbours are joined by a shortest path
-    through free cells (every cell of ``seq`` must lie in one free component).
-    The gaps are usually a couple of cells long, so a search bounded by
-    ``local_limit`` steps is tried first for all gaps at once, and only the
-    remaining gaps get an unbounded search.
+    through free cells (a breadth-first search per gap; every cell of ``seq``
+    must lie in one free component). A diagonal gap whose corner cell is free
+    is closed through that corner directly.
 
     Returns:
         The flat cell sequence with the gaps filled (consecutive duplicates
@@ -111,33 +130,25 @@ def stitch(seq: np.ndarray, graph: csr_matrix, cols: int, local_limit: int = 8,
         return seq
     seq = seq[np.r_[True, seq[1:] != seq[:-1]]]
     r, c = np.divmod(seq, cols)
-    adjacent = (np.abs(np.diff(r)) + np.abs(np.diff(c))) == 1
-    gaps = np.flatnonzero(~adjacent)
+    dr, dc = np.abs(np.diff(r)), np.abs(np.diff(c))
+    gaps = np.flatnonzero(dr + dc != 1)
     if gaps.size == 0:
         return seq
-    src, dst = seq[gaps], seq[gaps + 1]
-    fills: list[np.ndarray | None] = [None] * gaps.size
-    for limit in (local_limit, np.inf):
-        todo = [k for k in range(gaps.size) if fills[k] is None]
-        if not todo:
-            break
-        usrc, inv = np.unique(src[todo], return_inverse=True)
-        for lo in range(0, usrc.size, chunk):
-            block = usrc[lo:lo + chunk]
-            dist, pred = dijkstra(graph, directed=True, indices=block, unweighted=True,
-                                  return_predecessors=True, limit=limit)
-            for t, k in enumerate(todo):
-                j = inv[t] - lo
-                if 0 <= j < block.size and np.isfinite(dist[j, dst[k]]):
-                    fills[k] = path_from_predecessors(pred[j], int(src[k]), int(dst[k]))[1:-1]
-    if any(f is None for f in fills):
-        raise ValueError("stitch: a gap joins two cells in different free components")
+    free_flat = np.diff(graph.indptr) > 0
     pieces = []
     prev = 0
-    for k, g in enumerate(gaps):
+    for g in gaps:
+        a, b = int(seq[g]), int(seq[g + 1])
         pieces.append(seq[prev:g + 1])
-        pieces.append(fills[k])
         prev = g + 1
+        if dr[g] == 1 and dc[g] == 1:
+            corners = (r[g] * cols + c[g + 1], r[g + 1] * cols + c[g])
+            corner = next((x for x in corners if free_flat[x]), None)
+            if corner is not None:
+                pieces.append(np.array([corner], dtype=np.int64))
+                continue
+        order, pred = bfs(graph, a)
+        pieces.append(path_from_predecessors(pred, a, b)[1:-1])
     pieces.append(seq[prev:])
     return np.concatenate(pieces)
 

@@ -13,7 +13,9 @@ One plan:
    ``scipy.spatial.cKDTree``) whose segment, rasterised into a 4-connected
    staircase (:func:`supercover_paths`), touches no blocked cell. Weight =
    number of steps of the staircase (|d_row| + |d_col|), i.e. the number of
-   measurements the sweep costs.
+   measurements the sweep costs. If no such edge leaves C_s (it often sits in
+   known, low-variance space where nothing is sampled), C_s is joined to the
+   node nearest by grid distance along a shortest path through free cells.
 3. **Dijkstra** from node 0 (``scipy.sparse.csgraph.dijkstra``) gives d(C_s, C_i)
    and the predecessor tree.
 4. **Utilities** of every reachable node lying in the unknown set P_u
@@ -52,7 +54,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, cell_distances, check_plan_inputs, grid_graph,
+from scenex_drake.core.gridpaths import (EMPTY_PATH, check_plan_inputs, grid_graph, nearest,
                                          path_from_predecessors, reachable_from, to_cells)
 from scenex_drake.errors import ScenexError
 
@@ -188,7 +190,7 @@ class Roadmap:
 
 def build_roadmap(start, free: np.ndarray, pool: np.ndarray, unknown: np.ndarray,
                   variance: np.ndarray, n_samples: int, connect_radius: float,
-                  rng: np.random.Generator) -> Roadmap:
+                  rng: np.random.Generator, connect_start: bool = True) -> Roadmap:
     """Samples nodes, connects them through free cells and runs Dijkstra from the start.
 
     Args:
@@ -200,6 +202,8 @@ def build_roadmap(start, free: np.ndarray, pool: np.ndarray, unknown: np.ndarray
         n_samples: number of sampled nodes (fewer if the pool is smaller).
         connect_radius: maximum Euclidean node distance of an edge, in cells.
         rng: the random generator for sampling.
+        connect_start: when no straight edge leaves the start, join it to the
+            nearest node (grid distance) by a shortest path through free cells.
     """
     rows, cols = free.shape
     pool = pool.copy()
@@ -218,6 +222,17 @@ def build_roadmap(start, free: np.ndarray, pool: np.ndarray, unknown: np.ndarray
         cells = cells[np.repeat(clear, np.diff(offsets))]
         offsets = np.zeros(keep.size + 1, dtype=np.int64)
         np.cumsum(seg_len, out=offsets[1:])
+    if connect_start and n > 1 and not np.any(pairs == 0):
+        # no straight edge leaves the start (e.g. it sits in known, low-variance space
+        # where nothing was sampled): join it to the nearest node by a grid shortest path
+        node_mask = np.zeros(rows * cols, dtype=bool)
+        node_mask[nodes[1:, 0] * cols + nodes[1:, 1]] = True
+        hit, link = nearest(grid_graph(free), start[0] * cols + start[1], node_mask)
+        if hit is not None:
+            j = 1 + int(np.flatnonzero(nodes[1:, 0] * cols + nodes[1:, 1] == hit)[0])
+            pairs = np.vstack([pairs, [[0, j]]])
+            cells = np.vstack([cells, to_cells(link, cols)])
+            offsets = np.r_[offsets, offsets[-1] + link.size]
     weight = (np.diff(offsets) - 1).astype(float)
     a, b = pairs[:, 0], pairs[:, 1]
     graph = coo_matrix((np.r_[weight, weight], (np.r_[a, b], np.r_[b, a])), shape=(n, n)).tocsr()
@@ -313,9 +328,7 @@ class RoadmapPlanner:
         self.last_roadmap = rm
         cand = np.flatnonzero(np.isfinite(rm.dist) & targets[rm.nodes[:, 0], rm.nodes[:, 1]])
         if cand.size == 0:
-            dist, pred = cell_distances(graph, start[0] * cols + start[1])
-            flat = np.flatnonzero(targets.ravel())
-            goal = int(flat[np.argmin(dist[flat])])
-            return to_cells(path_from_predecessors(pred, start[0] * cols + start[1], goal)[1:], cols)
+            _, path = nearest(graph, start[0] * cols + start[1], targets.ravel())
+            return to_cells(path[1:], cols)
         u = utilities(rm, variance, cand, self.utility, self.alpha, self.delta)
         return rm.path_to(int(cand[int(np.argmax(u))]))
