@@ -27,7 +27,8 @@ Model files (``package://scenex/<file>``):
   station), joints ``head_pan`` (+z) and ``head_tilt`` (+y, positive looks down),
   camera bodies ``camera_left`` and ``camera_right`` (Drake camera convention:
   +z optical axis, +x right, +y down), 93 mm apart along +x of the camera frame.
-* ``table.sdf``: the default table; the station builds the scenario's table from
+* ``table.sdf`` (model ``table``): body ``table_link``, frame ``table_top`` at the
+  centre of the top surface; the default size. The station builds the scenario's table from
   :func:`table_sdf` so its size follows the scenario.
 """
 
@@ -124,9 +125,10 @@ SPECKLE_URI = "package://scenex/textures/speckle.png"
 
 def table_sdf(length: float = 1.0, width: float = 0.8, thickness: float = 0.04,
               leg_height: float = 0.71, color=(0.72, 0.6, 0.45, 1.0)) -> str:
-    """SDF text of a static table: a rigid-hydroelastic top on four legs.
+    """SDF text of the table: a rigid-hydroelastic top on four legs.
 
-    The model frame is the centre of the top surface (frame ``table_top``, +z up);
+    One body ``table_link`` (the station welds its frame ``table_top`` to the world);
+    its origin is the centre of the top surface (+z up);
     ``length`` runs along the table's x, ``width`` along its y (m).
     """
     r, g, b, a = color
@@ -140,8 +142,8 @@ def table_sdf(length: float = 1.0, width: float = 0.8, thickness: float = 0.04,
     return f"""<?xml version="1.0"?>
 <sdf version="1.9">
   <model name="{TABLE_MODEL}">
-    <static>true</static>
     <link name="table_link">
+      <inertial><mass>20</mass><inertia><ixx>1</ixx><ixy>0</ixy><ixz>0</ixz><iyy>1</iyy><iyz>0</iyz><izz>1</izz></inertia></inertial>
       <visual name="top_visual"><pose>0 0 {-thickness / 2:.6g} 0 0 0</pose>
         <geometry><box><size>{length:.6g} {width:.6g} {thickness:.6g}</size></box></geometry>
         <material><diffuse>{r} {g} {b} {a}</diffuse>
