@@ -424,7 +424,7 @@ class GridGP:
         self._kron = None                          # full-grid Kronecker factors (SE, all cells)
         self._slot = np.full(self.size, -1, dtype=np.int64)
         self._mean = np.zeros(self.size)
-        self._var = np.full(self.size, self.config.signal_var)
+        self._var = self._kern.diag(np.arange(self.size))      # the prior
 
     @property
     def n_train(self) -> int:
