@@ -115,3 +115,47 @@ def test_unknown_pad_geometry_is_reported():
         TactileArray(p2, sg2.model_inspector(), PADS)
     with pytest.raises(ScenexError, match="period"):
         TactileArray(p2, sg2.model_inspector(), PADS, period=0.0)
+
+
+def test_sdh2_hand_pad_frame_rows_along_the_finger_cols_across():
+    """The real hand model: a box pressed 1 mm into the tip-side, +y half of
+    f3's distal pad lights only rows >= 6 (towards the tip) and cols >= 3."""
+    from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, ProximityProperties
+    from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig
+
+    from scenex_drake.sim.models import HAND_URL, make_parser
+
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    make_parser(plant, sg).AddModelsFromUrl(HAND_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("palm"))
+    plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
+    props = ProximityProperties()
+    AddCompliantHydroelasticProperties(0.01, 1e6, props)
+    AddContactMaterial(dissipation=1.0, friction=CoulombFriction(0.5, 0.5), properties=props)
+    probe = MultibodyPlant(1e-3)
+    make_parser(probe).AddModelsFromUrl(HAND_URL)
+    probe.WeldFrames(probe.world_frame(), probe.GetFrameByName("palm"))
+    probe.Finalize()
+    p_pad = probe.GetFrameByName("f3_distal_pad").CalcPoseInWorld(probe.CreateDefaultContext()).translation()
+    surface_x = p_pad[0] + 0.003  # ellipsoid half-thickness along the outward normal +x
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform([surface_x - 0.001 + 0.01, p_pad[1] + 0.015, p_pad[2] + 0.025]),
+        Box(0.02, 0.03, 0.05), "object", props)
+    plant.Finalize()
+    ta = builder.AddSystem(TactileArray(plant, sg.model_inspector()))  # default: finger f3
+    builder.Connect(plant.get_contact_results_output_port(), ta.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), ta.GetInputPort("body_poses"))
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.003)  # a discrete plant reports contact results from its first step on
+    pctx = plant.GetMyContextFromRoot(sim.get_context())
+    results = plant.get_contact_results_output_port().Eval(pctx)
+    proximal, distal = ta.images(results, plant.get_body_poses_output_port().Eval(pctx))
+    assert np.all(proximal == 0.0)
+    assert np.all(distal[:6] == 0.0) and np.all(distal[:, :3] == 0.0)
+    assert np.all(distal[7:11, 3:5] > 5e3)  # pressed area reads kPa
+    surface = results.hydroelastic_contact_info(0).contact_surface()
+    mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+    pa = sum(field.EvaluateCartesian(f, mesh.element_centroid(f)) * mesh.area(f) for f in range(mesh.num_faces()))
+    # the box covers only taxel area here, so the taxels carry the whole surface force (sum p*A)
+    assert distal.sum() * PITCH**2 == pytest.approx(pa, rel=0.02)

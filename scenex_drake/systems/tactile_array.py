@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box, Ellipsoid, SceneGraphInspector
+from pydrake.geometry import Box, Ellipsoid, Role, SceneGraphInspector
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.common.value import AbstractValue
@@ -80,10 +80,11 @@ def _shape_pad_frame(shape) -> RigidTransform:
 
 
 def _find_geometry(inspector: SceneGraphInspector, name: str):
-    hits = [g for g in inspector.GetAllGeometryIds() if inspector.GetName(g) == name
-            or inspector.GetName(g).split("::")[-1] == name]
+    hits = [g for g in inspector.GetAllGeometryIds(Role.kProximity)
+            if inspector.GetName(g) == name or inspector.GetName(g).split("::")[-1] == name]
     if len(hits) != 1:
-        raise ScenexError(f"tactile pad geometry {name!r}: expected exactly one geometry of that name, found {len(hits)}")
+        raise ScenexError(
+            f"tactile pad geometry {name!r}: expected exactly one collision geometry of that name, found {len(hits)}")
     return hits[0]
 
 
