@@ -15,6 +15,7 @@ can add fields to their own section without touching the others.
 """
 
 import math
+import typing
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import List, Optional
@@ -468,22 +469,71 @@ def load_scenario(path_or_text) -> Scenario:
 
 
 def yaml_load_scenario_text(text: str) -> Scenario:
-    """yaml_load_typed with pydrake's errors re-worded into one line."""
+    """Checks keys and types against the schema, then loads with yaml_load_typed.
+
+    The pre-check names the offending field by its dotted path (pydrake's own
+    messages do not); anything pydrake still refuses is re-worded to one line.
+    """
+    import yaml
     from pydrake.common.yaml import yaml_load_typed
     try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenexError(f"not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+    if raw is None:
+        raw = {}
+    _check_schema(raw, Scenario, "")
+    try:
         return yaml_load_typed(schema=Scenario, data=text)
-    except Exception as exc:  # pydrake raises RuntimeError/TypeError/yaml errors
-        raise ScenexError(_reword(str(exc))) from None
+    except Exception as exc:  # pydrake raises RuntimeError/TypeError/ValueError
+        raise ScenexError("bad scenario YAML: " + " ".join(str(exc).split())[:300]) from None
 
 
-def _reword(message: str) -> str:
-    first = " ".join(message.strip().split())
-    import re
-    m = re.search(r"key '?([A-Za-z_0-9]+)'? .*(not found|unknown|extra)", first, re.I) or \
-        re.search(r"(?:has no|unknown) (?:field|key|attribute) '?([A-Za-z_0-9]+)'?", first, re.I)
-    if m and ("not found" in first or "extra" in first.lower() or "unknown" in first.lower()):
-        return f"unknown key '{m.group(1)}' ({first[:200]})"
-    return f"bad scenario YAML: {first[:300]}"
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if origin in (list, List):
+        return f"a list (each {_type_name(typing.get_args(tp)[0])})"
+    if origin is typing.Union:
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    if is_dataclass(tp):
+        return f"a mapping ({tp.__name__})"
+    return {float: "a number", int: "an integer", str: "a string", bool: "true/false"}.get(tp, str(tp))
+
+
+def _check_schema(value, tp, path: str) -> None:
+    """Raises ScenexError naming ``path`` if ``value`` does not fit type ``tp``."""
+    where = path or "the scenario"
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return
+        return _check_schema(value, args[0], path)
+    if is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenexError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+        hints = typing.get_type_hints(tp)
+        for key, sub in value.items():
+            if key not in hints:
+                raise ScenexError(f"{path + '.' if path else ''}{key}: unknown key; expected one of "
+                                  f"{', '.join(hints)}")
+            _check_schema(sub, hints[key], f"{path + '.' if path else ''}{key}")
+        return
+    if origin in (list, List):
+        if not isinstance(value, list):
+            raise ScenexError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+        (elem,) = typing.get_args(tp)
+        for i, v in enumerate(value):
+            _check_schema(v, elem, f"{path}[{i}]")
+        return
+    ok = {float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+          int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          str: lambda v: isinstance(v, str),
+          bool: lambda v: isinstance(v, bool)}.get(tp, lambda v: True)(value)
+    if not ok:
+        raise ScenexError(f"{where}: expected {_type_name(tp)}, got {value!r}")
 
 
 # ------------------------------------------------------------------- validation
