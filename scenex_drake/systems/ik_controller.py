@@ -130,11 +130,14 @@ class FingertipIk:
         position_tolerance: half-width of the position box (m).
         angle_tolerance: allowed angle from the desired orientation (rad).
         q_nominal: second seed when the first solve fails (rad).
+        limit_margin: solutions keep this far inside the position limits
+            (rad); a target on a limit makes the simulated joint-limit
+            constraint fight the position controller.
     """
 
     def __init__(self, plant, fingertip_frame, arm_joints, plant_context=None, base_frame=None,
                  reach_radius: float = REACH_RADIUS, position_tolerance: float = 2.5e-4,
-                 angle_tolerance: float = 2e-3, q_nominal=None):
+                 angle_tolerance: float = 2e-3, q_nominal=None, limit_margin: float = 0.03):
         self.plant = plant
         self.frame_F = fingertip_frame
         self.arm_joints = list(arm_joints)
@@ -147,6 +150,9 @@ class FingertipIk:
         self.q_lower = np.array([j.position_lower_limits()[0] for j in self.arm_joints])
         self.q_upper = np.array([j.position_upper_limits()[0] for j in self.arm_joints])
         self.v_max = np.array([j.velocity_upper_limits()[0] for j in self.arm_joints])
+        self.limit_margin = float(limit_margin)
+        self.q_lower_ik = self.q_lower + self.limit_margin
+        self.q_upper_ik = self.q_upper - self.limit_margin
         self.q_nominal = (np.asarray(q_nominal, dtype=float) if q_nominal is not None
                           else np.zeros(len(self.arm_joints)))
 
@@ -168,7 +174,7 @@ class FingertipIk:
         """Arm positions putting the fingertip at ``p_WF`` (m), pointing down
         with the pads facing ``yaw`` (rad); joint limits hold."""
         p_WF = np.asarray(p_WF, dtype=float).ravel()
-        q_guess = np.clip(np.asarray(q_guess, dtype=float).ravel(), self.q_lower, self.q_upper)
+        q_guess = np.clip(np.asarray(q_guess, dtype=float).ravel(), self.q_lower_ik, self.q_upper_ik)
         if p_WF.size != 3 or not np.all(np.isfinite(p_WF)) or not math.isfinite(yaw):
             return IkResult(False, q_guess, math.inf, math.inf, f"target must be finite: p_WF={p_WF}, yaw={yaw}")
         ok, dist = within_reach(p_WF, self.p_WB(), self.reach_radius)
@@ -186,7 +192,7 @@ class FingertipIk:
 
     def _solve_once(self, p_WF, R_WF, q_cost, q_seed) -> IkResult:
         plant, W = self.plant, self.plant.world_frame()
-        ik = InverseKinematics(plant, self.context, with_joint_limits=True)
+        ik = InverseKinematics(plant, self.context, with_joint_limits=False)
         q = ik.q()
         prog = ik.get_mutable_prog()
         tol = self.position_tolerance
@@ -197,6 +203,7 @@ class FingertipIk:
         if others.size:
             fixed = self._full_q(q_seed)[others]
             prog.AddBoundingBoxConstraint(fixed, fixed, q[others])
+        prog.AddBoundingBoxConstraint(self.q_lower_ik, self.q_upper_ik, q[self.arm_index])
         prog.AddQuadraticErrorCost(np.eye(len(self.arm_index)), np.asarray(q_cost), q[self.arm_index])
         prog.SetInitialGuess(q, q_full_guess)
         try:
@@ -207,7 +214,7 @@ class FingertipIk:
         X = self.fingertip_pose(q_sol)
         pos_err = float(np.linalg.norm(X.translation() - p_WF))
         ang_err = rotation_error(X.rotation(), R_WF)
-        in_limits = bool(np.all(q_sol >= self.q_lower - 1e-9) and np.all(q_sol <= self.q_upper + 1e-9))
+        in_limits = bool(np.all(q_sol >= self.q_lower_ik - 1e-6) and np.all(q_sol <= self.q_upper_ik + 1e-6))
         if result.is_success() and in_limits and pos_err <= 2.0 * tol and ang_err <= 2.0 * self.angle_tolerance:
             return IkResult(True, q_sol, pos_err, ang_err)
         return IkResult(False, np.asarray(q_seed), pos_err, ang_err,
