@@ -1,0 +1,56 @@
+"""``scenex diagram``: write a scenario's station diagram (SVG through graphviz, or DOT)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+from scenex_drake.errors import ScenexError
+
+HELP = ("Build the station of SCENARIO.yaml and write its system diagram to --out. "
+        "With graphviz's `dot` on the PATH an .svg/.png/.pdf file is rendered; a .dot/.gv "
+        "file, or any file when `dot` is missing, gets the DOT text (the suffix then "
+        "becomes .dot).")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    parser.add_argument("--out", required=True, help="output file: .svg, .png, .pdf or .dot")
+    parser.add_argument("--max-depth", type=int, default=1,
+                        help="how many levels of nested diagrams to expand")
+
+
+def station_dot(scenario, max_depth: int = 1) -> str:
+    """The DOT text of the scenario's station."""
+    from scenex_drake.sim.station import make_station
+    return make_station(scenario).GetGraphvizString(max_depth=max_depth)
+
+
+def run(args) -> int:
+    from scenex_drake.sim.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    if args.max_depth < 1:
+        raise ScenexError(f"--max-depth must be >= 1, got {args.max_depth}")
+    out = Path(args.out)
+    fmt = out.suffix.lower().lstrip(".")
+    print(f"[diagram] building the station of {scenario.name}", flush=True)
+    dot_text = station_dot(scenario, args.max_depth)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    dot = shutil.which("dot")
+    if fmt in ("svg", "png", "pdf") and dot:
+        done = subprocess.run([dot, f"-T{fmt}", "-o", str(out)], input=dot_text.encode(),
+                              capture_output=True, timeout=120)
+        if done.returncode != 0:
+            raise ScenexError(f"dot failed on the diagram: {done.stderr.decode().strip()[:200]}")
+        print(f"[diagram] wrote {out} ({fmt.upper()} via {dot})")
+        return 0
+    if fmt not in ("dot", "gv"):
+        if fmt not in ("svg", "png", "pdf"):
+            raise ScenexError(f"--out must end in .svg, .png, .pdf or .dot, got {out.name}")
+        out = out.with_suffix(".dot")
+        print("[diagram] graphviz `dot` not found: writing DOT text instead")
+    out.write_text(dot_text)
+    print(f"[diagram] wrote {out} (DOT text)")
+    return 0

@@ -1,0 +1,86 @@
+"""``scenex view``: build a scenario's station, hold the posture, show it in Meshcat."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from scenex_drake.errors import ScenexError
+
+HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding the initial "
+        "posture and show it in Meshcat on localhost. Without --record the URL is printed and "
+        "the server stays up until Ctrl-C (or exits at once with --no-wait); with --record "
+        "FILE.html the run is written as a self-contained HTML replay and the command exits.")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--record", metavar="FILE.html", default=None,
+                        help="write a self-contained HTML replay of the run and exit")
+    parser.add_argument("--port", type=int, default=None,
+                        help="Meshcat port on localhost (default: the scenario's, 0 = first free from 7000)")
+    parser.add_argument("--realtime", type=float, default=1.0,
+                        help="target real-time rate while serving (0 = as fast as possible; "
+                             "recording always runs as fast as possible)")
+    parser.add_argument("--no-wait", action="store_true",
+                        help="do not wait for Ctrl-C after the simulation (for scripts and tests)")
+
+
+def run(args) -> int:
+    from pydrake.geometry import Meshcat, MeshcatParams
+    from pydrake.systems.analysis import Simulator
+    from tqdm import tqdm
+
+    from scenex_drake.sim.scenario import load_scenario
+    from scenex_drake.sim.station import build_station
+
+    scenario = load_scenario(Path(args.scenario))
+    duration = scenario.duration if args.duration is None else args.duration
+    if not duration >= 0:
+        raise ScenexError(f"--duration must be >= 0 s, got {duration}")
+    if args.record and not args.record.endswith((".html", ".htm")):
+        raise ScenexError(f"--record must name an .html file, got {args.record}")
+    port = scenario.meshcat.port if args.port is None else args.port
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=port if port else None))
+    print(f"[view] Meshcat at {meshcat.web_url()}", flush=True)
+    print(f"[view] building the station of {scenario.name}", flush=True)
+    station = build_station(scenario, meshcat)
+    diagram = station.diagram
+    context = diagram.CreateDefaultContext()
+    station.fix_default_inputs(context)
+    simulator = Simulator(diagram, context)
+    visualizer = diagram.GetSubsystemByName("meshcat_visualizer")
+    if args.record:
+        visualizer.StartRecording(False)
+    else:
+        simulator.set_target_realtime_rate(max(args.realtime, 0.0))
+    simulator.Initialize()
+    step = 0.05
+    wall = time.perf_counter()
+    with tqdm(total=round(duration / step), desc="[view] simulating", unit="step",
+              disable=duration == 0) as bar:
+        t = 0.0
+        while t < duration - 1e-12:
+            t = min(t + step, duration)
+            simulator.AdvanceTo(t)
+            bar.update(1)
+    print(f"[view] simulated {duration:g} s in {time.perf_counter() - wall:.2f} s wall", flush=True)
+    if args.record:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        out = Path(args.record)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(meshcat.StaticHtml())
+        print(f"[view] wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+        return 0
+    if args.no_wait:
+        return 0
+    print("[view] holding the posture; press Ctrl-C to quit", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("[view] bye")
+    return 0
