@@ -6,6 +6,7 @@ from scipy.ndimage import label
 
 from scenex_drake.core.coverage import (SpanningTreeCoverage, block_graph, prim_spanning_forest,
                                         scipy_spanning_forest, signed_area)
+from scenex_drake.core.gridpaths import grid_graph, stitch
 from scenex_drake.errors import ScenexError
 
 
@@ -65,10 +66,11 @@ def test_tree_is_on_the_left_of_every_step():
         assert cross > 0
 
 
-@pytest.mark.parametrize("shape", [(7, 9), (5, 5), (1, 7), (3, 1), (9, 4)])
-def test_odd_grids_cover_every_cell(shape):
+@pytest.mark.parametrize("shape", [(7, 9), (5, 5), (1, 7), (3, 1), (9, 4), (6, 2), (2, 6)])
+@pytest.mark.parametrize("mst", ["prim", "scipy"])
+def test_odd_grids_cover_every_cell(shape, mst):
     u = np.ones(shape, bool)
-    path = SpanningTreeCoverage().plan((0, 0), u, np.zeros_like(u))
+    path = SpanningTreeCoverage(mst).plan((0, 0), u, np.zeros_like(u))
     _check_sweep(path, (0, 0), np.zeros_like(u))
     visited = np.zeros(shape, bool)
     visited[path[:, 0], path[:, 1]] = True
@@ -263,3 +265,18 @@ def test_bad_inputs_raise():
         SpanningTreeCoverage().plan((0, 0), u, np.zeros((3, 4), bool))
     with pytest.raises(ScenexError, match="mst"):
         SpanningTreeCoverage("kruskal")
+
+
+def test_stitch_fills_gaps_by_corners_and_shortest_paths():
+    free = np.ones((4, 4), bool)
+    free[1, 1] = False
+    g = grid_graph(free)
+    # (0,0)->(1,2): 3 steps around the blocked cell (BFS); (1,2)->(2,2) adjacent;
+    # (2,2)->(3,3): diagonal, through a free corner
+    seq = np.array([0, 6, 10, 15])
+    out = stitch(seq, g, 4)
+    cells = np.stack(np.divmod(out, 4), axis=1)
+    assert np.all(np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1)
+    assert not (out == 5).any()                  # never through the blocked (1, 1)
+    assert out[0] == 0 and out[-1] == 15 and 6 in out and 10 in out
+    assert len(out) == 1 + 3 + 1 + 2

@@ -106,40 +106,50 @@ def prim_spanning_forest(vertex: np.ndarray, h_ok: np.ndarray, v_ok: np.ndarray,
         marking the tree edges.
     """
     br, bc = vertex.shape
-    h_tree = np.zeros_like(h_ok)
-    v_tree = np.zeros_like(v_ok)
-    in_tree = ~vertex.copy()  # non-vertices count as done
-    roots = [] if root is None or not vertex[root] else [tuple(root)]
-    roots += [tuple(x) for x in np.argwhere(vertex)]
+    n = br * bc
+    idx = np.arange(n).reshape(br, bc)
+    # neighbour lists as plain Python lists: the loop below is scalar work
+    nbrs: list[list[int]] = [[] for _ in range(n)]
+    for ok, a, b in ((h_ok, idx[:, :-1], idx[:, 1:]), (v_ok, idx[:-1, :], idx[1:, :])):
+        for u, w in zip(a[ok].tolist(), b[ok].tolist()):
+            nbrs[u].append(w)
+            nbrs[w].append(u)
+    for lst in nbrs:
+        lst.sort()  # fixed push order: -row, -col, +col, +row
+    in_tree = (~vertex).ravel().tolist()  # non-vertices count as done
+    roots = [] if root is None or not vertex[tuple(root)] else [int(idx[tuple(root)])]
+    roots += np.flatnonzero(vertex.ravel()).tolist()
+    parent = [-1] * n
     counter = 0
+    heap: list = []
     for rt in roots:
         if in_tree[rt]:
             continue
         in_tree[rt] = True
-        heap: list = []
-        frontier = [rt]
+        new = rt
         while True:
-            for (r, c) in frontier:
-                # candidate edges leaving the new tree block, pushed in a fixed order
-                if c + 1 < bc and h_ok[r, c] and not in_tree[r, c + 1]:
-                    heapq.heappush(heap, (1, counter, 0, r, c, r, c + 1)); counter += 1
-                if r + 1 < br and v_ok[r, c] and not in_tree[r + 1, c]:
-                    heapq.heappush(heap, (1, counter, 1, r, c, r + 1, c)); counter += 1
-                if c > 0 and h_ok[r, c - 1] and not in_tree[r, c - 1]:
-                    heapq.heappush(heap, (1, counter, 0, r, c - 1, r, c - 1)); counter += 1
-                if r > 0 and v_ok[r - 1, c] and not in_tree[r - 1, c]:
-                    heapq.heappush(heap, (1, counter, 1, r - 1, c, r - 1, c)); counter += 1
-            frontier = []
+            for w in nbrs[new]:
+                if not in_tree[w]:
+                    heapq.heappush(heap, (1, counter, new, w))
+                    counter += 1
+            new = -1
             while heap:
-                _, _, kind, er, ec, nr, nc = heapq.heappop(heap)
-                if in_tree[nr, nc]:
-                    continue
-                (h_tree if kind == 0 else v_tree)[er, ec] = True
-                in_tree[nr, nc] = True
-                frontier = [(nr, nc)]
+                _, _, u, w = heapq.heappop(heap)
+                if not in_tree[w]:
+                    in_tree[w] = True
+                    parent[w] = u
+                    new = w
+                    break
+            if new < 0:
                 break
-            if not frontier:
-                break
+    child = np.flatnonzero(np.array(parent) >= 0)
+    par = np.array(parent)[child]
+    lo, hi = np.minimum(child, par), np.maximum(child, par)
+    h_tree = np.zeros_like(h_ok)
+    v_tree = np.zeros_like(v_ok)
+    horiz = lo // bc == hi // bc  # same block row (bc may be 1)
+    h_tree[lo[horiz] // bc, lo[horiz] % bc] = True
+    v_tree[lo[~horiz] // bc, lo[~horiz] % bc] = True
     return h_tree, v_tree
 
 
@@ -154,7 +164,7 @@ def scipy_spanning_forest(vertex: np.ndarray, h_ok: np.ndarray, v_ok: np.ndarray
     lo, hi = np.minimum(t.row, t.col), np.maximum(t.row, t.col)
     h_tree = np.zeros_like(h_ok)
     v_tree = np.zeros_like(v_ok)
-    horiz = hi - lo == 1
+    horiz = lo // bc == hi // bc  # same block row (bc may be 1)
     hr, hc = np.divmod(lo[horiz], bc)
     h_tree[hr, hc] = True
     vr, vc = np.divmod(lo[~horiz], bc)
