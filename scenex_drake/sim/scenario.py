@@ -301,11 +301,24 @@ class VisionConfig:
         num_disparities: SGBM disparity range (px, multiple of 16).
         block_size: SGBM block size (px, odd).
         sample_period: period at which the images are sampled (s).
+        fovea_radius: only points within this distance (m) of a fixation
+            point are segmented and projected (the foveal window; everything
+            else stays unknown).
+        figure_init_radius: the figure hypothesis starts from the points
+            within this distance (m) of the fixation point.
+        potts: smoothness penalty of the segmentation's belief propagation.
+        p_occ_object, p_occ_surface: P(occ) written to cells under object
+            voxels / where the table was seen.
     """
 
     num_disparities: int = 128
     block_size: int = 7
     sample_period: float = 0.5
+    fovea_radius: float = 0.15
+    figure_init_radius: float = 0.05
+    potts: float = 1.5
+    p_occ_object: float = 0.9
+    p_occ_surface: float = 0.2
 
 
 @dataclass
@@ -333,7 +346,8 @@ class ExplorationConfig:
 
     Attributes:
         strategy: 'stc' | 'u1' | 'u2' | 'u3'.
-        alpha: weight of distance in U2 (1/m).
+        alpha: U2 weight of the predictive variance against the path length
+            (Eq. 9), in (0, 1); see core.planners.PlannerConfig.
         delta: discount of U3 in (0, 1].
         n_samples: PRM samples.
         seed: PRM sampling seed.
@@ -347,7 +361,7 @@ class ExplorationConfig:
     """
 
     strategy: str = "stc"
-    alpha: float = 1.0
+    alpha: float = 0.5
     delta: float = 0.9
     n_samples: int = 100
     seed: int = 0
@@ -637,6 +651,11 @@ def _validate(sc: Scenario) -> None:
           f"vision.num_disparities must be a positive multiple of 16, got {v.num_disparities}")
     _need(v.block_size >= 1 and v.block_size % 2 == 1, f"vision.block_size must be odd, got {v.block_size}")
     _positive(v.sample_period, "vision.sample_period")
+    _positive(v.fovea_radius, "vision.fovea_radius")
+    _positive(v.figure_init_radius, "vision.figure_init_radius")
+    _need(v.potts >= 0, f"vision.potts must be >= 0, got {v.potts}")
+    _need(0.5 < v.p_occ_object < 1.0, f"vision.p_occ_object must be in (0.5, 1), got {v.p_occ_object}")
+    _need(0.0 < v.p_occ_surface < 0.5, f"vision.p_occ_surface must be in (0, 0.5), got {v.p_occ_surface}")
 
     tc = sc.touch
     _positive(tc.sample_rate, "touch.sample_rate")
@@ -647,8 +666,8 @@ def _validate(sc: Scenario) -> None:
     e = sc.exploration
     _need(e.strategy in STRATEGIES,
           f"exploration.strategy must be one of {', '.join(STRATEGIES)}, got {e.strategy!r}")
-    _positive(e.alpha, "exploration.alpha", allow_zero=True)
-    _need(0 < e.delta <= 1, f"exploration.delta must be in (0, 1], got {e.delta}")
+    _need(0 < e.alpha < 1, f"exploration.alpha must be in (0, 1) (Eq. 9), got {e.alpha}")
+    _need(0 < e.delta < 1, f"exploration.delta must be in (0, 1) (Eq. 10), got {e.delta}")
     _need(e.n_samples >= 1, f"exploration.n_samples must be >= 1, got {e.n_samples}")
     for name in ("gp_length_scale", "gp_signal_std", "reach_radius", "speed", "fingertip_height"):
         _positive(getattr(e, name), f"exploration.{name}")
