@@ -114,8 +114,10 @@ def prim_spanning_forest(vertex: np.ndarray, h_ok: np.ndarray, v_ok: np.ndarray,
         for u, w in zip(a[ok].tolist(), b[ok].tolist()):
             nbrs[u].append(w)
             nbrs[w].append(u)
-    for lst in nbrs:
-        lst.sort()  # fixed push order: -row, -col, +col, +row
+    # fixed push order: +col, +row, -col, -row (any fixed order gives a valid BFS tree)
+    rank = {1: 0, bc: 1, -1: 2, -bc: 3}
+    for u, lst in enumerate(nbrs):
+        lst.sort(key=lambda w, u=u: rank[w - u])
     in_tree = (~vertex).ravel().tolist()  # non-vertices count as done
     roots = [] if root is None or not vertex[tuple(root)] else [int(idx[tuple(root)])]
     roots += np.flatnonzero(vertex.ravel()).tolist()
