@@ -40,8 +40,9 @@ class PlantConfig:
         discrete_contact_approximation: 'sap', 'similar' or 'lagged' (SAP-based;
             TAMSI is refused because it ignores the hand's coupler constraint).
         contact_surface_representation: 'polygon' or 'triangle'.
-        pad_resolution_hint: tactile-pad mesh resolution (m); 0.006 gives about
-            2.9 contact faces per 3.4 mm taxel on a flat contact.
+        pad_resolution_hint: tactile-pad mesh resolution (m); 0.008 gives about
+            2.1 contact faces per 3.4 mm taxel on a flat 1 mm press (0.006 gives
+            6.6: the ellipsoid mesh refines in discrete levels).
         pad_hydroelastic_modulus: pad stiffness (Pa).
         object_hydroelastic_modulus: object stiffness (Pa).
         object_resolution_hint: object mesh resolution (m).
@@ -53,7 +54,7 @@ class PlantConfig:
     contact_model: str = "hydroelastic_with_fallback"
     discrete_contact_approximation: str = "lagged"
     contact_surface_representation: str = "polygon"
-    pad_resolution_hint: float = 0.006
+    pad_resolution_hint: float = 0.008
     pad_hydroelastic_modulus: float = 2e5
     object_hydroelastic_modulus: float = 1e6
     object_resolution_hint: float = 0.02
