@@ -92,7 +92,7 @@ class StereoDepth(LeafSystem):
         x = context.get_discrete_state(self._view).get_value()
         disp = x[: h * w].reshape(h, w).astype(np.float32)
         rgb = x[h * w: 4 * h * w].reshape(h, w, 3).astype(np.uint8)
-        X_WC = x[4 * h * w:].reshape(4, 4)
+        X_WC = x[4 * h * w:].reshape(4, 4).copy()  # get_value() aliases the context memory
         p_W = transform_points(X_WC, disparity_to_camera_points(disp, self.intrinsics, self.baseline))
         p_W[~np.isfinite(disp)] = np.nan
         return StereoView(rgb, disp, p_W, X_WC)

@@ -72,7 +72,7 @@ class SegmentationParams:
     sat_bins: int = 8
     hist_pseudocount: float = 1.0
     init_radius: float = 0.05
-    roi_radius: float = 0.25
+    roi_radius: float = 0.15
     ransac_iterations: int = 200
     ransac_threshold: float = 0.5
     min_variance: float = 0.25

@@ -1,0 +1,227 @@
+"""Vision on the station: the head visits the fixations, the views are captured,
+segmented, merged and projected onto the fine grid ("vision first, then touch").
+
+:func:`add_vision` wires StereoDepth → Segmentation → CloudAggregator →
+GridProjection to a station's cameras; :func:`observe_scene` drives an existing
+context through the scenario's fixations; :func:`run_vision` does both on a
+fresh station and returns a :class:`VisionRun`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from tqdm import tqdm
+
+from scenex_drake.core.grid import OccupancyGrid, TwoLevelGrid
+from scenex_drake.errors import ScenexError
+from scenex_drake.systems.cloud_aggregator import CloudAggregator
+from scenex_drake.systems.grid_projection import GridProjection
+from scenex_drake.systems.segmentation import Segmentation
+from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
+from scenex_drake.vision.pipeline import LabelledCloud, VisionParams
+from scenex_drake.vision.projection import ProjectionParams
+from scenex_drake.vision.segmentation import SegmentationParams
+from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams
+
+
+def camera_intrinsics(scenario) -> CameraIntrinsics:
+    """Intrinsics of the station's cameras (Drake's CameraInfo(w, h, fov_y) convention)."""
+    c = scenario.camera
+    return CameraIntrinsics.from_fov_y(c.width, c.height, c.vertical_fov())
+
+
+def vision_params(scenario) -> VisionParams:
+    """VisionParams from ``scenario.vision`` and ``scenario.camera``; the rest default."""
+    v = scenario.vision
+    return VisionParams(
+        sgbm=SgbmParams(num_disparities=v.num_disparities, block_size=v.block_size),
+        segmentation=SegmentationParams(roi_radius=v.fovea_radius, init_radius=v.figure_init_radius,
+                                        potts=v.potts),
+        projection=ProjectionParams(p_occ_object=v.p_occ_object, p_occ_surface=v.p_occ_surface),
+        max_depth=min(VisionParams().max_depth, scenario.camera.far),
+    )
+
+
+@dataclass
+class VisionSystems:
+    """The vision systems added to a diagram."""
+
+    stereo: StereoDepth
+    segmentation: Segmentation
+    aggregator: CloudAggregator
+    projection: GridProjection
+
+
+def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams | None = None,
+               period: float | None = None) -> VisionSystems:
+    """Adds the vision chain to ``builder`` and connects it to ``station``'s ports.
+
+    Args:
+        builder: the builder that holds (or will hold) ``station``.
+        station: the station Diagram (already added to ``builder``).
+        scenario: its Scenario (camera, grid, table pose).
+        params: vision settings (default: from ``scenario.vision``).
+        period: when given, stereo and segmentation also run periodically;
+            otherwise only on forced updates (see :func:`observe_scene`).
+
+    The Segmentation ``fixation`` input is left unconnected: fix it per view.
+    """
+    params = params or vision_params(scenario)
+    intr, B = camera_intrinsics(scenario), scenario.camera.baseline
+    stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, period=period, max_depth=params.max_depth))
+    segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period))
+    agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))
+    g = scenario.grid
+    proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), params.projection))
+    builder.Connect(station.GetOutputPort("left_color_image"), stereo.GetInputPort("left_color_image"))
+    builder.Connect(station.GetOutputPort("right_color_image"), stereo.GetInputPort("right_color_image"))
+    builder.Connect(station.GetOutputPort("X_WC_left"), stereo.GetInputPort("X_WC_left"))
+    builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
+    builder.Connect(segm.GetOutputPort("labelled_points"), agg.GetInputPort("labelled_points"))
+    builder.Connect(agg.GetOutputPort("merged_points"), proj.GetInputPort("labelled_points"))
+    return VisionSystems(stereo, segm, agg, proj)
+
+
+@dataclass
+class CapturedView:
+    """One visited fixation: images (left camera), stereo and segmentation."""
+
+    pan_tilt: np.ndarray
+    p_WFix: np.ndarray  # NaN when the fixation was given as pan/tilt
+    left: np.ndarray
+    right: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+    X_WC: np.ndarray
+    disparity: np.ndarray
+    segmentation: np.ndarray  # label image (FIGURE=0, BACKGROUND=1, SURFACE=2, UNSEEN=-1)
+    n_points: int
+
+
+@dataclass
+class VisionRun:
+    """Result of the visual exploration of a scene."""
+
+    views: list
+    cloud: LabelledCloud
+    fine: OccupancyGrid
+    coarse: OccupancyGrid
+    seconds: dict = field(default_factory=dict)  # stage -> list of seconds per view
+    diagram: object = None
+    context: object = None
+    station: object = None
+    systems: VisionSystems | None = None
+
+
+def observe_scene(diagram, context, station, systems: VisionSystems, scenario, progress: bool = True,
+                  keep_images: bool = True) -> VisionRun:
+    """Visits every fixation of ``scenario.head``, then projects onto the grid.
+
+    The head joints are set to each fixation's pan/tilt (and the head command
+    to the same values, so the PD keeps them there); the stereo pair is
+    sampled and segmented by forced updates, the labelled cloud appended, and
+    after the last view the merged, cleaned cloud is projected.
+
+    Args:
+        diagram, context: the root diagram holding ``station`` and ``systems``
+            and its context (modified in place).
+        station: the :class:`scenex_drake.sim.station.Station`.
+    """
+    plant = station.plant
+    plant_ctx = plant.GetMyMutableContextFromRoot(context)
+    station_ctx = station.diagram.GetMyMutableContextFromRoot(context)
+    seg_ctx = systems.segmentation.GetMyMutableContextFromRoot(context)
+    fixations = scenario.head.fixations
+    if not fixations:
+        raise ScenexError("head.fixations is empty: vision needs at least one head pose to visit")
+    times = {"render+stereo": [], "segmentation": [], "aggregate": []}
+    views = []
+    for k, fix in enumerate(tqdm(fixations, desc="vision: views", disable=not progress)):
+        pan_tilt = np.asarray(scenario.head.pan_tilt(fix), float)
+        plant.SetPositions(plant_ctx, station.head, pan_tilt)
+        plant.SetVelocities(plant_ctx, station.head, np.zeros(2))
+        station.diagram.GetInputPort("head_position").FixValue(station_ctx, pan_tilt)
+        p_WFix = np.asarray(fix.point, float) if fix.point else np.full(3, np.nan)
+        systems.segmentation.GetInputPort("fixation").FixValue(seg_ctx, np.r_[p_WFix, k])
+        t0 = time.perf_counter()
+        force_discrete_update(systems.stereo, context)
+        t1 = time.perf_counter()
+        force_discrete_update(systems.segmentation, context)
+        t2 = time.perf_counter()
+        force_discrete_update(systems.aggregator, context)
+        t3 = time.perf_counter()
+        times["render+stereo"].append(t1 - t0)
+        times["segmentation"].append(t2 - t1)
+        times["aggregate"].append(t3 - t2)
+        sv = systems.stereo.view_from_context(systems.stereo.GetMyContextFromRoot(context))
+        lab = systems.segmentation.GetOutputPort("label_image").Eval(systems.segmentation.GetMyContextFromRoot(context))
+        n = len(systems.segmentation.GetOutputPort("labelled_points").Eval(
+            systems.segmentation.GetMyContextFromRoot(context)))
+        if keep_images:
+            out = station.diagram
+            views.append(CapturedView(
+                pan_tilt, p_WFix, out.GetOutputPort("left_color_image").Eval(station_ctx).data[:, :, :3].copy(),
+                out.GetOutputPort("right_color_image").Eval(station_ctx).data[:, :, :3].copy(),
+                out.GetOutputPort("left_depth_image").Eval(station_ctx).data[:, :, 0].copy(),
+                out.GetOutputPort("left_label_image").Eval(station_ctx).data[:, :, 0].astype(np.int32),
+                sv.X_WC, sv.disparity, lab.copy(), n))
+    t0 = time.perf_counter()
+    force_discrete_update(systems.projection, context)
+    proj_ctx = systems.projection.GetMyContextFromRoot(context)
+    merged = LabelledCloud.from_array(systems.aggregator.GetOutputPort("merged_points").Eval(
+        systems.aggregator.GetMyContextFromRoot(context)))
+    fine = systems.projection.fine_grid_from_context(proj_ctx)
+    times["clean+project (all views)"] = [time.perf_counter() - t0]
+    two = TwoLevelGrid(systems.projection.coarse_spec, scenario.grid.fine_factor)
+    two.fine = fine
+    two.coarse_from_fine(systems.projection.rule)
+    return VisionRun(views, merged, fine, two.coarse, times, diagram, context, station, systems)
+
+
+def run_vision(scenario, params: VisionParams | None = None, progress: bool = True) -> VisionRun:
+    """Builds the station plus the vision chain and observes the scene once."""
+    from scenex_drake.sim.station import build_station
+
+    t0 = time.perf_counter()
+    station = build_station(scenario)
+    builder = DiagramBuilder()
+    builder.AddSystem(station.diagram)
+    systems = add_vision(builder, station.diagram, scenario, params)
+    diagram = builder.Build()
+    diagram.set_name("vision_station")
+    context = diagram.CreateDefaultContext()
+    station.fix_default_inputs(station.diagram.GetMyMutableContextFromRoot(context))
+    build = time.perf_counter() - t0
+    if progress:
+        print(f"[vision] station built in {build:.1f} s; {len(scenario.head.fixations)} fixations")
+    run = observe_scene(diagram, context, station, systems, scenario, progress)
+    run.seconds["build"] = [build]
+    return run
+
+
+def object_footprints(scenario, spec, objects=None) -> dict:
+    """True footprint of each object on the grid ``spec`` (table frame): name -> bool mask.
+
+    A cell is inside when its centre lies in the object's footprint (box with
+    yaw, cylinder, ellipsoid's horizontal section through its centre).
+    """
+    xy_T = spec.cell_centers()
+    xy_W = scenario.to_world(xy_T)
+    out = {}
+    for obj in objects if objects is not None else scenario.all_objects():
+        c, s = math.cos(obj.yaw), math.sin(obj.yaw)
+        d = xy_W - np.asarray(obj.position[:2], float)
+        lx, ly = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+        if obj.shape == "box":
+            m = (np.abs(lx) <= obj.size[0] / 2) & (np.abs(ly) <= obj.size[1] / 2)
+        elif obj.shape == "cylinder":
+            m = lx**2 + ly**2 <= obj.size[0] ** 2
+        else:
+            m = (lx / obj.size[0]) ** 2 + (ly / obj.size[1]) ** 2 <= 1.0
+        out[obj.name] = m.reshape(spec.shape)
+    return out
