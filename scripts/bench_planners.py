@@ -77,6 +77,11 @@ def main(argv=None) -> int:
             more = "  ".join(f"{k}={v}" for k, v in extra.items())
             print(f"{case:<22} {map_name:<7} {1e3 * seconds:8.2f} ms  {more}", flush=True)
 
+    def ratio(case, map_name, value):
+        rows.append({"case": case, "map": map_name, "ratio": value})
+        if not args.json:
+            print(f"{case:<22} {map_name:<7} ratio {value:.2f}", flush=True)
+
     start = (args.size // 2, 0)  # the arm on the left edge, by the camera
     for map_name, (unknown, blocked) in maps(args.size, args.seed).items():
         blocked = blocked.copy()
@@ -90,23 +95,24 @@ def main(argv=None) -> int:
             path = stc.plan(start, unknown, blocked)
             times[mst] = median_s(lambda: stc.plan(start, unknown, blocked), args.repeats)
             report(f"stc[{mst}] plan", map_name, times[mst], path_len=len(path))
-        report("stc prim/scipy", map_name, 0.0, ratio=round(times["prim"] / times["scipy"], 2))
+        ratio("stc plan prim/scipy", map_name, times["prim"] / times["scipy"])
         targets = unknown & ~blocked
         vertex, h_ok, v_ok = block_graph(targets, ~blocked)
         root = (start[0] // 2, start[1] // 2)
         tp = median_s(lambda: prim_spanning_forest(vertex, h_ok, v_ok, root), args.repeats)
         ts = median_s(lambda: scipy_spanning_forest(vertex, h_ok, v_ok, root), args.repeats)
         report("forest prim", map_name, tp, blocks=int(vertex.sum()))
-        report("forest scipy", map_name, ts, ratio_prim_over_scipy=round(tp / ts, 2))
+        report("forest scipy", map_name, ts)
+        ratio("forest prim/scipy", map_name, tp / ts)
         for strategy in ("u1", "u2", "u3"):
             for n in n_samples:
                 planner = make_planner(PlannerConfig(strategy=strategy, n_samples=n))
                 seeds = iter(range(10 ** 9))
                 path = planner.plan(start, unknown, blocked, var, np.random.default_rng(args.seed))
+                n_edges = len(planner.last_roadmap.edges)
                 t = median_s(lambda: planner.plan(start, unknown, blocked, var,
                                                   np.random.default_rng(next(seeds))), args.repeats)
-                report(f"{strategy} plan n={n}", map_name, t, path_len=len(path),
-                       edges=len(planner.last_roadmap.edges))
+                report(f"{strategy} plan n={n}", map_name, t, path_len=len(path), edges=n_edges)
         rw = make_planner(PlannerConfig(strategy="random"))
         t = median_s(lambda: rw.plan(start, unknown, blocked, None, np.random.default_rng(1)), args.repeats)
         report("random plan", map_name, t, path_len=rw.length)
