@@ -63,13 +63,17 @@ def within_reach(p_WF, p_WB, reach_radius: float = REACH_RADIUS) -> tuple[bool, 
     return d <= reach_radius, d
 
 
-def move_duration(q_from, q_to, v_max, speed_fraction: float = 0.5, min_duration: float = 0.05) -> float:
+def move_duration(q_from, q_to, v_max, speed_fraction: float = 0.5, min_duration: float = 0.05,
+                  distance: float = 0.0, tip_speed: float = math.inf) -> float:
     """Duration (s) of a minimum-jerk move from ``q_from`` to ``q_to`` whose
     peak joint speed (1.875 x the mean speed for a quintic) stays at or under
-    ``speed_fraction * v_max`` on every joint; at least ``min_duration``."""
+    ``speed_fraction * v_max`` on every joint, and whose mean fingertip speed
+    over ``distance`` (m) is at most ``tip_speed`` / 1.875 (so its peak is
+    about ``tip_speed``, m/s); at least ``min_duration``."""
     dq = np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
     v = speed_fraction * np.asarray(v_max, dtype=float)
-    return float(max(min_duration, 1.875 * np.max(dq / v)))
+    T = 1.875 * max(float(np.max(dq / v)), distance / tip_speed)
+    return float(max(min_duration, T))
 
 
 def min_jerk(s):
@@ -153,8 +157,18 @@ class FingertipIk:
         self.limit_margin = float(limit_margin)
         self.q_lower_ik = self.q_lower + self.limit_margin
         self.q_upper_ik = self.q_upper - self.limit_margin
-        self.q_nominal = (np.asarray(q_nominal, dtype=float) if q_nominal is not None
-                          else np.zeros(len(self.arm_joints)))
+        self.q_nominal = np.clip(np.asarray(q_nominal, dtype=float) if q_nominal is not None
+                                 else np.zeros(len(self.arm_joints)), self.q_lower_ik, self.q_upper_ik)
+
+    @classmethod
+    def for_arm_plant(cls, arm_plant, q_nominal=None, **kwargs) -> "FingertipIk":
+        """IK on the station's controller plant (``station.make_arm_plant``:
+        iiwa + hand welded in its posture, our model names)."""
+        from scenex_drake.sim import models as M
+
+        joints = [arm_plant.GetJointByName(name) for name in M.IIWA_JOINTS]
+        return cls(arm_plant, arm_plant.GetFrameByName(M.FINGERTIP_FRAME), joints,
+                   base_frame=arm_plant.GetFrameByName(M.IIWA_BASE_FRAME), q_nominal=q_nominal, **kwargs)
 
     def _full_q(self, q_arm) -> np.ndarray:
         q = self.plant.GetPositions(self.context).copy()
@@ -183,12 +197,31 @@ class FingertipIk:
                             f"out of reach: {dist:.3f} m from the arm's base > {self.reach_radius:.3f} m")
         R_WF = finger_down_rotation(yaw)
         best = None
-        for seed in (q_guess, self.q_nominal):
+        for seed in self._seeds(q_guess, yaw):
             res = self._solve_once(p_WF, R_WF, q_guess, seed)
             if res.ok:
                 return res
             best = best or res
         return best
+
+    def _seeds(self, q_guess, yaw: float):
+        """Initial guesses: the current q, the nominal q, then both with the
+        last (tool-roll) joint turned by the yaw still missing, in every
+        2*pi branch inside its limits (the IK is local; a large yaw change
+        otherwise runs the wrist into its limit)."""
+        yield q_guess
+        yield self.q_nominal
+        for base in (q_guess, self.q_nominal):
+            pad = self.fingertip_pose(base).rotation().matrix()[:, 0]
+            d = wrap_angle(yaw - math.atan2(pad[1], pad[0]))
+            lo, hi = self.q_lower_ik[-1], self.q_upper_ik[-1]
+            for sign in (-1.0, 1.0):
+                for k in (-1, 0, 1):
+                    q7 = base[-1] + sign * d + 2.0 * math.pi * k
+                    if lo <= q7 <= hi and abs(q7 - base[-1]) > 1e-3:
+                        seed = base.copy()
+                        seed[-1] = q7
+                        yield seed
 
     def _solve_once(self, p_WF, R_WF, q_cost, q_seed) -> IkResult:
         plant, W = self.plant, self.plant.world_frame()
@@ -255,17 +288,31 @@ class FingertipIkController(LeafSystem):
     """
 
     def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
-                 tolerance: float = 0.003, yaw_tolerance: float = 1e-3):
+                 tolerance: float = 0.003, yaw_tolerance: float = 1e-3, tip_speed: float = math.inf):
+        """
+        Args:
+            ik: the IK problem (plant, fingertip frame, limits).
+            period: seconds between target checks (a new target is solved at
+                the next one).
+            speed_fraction: share of each joint's velocity limit a move may use.
+            tolerance: fingertip distance (m) under which ``at_target`` is 1.
+            yaw_tolerance: yaw change (rad) that counts as a new target.
+            tip_speed: peak fingertip speed (m/s) of a move, e.g. the
+                scenario's ``exploration.speed``; inf = joint limits only.
+        """
         super().__init__()
+        if not tip_speed > 0:
+            raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
         if not 0 < speed_fraction <= 1:
             raise ScenexError(f"ik speed_fraction must be in (0, 1], got {speed_fraction}")
         if not period > 0:
             raise ScenexError(f"ik period must be > 0 s, got {period}")
         self.set_name("fingertip_ik_controller")
-        self._ik = ik
+        self.ik = ik
         self._speed = float(speed_fraction)
         self._tol = float(tolerance)
         self._yaw_tol = float(yaw_tolerance)
+        self._tip_speed = float(tip_speed)
         n = self._n = len(ik.arm_joints)
         self.last_reason = ""
         self._target_in = self.DeclareVectorInputPort("p_WF_desired", 3)
@@ -322,9 +369,10 @@ class FingertipIkController(LeafSystem):
         if self._same_target(s, target, yaw):
             return EventStatus.DidNothing()
         q_now = interpolate(s["q_from"], s["q_to"], s["t0"], s["T"], t)
-        res = self._ik.solve(target, yaw, q_now)
+        res = self.ik.solve(target, yaw, q_now)
         if res.ok:
-            T = move_duration(q_now, res.q, self._ik.v_max, self._speed)
+            dist = float(np.linalg.norm(self.ik.fingertip_pose(q_now).translation() - target))
+            T = move_duration(q_now, res.q, self.ik.v_max, self._speed, distance=dist, tip_speed=self._tip_speed)
             self.last_reason = ""
             new = self._pack(q_now, res.q, t, T, target, yaw, 0.0, 1.0)
         else:
@@ -353,6 +401,6 @@ class FingertipIkController(LeafSystem):
         ok = s["failed"] < 0.5 and done and self._same_target(s, target, yaw)
         if ok:
             q = np.asarray(self._state_in.Eval(context))[: self._n]
-            err = np.linalg.norm(self._ik.fingertip_pose(q).translation() - target)
+            err = np.linalg.norm(self.ik.fingertip_pose(q).translation() - target)
             ok = err <= self._tol
         output.SetAtIndex(0, 1.0 if ok else 0.0)
