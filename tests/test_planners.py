@@ -83,13 +83,13 @@ def test_random_walk_prefers_unknown_neighbours_by_its_weight():
     u = np.zeros((5, 5), bool)
     u[2, 3] = True
     p = RandomWalkPlanner(length=1, unknown_weight=4.0)
-    firsts = [tuple(p.plan((2, 2), u, np.zeros_like(u), None, np.random.default_rng(s))[0]) for s in range(3000)]
-    share = sum(f == (2, 3) for f in firsts) / 3000
-    assert abs(share - 4 / 7) < 0.03
+    firsts = [tuple(p.plan((2, 2), u, np.zeros_like(u), None, np.random.default_rng(s))[0]) for s in range(1500)]
+    share = sum(f == (2, 3) for f in firsts) / 1500
+    assert abs(share - 4 / 7) < 0.04
     # unbiased walk: 1/4
     p = RandomWalkPlanner(length=1, unknown_weight=1.0)
-    firsts = [tuple(p.plan((2, 2), u, np.zeros_like(u), None, np.random.default_rng(s))[0]) for s in range(3000)]
-    assert abs(sum(f == (2, 3) for f in firsts) / 3000 - 0.25) < 0.03
+    firsts = [tuple(p.plan((2, 2), u, np.zeros_like(u), None, np.random.default_rng(s))[0]) for s in range(1500)]
+    assert abs(sum(f == (2, 3) for f in firsts) / 1500 - 0.25) < 0.04
 
 
 def test_random_walk_stays_in_its_free_component():

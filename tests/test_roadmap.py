@@ -5,8 +5,8 @@ import pytest
 from scipy.ndimage import label
 
 from scenex_drake.core.gridpaths import grid_graph, reachable_from
-from scenex_drake.core.roadmap import (RoadmapPlanner, build_roadmap, discounted_utility, supercover,
-                                       supercover_paths, utilities)
+from scenex_drake.core.roadmap import (RoadmapPlanner, build_roadmap, discounted_utility, sample_nodes,
+                                       supercover, supercover_paths, utilities)
 from scenex_drake.errors import ScenexError
 
 
@@ -163,8 +163,7 @@ def test_nodes_follow_the_variance():
     assert len({tuple(n) for n in rm.nodes}) == len(rm.nodes) == 51
     # variance 1 vs 3 on two halves, one node per draw: the 3-side wins 3/4 of the time
     var = np.where(np.arange(20)[None, :] < 10, 1.0, 3.0) * np.ones((20, 1))
-    hits = sum(build_roadmap((0, 0), free, free, u, var, 1, 5.0, np.random.default_rng(s)).nodes[1, 1] >= 10
-               for s in range(2000))
+    hits = sum(sample_nodes(var, free, u, 1, np.random.default_rng(s))[0] % 20 >= 10 for s in range(2000))
     assert abs(hits / 2000 - 0.75) < 0.035
 
 
