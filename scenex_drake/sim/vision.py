@@ -225,3 +225,94 @@ def object_footprints(scenario, spec, objects=None) -> dict:
             m = (lx / obj.size[0]) ** 2 + (ly / obj.size[1]) ** 2 <= 1.0
         out[obj.name] = m.reshape(spec.shape)
     return out
+
+
+def fixated_objects(run: VisionRun, scenario) -> list:
+    """Per view, the visible object nearest (in x, y) to the fixation point (or None)."""
+    visible = [o for o in run.station.object_configs if o.visible]
+    out = []
+    for v in run.views:
+        if not np.all(np.isfinite(v.p_WFix)) or not visible:
+            out.append(None)
+            continue
+        d = [math.hypot(o.position[0] - v.p_WFix[0], o.position[1] - v.p_WFix[1]) for o in visible]
+        out.append(visible[int(np.argmin(d))])
+    return out
+
+
+def summarize(run: VisionRun, scenario) -> dict:
+    """Numbers of a run against the simulator's ground truth.
+
+    Returns a dict with ``auc`` (fine grid vs the true footprints of all
+    objects), ``known_fraction``, per view ``iou`` (figure vs the fixated
+    object's label image), ``depth_median_error`` (m, stereo vs rendered
+    depth) and per object ``known_cells`` / ``occupied_cells`` / ``cells``.
+    """
+    from scenex_drake.core.metrics import auc
+    from scenex_drake.vision import segmentation as seg
+    from scenex_drake.vision.stereo import depth_of_disparity
+
+    intr = camera_intrinsics(scenario)
+    fp = object_footprints(scenario, run.fine.spec, run.station.object_configs)
+    truth = np.zeros(run.fine.spec.shape, bool)
+    for m in fp.values():
+        truth |= m
+    prob = run.fine.prob()
+    out = {"auc": auc(prob, truth), "known_fraction": float(run.fine.observed.mean()), "iou": [],
+           "depth_median_error": [], "objects": {}}
+    for v, obj in zip(run.views, fixated_objects(run, scenario)):
+        z = depth_of_disparity(v.disparity, intr, scenario.camera.baseline)
+        both = np.isfinite(z) & np.isfinite(v.depth)
+        out["depth_median_error"].append(float(np.median(np.abs(z[both] - v.depth[both]))))
+        if obj is None:
+            out["iou"].append(float("nan"))
+            continue
+        label = int(run.station.object_body(obj.name).index())
+        gt, pr = v.label == label, v.segmentation == seg.FIGURE
+        out["iou"].append(float((gt & pr).sum() / max((gt | pr).sum(), 1)))
+    for name, m in fp.items():
+        out["objects"][name] = {"cells": int(m.sum()), "known_cells": int(run.fine.observed[m].sum()),
+                                "occupied_cells": int((run.fine.observed[m] & (prob[m] > 0.5)).sum())}
+    return out
+
+
+def save_run(run: VisionRun, out_dir) -> dict:
+    """Writes images, segmentations, the labelled cloud and the grids of a run.
+
+    Files: ``view<k>_{left,right,disparity,segmentation}.png``, ``cloud.npz``
+    (p_W, rgb, labels, view), ``cloud.ply``, ``cloud_top.png``,
+    ``grid_fine.png`` / ``grid_coarse.png`` (grey = 1 - P(occ), blue =
+    unknown, +y up), ``grids.npz`` (probabilities and known masks).
+
+    Returns:
+        name -> path of every file written.
+    """
+    import cv2
+    from pathlib import Path
+
+    from scenex_drake.vision.report import grid_image, segmentation_overlay, top_view_png, write_ply, write_png
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for k, v in enumerate(run.views):
+        files[f"view{k}_left"] = write_png(out / f"view{k}_left.png", v.left)
+        files[f"view{k}_right"] = write_png(out / f"view{k}_right.png", v.right)
+        d = np.nan_to_num(v.disparity, nan=0.0)
+        dmax = max(float(d.max()), 1.0)
+        col = cv2.applyColorMap(np.round(255 * d / dmax).astype(np.uint8), cv2.COLORMAP_TURBO)[:, :, ::-1]
+        col[~np.isfinite(v.disparity)] = 0
+        files[f"view{k}_disparity"] = write_png(out / f"view{k}_disparity.png", col)
+        files[f"view{k}_segmentation"] = write_png(out / f"view{k}_segmentation.png",
+                                                   segmentation_overlay(v.left, v.segmentation))
+    c = run.cloud
+    np.savez_compressed(out / "cloud.npz", p_W=c.p_W, rgb=c.rgb, labels=c.labels, view=c.view)
+    files["cloud_npz"] = out / "cloud.npz"
+    files["cloud_ply"] = write_ply(out / "cloud.ply", c.p_W, c.rgb, c.labels)
+    files["cloud_top"] = top_view_png(out / "cloud_top.png", c.p_W, c.labels)
+    files["grid_fine"] = write_png(out / "grid_fine.png", grid_image(run.fine, 6))
+    files["grid_coarse"] = write_png(out / "grid_coarse.png", grid_image(run.coarse, 18))
+    np.savez_compressed(out / "grids.npz", fine_prob=run.fine.prob(), fine_known=run.fine.observed,
+                        coarse_prob=run.coarse.prob(), coarse_known=run.coarse.observed)
+    files["grids"] = out / "grids.npz"
+    return files
