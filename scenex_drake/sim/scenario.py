@@ -330,14 +330,15 @@ class TouchConfig:
         sample_rate: tactile frames per second (Hz).
         noise_std: additive Gaussian taxel noise (Pa).
         calibration_frames: no-contact frames for the noise profile.
-        phi_quantile: chi-square quantile of the contact threshold phi.
+        phi_quantile: chi-square quantile of the contact threshold phi (per pad
+            and frame; 1 - 1e-6 because a cell is ~120 tests, see core.haptic).
         seed: noise seed.
     """
 
     sample_rate: float = 100.0
     noise_std: float = 200.0
     calibration_frames: int = 50
-    phi_quantile: float = 0.999
+    phi_quantile: float = 0.999999
     seed: int = 0
 
 
