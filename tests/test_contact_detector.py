@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import LogVectorOutput
 
-from scenex_drake.core.haptic import NoiseProfile, mahalanobis, threshold
+from scenex_drake.core.haptic import HapticConfig, NoiseProfile, mahalanobis, threshold
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.contact_detector import ContactDetector
 
@@ -34,7 +34,8 @@ def test_calibrates_then_reports_distances_and_likelihoods():
         ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert _out(det, ctx, "calibrated")[0] == 1.0
     phi = _out(det, ctx, "thresholds")
-    np.testing.assert_allclose(phi, [threshold(3, 0.999, 10), threshold(2, 0.999, 10)])
+    q = HapticConfig().quantile
+    np.testing.assert_allclose(phi, [threshold(3, q, 10), threshold(2, q, 10)])
     pa, pb = NoiseProfile.fit(fa), NoiseProfile.fit(fb)
     prof = det.profiles(ctx)
     np.testing.assert_allclose(prof[0].mean, fa.mean(axis=0))

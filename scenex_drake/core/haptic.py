@@ -19,8 +19,13 @@ Every open choice lives in :class:`HapticConfig`:
   closed-form estimate unless fixed). Otherwise only the diagonal is kept
   (``lambda = 1``). Variances are floored so a noise-free taxel cannot make
   ``Sigma`` singular.
-* **Threshold.** ``phi = sqrt(q-quantile of chi^2(k))``, ``q = 0.999`` by
-  default (the null distribution of ``d^2`` with known ``mu``, ``Sigma``). With
+* **Threshold.** ``phi = sqrt(q-quantile of chi^2(k))`` (the null
+  distribution of ``d^2`` with known ``mu``, ``Sigma``), ``q = 1 - 1e-6`` by
+  default. The test runs on every frame of every pad: a 3 cm cell swept at
+  5 cm/s is 60 frames x 2 pads = 120 tests, so ``q = 0.999`` would flag about
+  11 % of free cells as occupied, ``1 - 1e-6`` about 0.01 %. Contacts are far
+  beyond either threshold (0.5 N spread over a pad with 200 Pa taxel noise
+  gives d ~ 30 against phi ~ 13), so the stricter test costs no detection. With
   ``finite_sample=True`` (default) the quantile is corrected for ``mu`` and
   ``Sigma`` being estimated from ``N`` frames (see :func:`threshold`); without
   it the false-alarm rate of a 84-taxel pad calibrated on 50 frames is several
@@ -57,7 +62,7 @@ class HapticConfig:
 
     Attributes:
         quantile: q of the chi-square quantile that sets phi (false-alarm rate
-            per pad and frame about 1 - q).
+            per pad and frame about 1 - q; see the module docstring).
         phi: fixed threshold on d (Eq. 1, not squared); ``None`` = from
             ``quantile``.
         finite_sample: correct the quantile for a profile estimated from few
@@ -72,7 +77,7 @@ class HapticConfig:
         rel_min_variance: variance floor relative to the median taxel variance.
     """
 
-    quantile: float = 0.999
+    quantile: float = 0.999999
     phi: float | None = None
     finite_sample: bool = True
     occ_model: str = "flat"

@@ -18,6 +18,7 @@ which integrates a linear pressure field exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -143,6 +144,7 @@ def fan_triangulate(vertices, vertex_pressures, faces, face_centroids, centroid_
     return tris, prs
 
 
+@lru_cache(maxsize=MAX_SPLIT)
 def _split_pattern(n: int) -> np.ndarray:
     """Barycentric (a, b) of the centroids of the n*n sub-triangles."""
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
