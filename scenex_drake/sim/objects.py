@@ -16,6 +16,7 @@ from typing import List
 import numpy as np
 
 from scenex_drake.errors import ScenexError
+from scenex_drake.sim.models import SPECKLE_URI
 
 ROBOT_BASE_CLEARANCE = 0.2  # m, the iiwa base cylinder (r = 0.139) plus margin
 MAX_TRIES = 2000
@@ -66,7 +67,8 @@ def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
         <inertia><ixx>{ixx:.6g}</ixx><ixy>0</ixy><ixz>0</ixz><iyy>{iyy:.6g}</iyy><iyz>0</iyz><izz>{izz:.6g}</izz></inertia>
       </inertial>
       <visual name="{obj.name}_visual"><geometry>{shape}</geometry>
-        <material><diffuse>{r:.4g} {g:.4g} {b:.4g} {a:.4g}</diffuse></material></visual>
+        <material><diffuse>{r:.4g} {g:.4g} {b:.4g} {a:.4g}</diffuse>
+          <drake:diffuse_map>{SPECKLE_URI}</drake:diffuse_map></material></visual>
       <collision name="{obj.name}_collision"><geometry>{shape}</geometry>
         <drake:proximity_properties><drake:compliant_hydroelastic/>
           <drake:hydroelastic_modulus>{modulus:.6g}</drake:hydroelastic_modulus>
