@@ -275,7 +275,7 @@ class MeshcatOverlay(LeafSystem):
                 m.SetTransform(f"{self._prefix}/{layer}/{i}/bar",
                                RigidTransform([0, 0, 0.5 * self._bar_height / self._bar_steps]))
         if "path" in self._layers:
-            marker = Sphere(0.12 * res)
+            marker = Sphere(0.18 * res)
             for i in range(n):
                 p = f"{self._prefix}/path/cell/{i}"
                 m.SetObject(p, marker, Rgba(*PATH_RGBA))
