@@ -112,3 +112,67 @@ def test_half_newton_press_detected_within_20_ms_on_the_pressed_pad():
     d = det.GetOutputPort("distances").Eval(dctx)
     phi = det.GetOutputPort("thresholds").Eval(dctx)
     assert d[1] > 2 * phi[1] and d[0] < phi[0]
+
+
+def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
+    """The exploring finger (f3, pads facing +x) sweeps +x at 2 cm over the
+    table into a 10 cm block: no contact before its pads touch, then the distal
+    pad fires (the proximal pad is above the block)."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+
+    from scenex_drake.sim.models import FINGERTIP_FRAME
+    from scenex_drake.sim.scenario import ObjectConfig, Scenario
+    from scenex_drake.sim.station import build_station
+    from scenex_drake.sim.touch import add_touch, sweep_trajectory
+
+    sc = Scenario()
+    sc.objects = [ObjectConfig(name="block", shape="box", size=[0.06, 0.08, 0.10], position=[0.40, 0.25], mass=0.5)]
+    station = build_station(sc)
+    z = sc.table.height + 0.02
+    t_start, speed = 0.55, 0.05  # calibration (50 frames at 100 Hz) ends at 0.51 s
+    traj, q_start = sweep_trajectory(station.arm_plant, sc.robot.iiwa_q0, [0.33, 0.25, z], [0.38, 0.25, z],
+                                     t_start, speed)
+    builder = DiagramBuilder()
+    builder.AddSystem(station.diagram)
+    tactile, det = add_touch(builder, station, sc.touch)
+    src = builder.AddSystem(TrajectorySource(traj))
+    builder.Connect(src.get_output_port(), station.diagram.GetInputPort("iiwa_position"))
+    sim = Simulator(builder.Build())
+    ctx = sim.get_mutable_context()
+    sctx = station.diagram.GetMyMutableContextFromRoot(ctx)
+    station.diagram.GetInputPort("head_position").FixValue(sctx, sc.head.pan_tilt(sc.head.fixations[0]))
+    pctx = station.plant.GetMyMutableContextFromRoot(ctx)
+    station.plant.SetPositions(pctx, station.iiwa, q_start)
+    desired = station.diagram.GetSubsystemByName("iiwa_desired_state")
+    desired.set_initial_position(desired.GetMyMutableContextFromRoot(ctx), q_start)
+    dctx = det.GetMyContextFromRoot(ctx)
+    tip = station.plant.GetFrameByName(FINGERTIP_FRAME)
+    pads = {g for g in station.scene_graph.model_inspector().GetAllGeometryIds()
+            if station.scene_graph.model_inspector().GetName(g).split("::")[-1] in ("f3_proximal_pad", "f3_distal_pad")}
+    rows = []  # t, fingertip x, geometric pad contact, detector pad flags
+    t = 0.0
+    while t < 1.3:
+        t = round(t + 0.01, 3)
+        sim.AdvanceTo(t)
+        cr = station.plant.get_contact_results_output_port().Eval(pctx)
+        touching = any({cr.hydroelastic_contact_info(i).contact_surface().id_M(),
+                        cr.hydroelastic_contact_info(i).contact_surface().id_N()} & pads
+                       for i in range(cr.num_hydroelastic_contacts()))
+        rows.append((t, tip.CalcPoseInWorld(pctx).translation()[0], touching,
+                     det.GetOutputPort("pad_contact").Eval(dctx).copy()))
+        if det.GetOutputPort("contact").Eval(dctx)[0] > 0 and t > rows[0][0] + 0.05 and len(rows) > 3 \
+                and all(r[3].any() for r in rows[-3:]):
+            break
+    times = np.array([r[0] for r in rows])
+    x = np.array([r[1] for r in rows])
+    touching = np.array([r[2] for r in rows])
+    flags = np.array([r[3] for r in rows])
+    fired = flags.any(axis=1)
+    assert det.GetOutputPort("calibrated").Eval(dctx)[0] == 1.0
+    assert touching.any() and fired.any()
+    t_touch, t_fire = times[np.argmax(touching)], times[np.argmax(fired)]
+    assert t_touch <= t_fire <= t_touch + 0.03  # nothing before the touch, then within 3 frames
+    # the block's near face is at x = 0.37; the pad surface is 14 mm ahead of the finger axis
+    assert 0.35 < x[np.argmax(fired)] < 0.362
+    assert not flags[:, 0].any() and flags[fired, 1].all()  # distal pad only
