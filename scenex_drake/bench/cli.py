@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
-import shutil
 import sys
 import time
 from dataclasses import replace
@@ -105,13 +104,16 @@ def run(args) -> int:
 
     config, jobs = build_config(args)
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ScenexError(f"--out {str(out)!r} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     digest = config.digest()
     if args.resume:
         done = done_scenes(out, digest)
     else:
-        if (out / "scenes").is_dir():
-            shutil.rmtree(out / "scenes")
+        # a fresh run: drop the scene results of any earlier run in this folder
+        for stale in (out / "scenes").glob("scene_*.json"):
+            stale.unlink()
         done = {}
     done = {i: s for i, s in done.items() if i < len(jobs)}
     todo = [(config, i, truth, name) for i, truth, name in jobs if i not in done]
