@@ -75,23 +75,48 @@ def _record(html_file, meshcat):
     html_file.write_text(meshcat.StaticHtml())
 
 
-def _screenshot(html, png, profile):
+def _pids_using(root) -> list[int]:
+    """Processes whose command line names our (unique, per-test) browser
+    directory: the browser and its helpers (which start their own sessions,
+    so killing the process group is not enough)."""
+    key = str(root).encode()
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    if key in f.read():
+                        pids.append(int(entry))
+            except OSError:
+                pass
+    return pids
+
+
+def _screenshot(html, png, root):
+    """Screenshot of ``html`` by headless Chromium; everything it writes (profile,
+    crash database, caches) stays under ``root``; every process it starts is
+    killed before returning."""
+    root.mkdir()
+    env = dict(os.environ, HOME=str(root), XDG_CONFIG_HOME=str(root / "config"),
+               XDG_CACHE_HOME=str(root / "cache"))
     cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu-sandbox",
            "--enable-unsafe-swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
            "--disable-background-networking", "--disable-component-update", "--no-first-run",
            "--disable-extensions", "--disable-sync", "--no-default-browser-check",
-           f"--user-data-dir={profile}", "--window-size=1280,720", "--hide-scrollbars",
+           "--disable-crash-reporter", "--disable-breakpad",
+           f"--user-data-dir={root / 'profile'}", "--window-size=1280,720", "--hide-scrollbars",
            "--virtual-time-budget=4000", f"--screenshot={png}", html.as_uri()]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True, env=env)
     try:
         _, err = proc.communicate(timeout=CHROMIUM_TIMEOUT)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            proc.kill()
             proc.wait()
-        else:
-            try:  # helpers (GPU, renderer) of a finished browser
-                os.killpg(proc.pid, signal.SIGKILL)
+        for pid in _pids_using(root):
+            try:
+                os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
     return proc.returncode, err.decode(errors="replace") if err else ""
@@ -105,7 +130,7 @@ def test_recorded_replay_shows_robot_and_grid(tmp_path):
     del meshcat
     assert html.stat().st_size > 1_000_000  # the meshcat JS alone is ~2 MB
     png = tmp_path / "replay.png"
-    code, err = _screenshot(html, png, tmp_path / "chromium-profile")
+    code, err = _screenshot(html, png, tmp_path / "chromium")
     assert png.exists(), f"chromium exited {code} without a screenshot: {err[-2000:]}"
     bgr = cv2.imread(str(png), cv2.IMREAD_COLOR)
     assert bgr is not None and bgr.shape[:2] == (720, 1280)
