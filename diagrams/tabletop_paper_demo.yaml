@@ -1,8 +1,10 @@
 # The real-world demo of Sec. VIII-B in simulation: three objects on a table, the
 # third hidden from the cameras (perception role off) so that only touch finds it.
 # The head fixates the two visible objects (the paper selects those fixations by
-# hand). Grid: 16 x 18 coarse planning cells of 3 cm (288 cells) over the part of
-# the table within the iiwa's 0.78 m reach; fine stereo grid 1 cm (factor 3).
+# hand). Grid: 10 x 18 coarse planning cells of 3 cm (180 cells) over the part of
+# the table the finger can sweep: every cell centre lies 0.46-0.78 m from the iiwa
+# base, where IK finds the finger-down pose for all four pad directions (nearer
+# than ~0.45 m the elbow limit forbids it). Fine stereo grid 1 cm (factor 3).
 name: tabletop_paper_demo
 description: three objects, one hidden from vision (Bohg et al. 2010, Sec. VIII-B)
 duration: 2.0
@@ -12,8 +14,8 @@ plant:
   discrete_contact_approximation: lagged
 robot:
   base_position: [0.0, 0.0, 0.75]
-  # fingertip 10 cm over the table at (0.30, 0.25), finger down, pads facing +x
-  iiwa_q0: [-0.1269, 0.506, 0.9431, -2.0236, -0.5357, 0.8787, -2.0274]
+  # fingertip 10 cm over the top-left cell centre (0.465, 0.255), finger down, pads facing +x
+  iiwa_q0: [0.4467, 0.6059, 0.0315, -1.5878, -0.0219, 0.9483, 0.4853]
   hand_posture: [0.0, -1.4, -1.4, -1.4, -1.4, 0.0, 0.0]
 table:
   length: 0.8
@@ -25,20 +27,20 @@ objects:
   - name: red_box
     shape: box
     size: [0.07, 0.09, 0.10]
-    position: [0.47, 0.12]
+    position: [0.56, 0.13]
     yaw: 0.3
     color: [0.85, 0.15, 0.12, 1.0]
     mass: 0.4
   - name: green_cylinder
     shape: cylinder
     size: [0.04, 0.12]
-    position: [0.58, -0.13]
+    position: [0.66, -0.13]
     color: [0.15, 0.65, 0.2, 1.0]
     mass: 0.3
   - name: hidden_ellipsoid
     shape: ellipsoid
     size: [0.05, 0.04, 0.035]
-    position: [0.36, -0.05]
+    position: [0.53, -0.06]
     yaw: 0.8
     color: [0.2, 0.3, 0.85, 1.0]
     mass: 0.2
@@ -47,8 +49,8 @@ head:
   base_position: [1.3, 0.0, 1.3]
   base_yaw: 3.141592653589793
   fixations:
-    - point: [0.47, 0.12, 0.80]
-    - point: [0.58, -0.13, 0.81]
+    - point: [0.56, 0.13, 0.80]
+    - point: [0.66, -0.13, 0.81]
 camera:
   width: 640
   height: 480
@@ -57,8 +59,8 @@ camera:
   far: 3.0
   baseline: 0.093
 grid:
-  origin: [-0.30, -0.27]
-  extent: [0.48, 0.54]
+  origin: [-0.10, -0.27]
+  extent: [0.30, 0.54]
   coarse_cell: 0.03
   fine_factor: 3
 exploration:
@@ -66,6 +68,7 @@ exploration:
   budget: 300
   fingertip_height: 0.02
   reach_radius: 0.78
+  reach_inner_radius: 0.45
 meshcat:
   port: 0
   record: false

@@ -6,7 +6,7 @@ description: five seeded random objects, one hidden from vision
 duration: 2.0
 robot:
   base_position: [0.0, 0.0, 0.75]
-  iiwa_q0: [-0.1269, 0.506, 0.9431, -2.0236, -0.5357, 0.8787, -2.0274]
+  iiwa_q0: [0.4467, 0.6059, 0.0315, -1.5878, -0.0219, 0.9483, 0.4853]
 table:
   length: 0.8
   width: 0.9
@@ -25,11 +25,11 @@ head:
   base_position: [1.3, 0.0, 1.3]
   base_yaw: 3.141592653589793
   fixations:
-    - point: [0.45, 0.10, 0.78]
-    - point: [0.50, -0.12, 0.78]
+    - point: [0.60, 0.12, 0.78]
+    - point: [0.60, -0.12, 0.78]
 grid:
-  origin: [-0.30, -0.27]
-  extent: [0.48, 0.54]
+  origin: [-0.10, -0.27]
+  extent: [0.30, 0.54]
   coarse_cell: 0.03
   fine_factor: 3
 exploration:

@@ -187,6 +187,7 @@ def test_arm_plant_welds_the_hand_in_its_posture():
     assert arm.num_positions() == 7 and arm.num_actuators() == 7 and arm.num_constraints() == 0
     ctx = arm.CreateDefaultContext()
     p = arm.GetFrameByName(M.FINGERTIP_FRAME).CalcPoseInWorld(ctx).translation()
-    np.testing.assert_allclose(p, [-0.03811, 0.0, 1.306 + 0.246], atol=1e-9)
+    # the palm is yawed by pi on the flange, so the thumb's base (-38.11 mm in x) is at +x
+    np.testing.assert_allclose(p, [0.03811, 0.0, 1.306 + 0.246], atol=1e-9)
     mass = sum(arm.get_body(b).default_mass() for b in arm.GetBodyIndices(arm.GetModelInstanceByName(M.HAND_MODEL)))
     assert mass == pytest.approx(M.HAND_MASS, abs=1e-9)

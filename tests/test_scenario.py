@@ -23,15 +23,15 @@ def test_paper_demo_scene():
     objs = sc.all_objects()
     assert [o.name for o in objs] == ["red_box", "green_cylinder", "hidden_ellipsoid"]
     assert [o.visible for o in objs] == [True, True, False]
-    assert sc.grid.coarse_shape() == (18, 16)  # 288 planning cells of 3 cm
+    assert sc.grid.coarse_shape() == (18, 10)  # 180 planning cells of 3 cm
     assert sc.grid.resolution() == pytest.approx(0.01)
     spec = sc.grid.coarse_spec()
-    assert spec.rows * spec.cols == 288
-    # every planning cell centre is within the 0.78 m reach of the iiwa base
+    assert spec.rows * spec.cols == 180
+    # every planning cell centre is in the sweepable band 0.45-0.78 m from the iiwa base
     centres_T = spec.cell_centers().reshape(-1, 2)
     centres_W = sc.to_world(centres_T)
     dist = np.linalg.norm(centres_W - np.asarray(sc.robot.base_position[:2]), axis=1)
-    assert dist.max() < 0.78
+    assert dist.max() < 0.78 and dist.min() > 0.45
     # and every object lies inside the grid
     for o in objs:
         p_T = sc.to_table(o.footprint_points())

@@ -14,14 +14,14 @@ SCENE = """
 name: station_test
 camera: {width: 320, height: 240, fx: 270.0}
 objects:
-  - {name: box, shape: box, size: [0.07, 0.09, 0.10], position: [0.47, 0.12], yaw: 0.3, mass: 0.4}
-  - {name: can, shape: cylinder, size: [0.04, 0.12], position: [0.58, -0.13], mass: 0.3,
+  - {name: box, shape: box, size: [0.07, 0.09, 0.10], position: [0.56, 0.13], yaw: 0.3, mass: 0.4}
+  - {name: can, shape: cylinder, size: [0.04, 0.12], position: [0.66, -0.13], mass: 0.3,
      color: [0.1, 0.7, 0.2, 1.0]}
-  - {name: ghost, shape: ellipsoid, size: [0.05, 0.04, 0.035], position: [0.50, -0.02], mass: 0.2,
+  - {name: ghost, shape: ellipsoid, size: [0.05, 0.04, 0.035], position: [0.53, -0.05], mass: 0.2,
      visible: false}
 head:
   fixations:
-    - point: [0.50, 0.0, 0.78]
+    - point: [0.60, 0.0, 0.78]
 """
 
 
@@ -126,7 +126,7 @@ def test_arm_plant_matches_the_station(held):
     X_sta = st2.plant.GetFrameByName(M.FINGERTIP_FRAME).CalcPoseInWorld(pctx)
     np.testing.assert_allclose(X_arm.GetAsMatrix4(), X_sta.GetAsMatrix4(), atol=1e-9)
     # the demo start: fingertip 10 cm over the table, pointing down, pads facing +x
-    np.testing.assert_allclose(X_sta.translation(), [0.30, 0.25, 0.85], atol=1e-3)
+    np.testing.assert_allclose(X_sta.translation(), [0.465, 0.255, 0.85], atol=1e-3)
     np.testing.assert_allclose(X_sta.rotation().col(2), [0, 0, -1], atol=2e-3)
     np.testing.assert_allclose(X_sta.rotation().col(0), [1, 0, 0], atol=2e-3)
 

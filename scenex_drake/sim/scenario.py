@@ -70,6 +70,8 @@ class RobotConfig:
         base_position: iiwa_link_0 origin in W (m).
         base_yaw: iiwa base yaw about +z (rad).
         iiwa_q0: the seven iiwa joint angles at t = 0 (rad); the station holds them.
+            The default puts the fingertip 10 cm over the grid's top-left cell
+            centre (0.465, 0.255) with the finger down and the pads facing +x.
         hand_posture: the seven actuated hand joints in
             ``models.HAND_ACTUATED_JOINTS`` order (rad): f1_base, f1 proximal,
             f1 distal, f2 proximal, f2 distal, f3 proximal, f3 distal. The default
@@ -80,7 +82,7 @@ class RobotConfig:
     base_position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.75])
     base_yaw: float = 0.0
     iiwa_q0: List[float] = field(default_factory=lambda: [
-        -0.1269, 0.506, 0.9431, -2.0236, -0.5357, 0.8787, -2.0274])
+        0.4467, 0.6059, 0.0315, -1.5878, -0.0219, 0.9483, 0.4853])
     hand_posture: List[float] = field(default_factory=lambda: [
         0.0, -1.4, -1.4, -1.4, -1.4, 0.0, 0.0])
     kp: float = 400.0
@@ -268,8 +270,8 @@ class GridConfig:
         fine_factor: fine (stereo) cells per coarse cell edge.
     """
 
-    origin: List[float] = field(default_factory=lambda: [-0.3, -0.27])
-    extent: List[float] = field(default_factory=lambda: [0.48, 0.54])
+    origin: List[float] = field(default_factory=lambda: [-0.10, -0.27])
+    extent: List[float] = field(default_factory=lambda: [0.30, 0.54])
     coarse_cell: float = 0.03
     fine_factor: int = 3
 
@@ -359,6 +361,11 @@ class ExplorationConfig:
         budget: haptic measurements allowed.
         fingertip_height: fingertip height over the table top during sweeps (m).
         reach_radius: horizontal reach from the iiwa base (m), Sec. VIII-B.
+        reach_inner_radius: nearer than this the fingertip cannot sweep (m):
+            with the base at table height, J4's 120 deg limit keeps the wrist
+            away from the shoulder. Measured by IK (fingertip 2 cm over the table,
+            finger down, pads facing +-x and +-y): all four reachable from 0.46 to
+            0.78 m, some at 0.38-0.42, none at 0.34.
         speed: fingertip speed along the path (m/s).
     """
 
@@ -373,6 +380,7 @@ class ExplorationConfig:
     budget: int = 300
     fingertip_height: float = 0.02
     reach_radius: float = 0.78
+    reach_inner_radius: float = 0.45
     speed: float = 0.05
 
 
@@ -673,6 +681,8 @@ def _validate(sc: Scenario) -> None:
     _need(e.n_samples >= 1, f"exploration.n_samples must be >= 1, got {e.n_samples}")
     for name in ("gp_length_scale", "gp_signal_std", "reach_radius", "speed", "fingertip_height"):
         _positive(getattr(e, name), f"exploration.{name}")
+    _need(0 <= e.reach_inner_radius < e.reach_radius,
+          f"exploration.reach_inner_radius must be in [0, reach_radius), got {e.reach_inner_radius}")
     _positive(e.gp_noise_std, "exploration.gp_noise_std", allow_zero=True)
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")
 

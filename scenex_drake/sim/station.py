@@ -44,7 +44,7 @@ from pydrake.geometry import (
     MeshcatVisualizerParams, ProximityProperties, RenderCameraCore, RenderEngineVtkParams,
     Role, RoleAssign, AddCompliantHydroelasticProperties, AddContactMaterial, Box,
 )
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import (
     AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig,
@@ -62,6 +62,10 @@ from scenex_drake.sim.scenario import Scenario
 
 RENDERER = "vtk"
 OBJECT_DROP = 0.0005  # m, objects start this far above the table and settle
+# palm yawed by pi on the flange: with the arm bent forward in its plane (q1 = q3 =
+# q5 = q7 = 0) the pads then face away from the robot, so facing any direction of
+# motion keeps joint 7 near the middle of its +/-175 deg range
+X_FLANGE_PALM = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
 
 
 @dataclass
@@ -130,7 +134,7 @@ def _add_robot(plant: MultibodyPlant, parser, scenario: Scenario):
                      X_W_base(scenario.robot.base_position, scenario.robot.base_yaw))
     hand = parser.AddModels(url=M.HAND_URL)[0]
     plant.WeldFrames(plant.GetFrameByName(M.FLANGE_FRAME, iiwa), plant.GetFrameByName(M.PALM_FRAME, hand),
-                     RigidTransform())
+                     X_FLANGE_PALM)
     return iiwa, hand
 
 
