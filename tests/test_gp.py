@@ -214,7 +214,12 @@ def test_variance_is_never_negative():
         _, var = gp.predict()
         assert var.min() >= 0.0
         assert var.ravel()[idx].max() < 2e-8                  # at training cells: at most the diagonal term
-    far = GridGP((40, 40), GpConfig(length_scale=1.0))
+    # badly conditioned (diagonal term 1e-10, l = 3): rounding drives some raw variances below zero
+    gp = GridGP(shape, GpConfig(noise_var=0.0, jitter=1e-10, length_scale=3.0))
+    gp.fit(np.arange(0, 100, 2), y[::2])
+    _, var = gp.predict()
+    assert var.min() >= 0.0 and var.max() <= 1.0 + 1e-9
+    far = GridGP((40, 40), GpConfig(length_scale=1.0, noise_var=0.1))
     far.fit([0], [1.0])
     _, var = far.predict()
     assert var[39, 39] == pytest.approx(1.0, abs=1e-12)       # far from data: the prior variance

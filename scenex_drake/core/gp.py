@@ -93,10 +93,13 @@ class GpConfig:
 
     Attributes:
         kernel: ``"se"`` (squared exponential, Eq. 6) or ``"nn"`` (neural network).
-        length_scale: SE length scale l, in cells. 3 cells: a correlation over
-            about the radius of the smaller blob objects of a 70x70 map.
-        signal_var: signal variance s2 (sigma_l^2 of Eq. 6; multiplies the NN kernel too).
-        noise_var: sigma_M^2 of Eqs. 4-5, the noise on the targets.
+        length_scale: SE length scale l, in cells. Default 4: near the ML-II
+            estimates on camera grids of the synthetic scenes (seeds 100-103,
+            sign targets: l = 3.0 ... 5.9), about the radius of a blob object.
+        signal_var: signal variance s2 (sigma_l^2 of Eq. 6; multiplies the NN
+            kernel too). Default 1 (ML-II estimates 0.8 ... 1.4 for the SE kernel).
+        noise_var: sigma_M^2 of Eqs. 4-5, the noise on the targets. Default
+            0.05 (ML-II estimates 0.013 ... 0.059).
         jitter: added to the diagonal with the noise, for numerical safety.
             The effective diagonal term is ``noise_var + jitter``.
         n_train: at most this many training cells are drawn from the known set
@@ -108,8 +111,10 @@ class GpConfig:
         learn_max: at most this many training cells (seeded subsample) are used
             for learning; the fit itself then uses all of them.
         seed: seed of every random choice (sampling, cap replacement, learning subsample).
-        nn_bias_std: NN kernel bias weight std sigma_0.
-        nn_weight_std: NN kernel input weight std sigma (per cell).
+        nn_bias_std: NN kernel bias weight std sigma_0. Default 30 (ML-II on the
+            same scenes ran to 40 ... 100).
+        nn_weight_std: NN kernel input weight std sigma (per cell). Default 1
+            (ML-II: 0.3 ... 3).
         target: how cell probabilities become targets: ``"sign"`` (+1 if
             p > 0.5, -1 if p < 0.5, 0 at exactly 0.5) or ``"probit"``
             (``Phi^-1(clip(p, target_clip, 1 - target_clip))``).
@@ -119,17 +124,17 @@ class GpConfig:
     """
 
     kernel: str = "se"
-    length_scale: float = 3.0
+    length_scale: float = 4.0
     signal_var: float = 1.0
-    noise_var: float = 0.1
+    noise_var: float = 0.05
     jitter: float = 1e-8
     n_train: int | None = None
     learn: bool = False
     bounds: dict = field(default_factory=_default_bounds)
     learn_max: int = 1500
     seed: int = 0
-    nn_bias_std: float = 1.0
-    nn_weight_std: float = 0.1
+    nn_bias_std: float = 30.0
+    nn_weight_std: float = 1.0
     target: str = "sign"
     target_clip: float = 0.01
     squash: str = "mean"
