@@ -48,20 +48,24 @@ def add_touch(builder: DiagramBuilder, station, touch: TouchConfig | None = None
     return tactile, detector
 
 
-def sweep_trajectory(arm_plant, q_start, p_start, p_end, t_start: float, speed: float,
-                     step: float = 0.01, frame: str = M.FINGERTIP_FRAME):
+def sweep_trajectory(arm_plant, q_guess, p_start, p_end, t_start: float, speed: float,
+                     step: float = 0.01, frame: str = M.FINGERTIP_FRAME, seed: int = 0):
     """Joint-space trajectory that sweeps the fingertip along a straight line.
 
-    Keeps the fingertip orientation it has at ``q_start``; one global IK
-    (pydrake ``InverseKinematics``, quadratic cost to the previous solution)
-    every ``step`` metres, joint positions linear in between. Holds
-    ``q(p_start)`` until ``t_start``, then moves at ``speed``.
+    The finger points down (frame +z along -z_W) with its pads (frame +x)
+    facing the direction of motion, as in the paper's exploration (Sec.
+    VIII-B). One global IK (pydrake ``InverseKinematics``, quadratic cost to
+    the previous solution) every ``step`` metres, joint positions linear in
+    between. Holds ``q(p_start)`` until ``t_start``, then moves at ``speed``.
+    The first IK is seeded with ``q_guess`` and, should it fail, with up to 20
+    seeded random joint vectors within the limits.
 
     Args:
         arm_plant: the 7-dof controller plant (``Station.arm_plant``).
-        q_start: (7,) joint angles fixing the fingertip orientation (rad).
-        p_start, p_end: (3,) fingertip positions in W (m).
+        q_guess: (7,) initial guess for the first IK (rad).
+        p_start, p_end: (3,) fingertip positions in W (m), p_end != p_start.
         t_start: start of the sweep (s). speed: fingertip speed (m/s).
+        step: IK spacing along the line (m). seed: seed of the random restarts.
 
     Returns:
         (PiecewisePolynomial of the (7,) iiwa_position command, q at p_start).
@@ -74,28 +78,39 @@ def sweep_trajectory(arm_plant, q_start, p_start, p_end, t_start: float, speed: 
 
     from scenex_drake.errors import ScenexError
 
-    ctx = arm_plant.CreateDefaultContext()
-    arm_plant.SetPositions(ctx, np.asarray(q_start, float))
+    p0, p1 = np.asarray(p_start, float), np.asarray(p_end, float)
+    d = p1 - p0
+    d[2] = 0.0
+    if np.linalg.norm(d) < 1e-9:
+        raise ScenexError("sweep: p_end must differ from p_start horizontally")
+    x_F = d / np.linalg.norm(d)
+    z_F = np.array([0.0, 0.0, -1.0])
+    R_WF = RotationMatrix(np.column_stack([x_F, np.cross(z_F, x_F), z_F]))
     F = arm_plant.GetFrameByName(frame)
-    R_WF = F.CalcPoseInWorld(ctx).rotation()
 
-    def solve(p, q_guess):
+    def solve(p, q_seed):
         ik = InverseKinematics(arm_plant)
         ik.AddPositionConstraint(F, [0, 0, 0], arm_plant.world_frame(), p - 1e-4, p + 1e-4)
         ik.AddOrientationConstraint(F, RotationMatrix(), arm_plant.world_frame(), R_WF, 1e-3)
         prog, q = ik.get_mutable_prog(), ik.q()
-        prog.AddQuadraticErrorCost(np.eye(q.size), q_guess, q)
-        prog.SetInitialGuess(q, q_guess)
+        prog.AddQuadraticErrorCost(np.eye(q.size), q_seed, q)
+        prog.SetInitialGuess(q, q_seed)
         result = Solve(prog)
-        if not result.is_success():
-            raise ScenexError(f"sweep: no IK solution for the fingertip at {np.round(p, 4).tolist()}")
-        return result.GetSolution(q)
+        return result.GetSolution(q) if result.is_success() else None
 
-    p0, p1 = np.asarray(p_start, float), np.asarray(p_end, float)
+    rng = np.random.default_rng(seed)
+    lo, hi = arm_plant.GetPositionLowerLimits(), arm_plant.GetPositionUpperLimits()
+    seeds = [np.asarray(q_guess, float)] + [rng.uniform(0.8 * lo, 0.8 * hi) for _ in range(20)]
+    q_first = next((q for q in (solve(p0, s) for s in seeds) if q is not None), None)
+    if q_first is None:
+        raise ScenexError(f"sweep: no IK solution for the fingertip at {np.round(p0, 4).tolist()}")
     length = float(np.linalg.norm(p1 - p0))
     n = max(1, int(np.ceil(length / step)))
-    qs = [solve(p0, np.asarray(q_start, float))]
+    qs = [q_first]
     for s in np.linspace(0.0, 1.0, n + 1)[1:]:
-        qs.append(solve(p0 + s * (p1 - p0), qs[-1]))
+        q = solve(p0 + s * (p1 - p0), qs[-1])
+        if q is None:
+            raise ScenexError(f"sweep: no IK solution for the fingertip at {np.round(p0 + s * (p1 - p0), 4).tolist()}")
+        qs.append(q)
     times = [0.0] + [t_start + s * length / speed for s in np.linspace(0.0, 1.0, n + 1)]
     return PiecewisePolynomial.FirstOrderHold(times, np.column_stack([qs[0]] + qs)), qs[0]

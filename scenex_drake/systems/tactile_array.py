@@ -168,8 +168,21 @@ class TactileArray(LeafSystem):
         return self._pads
 
     def images(self, contact_results: ContactResults, body_poses) -> list[np.ndarray]:
-        """Noise-free pressure images (rows, cols) of every pad, in Pa."""
+        """Noise-free pressure images (rows, cols) of every pad, in Pa.
+
+        ``body_poses`` is the list X_WB per BodyIndex, or a callable returning
+        it (called only if a contact involves a pad: converting the plant's
+        poses to Python costs about 0.4 ms).
+        """
         images = [np.zeros(p.grid.shape) for p in self._pads]
+        poses = None
+
+        def pose_of(body_index):
+            nonlocal poses
+            if poses is None:
+                poses = body_poses() if callable(body_poses) else body_poses
+            return poses[int(body_index)]
+
         for k in range(contact_results.num_hydroelastic_contacts()):
             surface = contact_results.hydroelastic_contact_info(k).contact_surface()
             for gid in (surface.id_M(), surface.id_N()):
@@ -177,7 +190,7 @@ class TactileArray(LeafSystem):
                 if hit is None:
                     continue
                 i, body_index, X_BP = hit
-                X_PW = (body_poses[int(body_index)] @ X_BP).inverse()
+                X_PW = (pose_of(body_index) @ X_BP).inverse()
                 tris, prs = _surface_triangles(surface)
                 if tris.shape[0] == 0:
                     continue
@@ -191,7 +204,7 @@ class TactileArray(LeafSystem):
                 if hit is None:
                     continue
                 i, body_index, X_BP = hit
-                X_PW = (body_poses[int(body_index)] @ X_BP).inverse()
+                X_PW = (pose_of(body_index) @ X_BP).inverse()
                 p_P = X_PW @ np.asarray(info.contact_point())
                 f_n = abs(float(np.dot(info.contact_force(), pair.nhat_BA_W)))
                 images[i] += bin_faces(p_P[None, :], [1.0], [f_n], self._pads[i].grid)
@@ -199,8 +212,7 @@ class TactileArray(LeafSystem):
 
     def _sample(self, context, discrete_state):
         cr = self._contact_port.Eval(context)
-        poses = self._poses_port.Eval(context)
-        images = self.images(cr, poses)
+        images = self.images(cr, lambda: self._poses_port.Eval(context))
         if self._noise_std > 0:
             k = int(round(context.get_time() / self._period))
             rng = np.random.default_rng((self._seed, k))
