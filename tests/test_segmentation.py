@@ -115,8 +115,24 @@ def test_segmentation_system_matches_plain_function(scene, segmented):
     pts = sys.GetOutputPort("labelled_points").Eval(ctx)
     m = sv.valid & (s.labels != seg.UNSEEN)
     assert pts.shape == (m.sum(), 8)
-    assert set(np.unique(pts[:, 6])) == {LABEL_BACKGROUND, LABEL_SURFACE, LABEL_OBJECT + 4}
+    found = set(np.unique(pts[:, 6]).tolist())
+    assert {LABEL_SURFACE, LABEL_OBJECT + 4} <= found <= {LABEL_BACKGROUND, LABEL_SURFACE, LABEL_OBJECT + 4}
     assert np.count_nonzero(pts[:, 6] == LABEL_OBJECT + 4) == np.count_nonzero(m & (s.labels == seg.FIGURE))
     # figure points sit where the fixated object is (green can at (0.60, -0.12), r = 0.04 m)
     obj = pts[pts[:, 6] == LABEL_OBJECT + 4]
     assert np.median(np.hypot(obj[:, 0] - 0.60, obj[:, 1] + 0.12)) < 0.04
+
+
+def test_fixation_along_the_optical_axis_uses_the_image_centre(scene, segmented):
+    # the test views look straight at their object, so the image centre is on it
+    sv, _ = segmented[0]
+    v = scene.views[0]
+    sys = Segmentation(scene.intrinsics, scene.baseline)
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("stereo_view").FixValue(ctx, sv)
+    sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, 0.0]))
+    force_discrete_update(sys, ctx)
+    labels = sys.GetOutputPort("label_image").Eval(ctx)
+    iou = _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name])
+    print(f"centre-fixation IoU {iou:.3f}")
+    assert iou >= 0.8

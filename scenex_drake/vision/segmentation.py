@@ -253,13 +253,22 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
     disp_s = disparity[: h * k : k, : w * k : k].astype(np.float64)
     pC_s = p_C[: h * k : k, : w * k : k]
     vv, uu = np.mgrid[0:h, 0:w]
-    uu = uu * k.__float__()
-    vv = vv * k.__float__()
+    uu = uu * float(k)
+    vv = vv * float(k)
     valid = np.isfinite(disp_s)
     dist_fix = np.linalg.norm(np.where(valid[..., None], pC_s, np.inf) - p_fix, axis=-1)
     # ROI: pixels with a 3D point near the fixation; invalid ones by image distance at fixation depth.
     roi_px = intrinsics.fx * params.roi_radius / p_fix[2]
     in_roi = np.where(valid, dist_fix <= params.roi_radius, np.hypot(uu - u0, vv - v0) <= roi_px)
+    if not in_roi.any():
+        raise ScenexError("the foveal window around the fixation is empty")
+    # Only the foveal window carries evidence: run everything on its bounding box.
+    hf, wf = h, w
+    rows, cols = np.flatnonzero(in_roi.any(axis=1)), np.flatnonzero(in_roi.any(axis=0))
+    crop = (slice(max(rows[0] - 2, 0), min(rows[-1] + 3, hf)), slice(max(cols[0] - 2, 0), min(cols[-1] + 3, wf)))
+    rgb_s, disp_s, uu, vv = rgb_s[crop], disp_s[crop], uu[crop], vv[crop]
+    valid, in_roi, dist_fix = valid[crop], in_roi[crop], dist_fix[crop]
+    h, w = valid.shape
 
     bins = hs_bins(rgb_s, params.hue_bins, params.sat_bins)
     n_bins = params.hue_bins * params.sat_bins
@@ -323,9 +332,14 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
         # --- marginals (E step, with spatial smoothing) ---
         resp = loopy_bp(data, params.potts, params.n_bp_iterations)
 
-    labels_s = np.argmax(resp, axis=-1).astype(np.int8)
-    labels_s[~in_roi] = UNSEEN
+    labels_c = np.argmax(resp, axis=-1).astype(np.int8)
+    labels_c[~in_roi] = UNSEEN
     resp[~in_roi] = 1.0 / N_LABELS
+    labels_s = np.full((hf, wf), UNSEEN, np.int8)
+    labels_s[crop] = labels_c
+    resp_c, resp = resp, np.full((hf, wf, N_LABELS), 1.0 / N_LABELS)
+    resp[crop] = resp_c
+    h, w = hf, wf
     labels = np.full((H, W), UNSEEN, np.int8)
     labels[: h * k, : w * k] = np.repeat(np.repeat(labels_s, k, axis=0), k, axis=1)
     marg = np.full((H, W, N_LABELS), 1.0 / N_LABELS)
