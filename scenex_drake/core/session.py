@@ -152,10 +152,20 @@ class ExplorationSession:
         return m
 
     def on_unreachable(self) -> None:
-        """IK failed for the target cell: exclude it and re-plan."""
-        if not self.moving():
-            return
+        """IK failed for the target cell: exclude it and re-plan.
+
+        When the failing target is the arm's own cell (its start cell, or the
+        cell it falls back to), the arm's cell moves to the nearest cell not
+        yet found unreachable; with none left the session is done.
+        """
         r, c = self.target_cell()
         self.unreachable[r, c] = True
         self.n_unreachable += 1
         self.needs_plan = 1
+        if (r, c) == (self.row, self.col):
+            free = np.argwhere(~self.unreachable)
+            if len(free) == 0:
+                self.done = 1
+                return
+            d = np.abs(free - np.array([r, c])).sum(axis=1)
+            self.row, self.col = (int(v) for v in free[np.argmin(d)])

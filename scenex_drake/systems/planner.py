@@ -37,7 +37,8 @@ class ExplorationPlanner(LeafSystem):
         grid_version: BasicVector(1): seq of the last measurement in the grid.
         gp_variance: BasicVector(N): GP predictive variance (Eq. 5).
         gp_version: BasicVector(1): grid version the GP reflects.
-        haptic: BasicVector(3): [contact (0/1), P(h|occ), P(h|emp)].
+        haptic: BasicVector(4): [contact (0/1), P(h|occ), P(h|emp), calibrated
+            (0/1)]; nothing is measured before the detector is calibrated.
         at_target: BasicVector(1): 1 when the fingertip is at the commanded target.
         ik_failed: BasicVector(1): 1 when the IK cannot reach the commanded target.
 
@@ -69,7 +70,7 @@ class ExplorationPlanner(LeafSystem):
         self._grid_version = self.DeclareVectorInputPort("grid_version", 1)
         self._variance = self.DeclareVectorInputPort("gp_variance", n)
         self._gp_version = self.DeclareVectorInputPort("gp_version", 1)
-        self._haptic = self.DeclareVectorInputPort("haptic", 3)
+        self._haptic = self.DeclareVectorInputPort("haptic", 4)
         self._at_target = self.DeclareVectorInputPort("at_target", 1)
         self._ik_failed = self.DeclareVectorInputPort("ik_failed", 1)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -99,9 +100,11 @@ class ExplorationPlanner(LeafSystem):
         last = x[self._ns + 4:]
         if s.done or self._grid_version.Eval(context)[0] < 0:
             return
-        contact, p_occ, p_emp = self._haptic.Eval(context)
-        settled = age >= self._settle
-        if s.needs_plan:
+        contact, p_occ, p_emp, calibrated = self._haptic.Eval(context)
+        settled = age >= self._settle and calibrated > 0.5
+        if s.needs_plan and settled and self._ik_failed.Eval(context)[0] > 0.5:
+            s.on_unreachable()  # the arm cannot even reach its own cell
+        elif s.needs_plan:
             ready = self._grid_version.Eval(context)[0] >= s.seq
             if self._planner.needs_variance:
                 ready = ready and self._gp_version.Eval(context)[0] >= s.seq

@@ -1,0 +1,192 @@
+"""The closed loop of Algorithm 1 as one Drake Diagram: vision first, then touch.
+
+:func:`build_closed_loop` wires, around the station of ``sim.station``:
+
+* the vision chain of ``sim.vision`` (StereoDepth -> Segmentation ->
+  CloudAggregator -> GridProjection), run once through the head's fixations
+  before the arm moves (:func:`scenex_drake.sim.vision.observe_scene`);
+* ``grid_estimator`` (coarse planning grid + fine stereo grid, Eq. 2),
+* ``gp_predictor`` (Eqs. 4-7 on the planning grid),
+* ``exploration_planner`` (STC / U1-U3, re-plans on contact),
+* ``fingertip_ik_controller`` (global IK + joint interpolation),
+* ``tactile_array`` -> ``contact_detector`` (Eq. 1, 3) -> ``haptic`` mux,
+* with a Meshcat: ``meshcat_overlay`` (grid, GP layers, path, contacts).
+
+The planning grid is expressed in the world's xy plane (the table must be
+axis-aligned: ``table.yaw == 0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Multiplexer
+
+from scenex_drake.core.gp import GpConfig
+from scenex_drake.core.grid import GridSpec
+from scenex_drake.core.haptic import HapticConfig
+from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.errors import ScenexError
+from scenex_drake.sim import models as M
+from scenex_drake.sim.station import Station, build_station
+from scenex_drake.sim.vision import VisionSystems, add_vision, object_footprints
+from scenex_drake.systems.contact_detector import ContactDetector
+from scenex_drake.systems.gp_predictor import GpPredictor
+from scenex_drake.systems.grid_estimator import GridEstimator
+from scenex_drake.systems.ik_controller import FingertipIk, FingertipIkController
+from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
+from scenex_drake.systems.tactile_array import TactileArray, finger_pads
+
+#: period of the planner, grid estimator and GP predictor (s)
+LOOP_PERIOD = 0.02
+
+
+@dataclass
+class ClosedLoop:
+    """The built closed-loop diagram and handles into it."""
+
+    diagram: object
+    station: Station
+    vision: VisionSystems
+    grid_estimator: GridEstimator
+    gp_predictor: GpPredictor
+    planner: ExplorationPlanner
+    ik: FingertipIkController
+    tactile: TactileArray
+    detector: ContactDetector
+    overlay: object
+    world_spec: GridSpec       # planning grid, origin in world xy
+    truth: np.ndarray          # true footprints on the planning grid (bool)
+    truth_fine: np.ndarray     # true footprints on the fine grid (bool)
+    start_cell: tuple
+
+
+def gp_config(scenario) -> GpConfig:
+    """The GP settings of a scenario: metres -> planning cells."""
+    e, cell = scenario.exploration, scenario.grid.coarse_cell
+    return GpConfig(kernel="se", length_scale=e.gp_length_scale / cell, signal_var=e.gp_signal_std ** 2,
+                    noise_var=e.gp_noise_std ** 2, seed=e.seed)
+
+
+def planner_config(scenario, strategy: str | None = None) -> PlannerConfig:
+    e = scenario.exploration
+    return PlannerConfig(strategy=strategy or e.strategy, alpha=e.alpha, delta=e.delta, n_samples=e.n_samples)
+
+
+def world_grid_spec(scenario) -> GridSpec:
+    """The planning grid with its origin moved from the table frame to world xy."""
+    if abs(scenario.table.yaw) > 1e-12:
+        raise ScenexError(f"table.yaw must be 0 for the closed loop (an axis-aligned table), "
+                          f"got {scenario.table.yaw}")
+    spec_T = scenario.grid.coarse_spec()
+    origin_W = scenario.to_world(np.array([spec_T.origin]))[0]
+    return GridSpec(spec_T.shape, spec_T.resolution, (float(origin_W[0]), float(origin_W[1])))
+
+
+def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budget: int | None = None) -> ClosedLoop:
+    """Builds the whole exploration diagram for ``scenario``.
+
+    Args:
+        scenario: a validated Scenario.
+        meshcat: a Meshcat (localhost) to draw the robot and the overlay in, or None.
+        strategy: overrides ``scenario.exploration.strategy``.
+        budget: overrides ``scenario.exploration.budget``.
+    """
+    e, t = scenario.exploration, scenario.touch
+    budget = e.budget if budget is None else int(budget)
+    if budget < 0:
+        raise ScenexError(f"budget must be >= 0 measurements, got {budget}")
+    spec_W = world_grid_spec(scenario)
+    builder = DiagramBuilder()
+    station = build_station(scenario, meshcat)
+    builder.AddSystem(station.diagram)
+    vision = add_vision(builder, station.diagram, scenario)
+
+    est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD))
+    builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))
+    gp = builder.AddSystem(GpPredictor(spec_W.shape, gp_config(scenario), update_period=LOOP_PERIOD))
+    builder.Connect(est.GetOutputPort("coarse_grid"), gp.GetInputPort("coarse_grid"))
+    builder.Connect(est.GetOutputPort("grid_version"), gp.GetInputPort("grid_version"))
+
+    # the arm's cell: where the fingertip is at q0
+    arm = station.arm_plant
+    ik_ctx = arm.CreateDefaultContext()
+    arm.SetPositions(ik_ctx, np.asarray(scenario.robot.iiwa_q0, float))
+    frame_F = arm.GetFrameByName(M.FINGERTIP_FRAME)
+    p_WF0 = frame_F.CalcPoseInWorld(ik_ctx).translation()
+    r, c, _ = spec_W.cell_of(p_WF0[None, :2])
+    start = (int(r[0]), int(c[0]))
+    p_WB = np.asarray(scenario.robot.base_position, float)
+    reachable = reachable_cells(spec_W, p_WB[:2], e.reach_radius)
+    planner = builder.AddSystem(ExplorationPlanner(
+        spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
+        fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed))
+    builder.Connect(est.GetOutputPort("coarse_grid"), planner.GetInputPort("coarse_grid"))
+    builder.Connect(est.GetOutputPort("grid_version"), planner.GetInputPort("grid_version"))
+    builder.Connect(gp.GetOutputPort("gp_variance"), planner.GetInputPort("gp_variance"))
+    builder.Connect(gp.GetOutputPort("gp_version"), planner.GetInputPort("gp_version"))
+    builder.Connect(planner.GetOutputPort("measurement"),
+                    est.GetInputPort("measurement"))
+
+    joints = [arm.GetJointByName(n) for n in M.IIWA_JOINTS]
+    ik = FingertipIk(arm, frame_F, joints, plant_context=ik_ctx, reach_radius=e.reach_radius,
+                     q_nominal=np.asarray(scenario.robot.iiwa_q0, float))
+    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=_speed_fraction(e)))
+    builder.Connect(planner.GetOutputPort("p_WF_desired"), ctrl.GetInputPort("p_WF_desired"))
+    builder.Connect(planner.GetOutputPort("motion_yaw"), ctrl.GetInputPort("motion_yaw"))
+    builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
+    builder.Connect(ctrl.GetOutputPort("iiwa_position"), station.diagram.GetInputPort("iiwa_position"))
+    builder.Connect(ctrl.GetOutputPort("at_target"), planner.GetInputPort("at_target"))
+    builder.Connect(ctrl.GetOutputPort("ik_failed"), planner.GetInputPort("ik_failed"))
+
+    period = 1.0 / t.sample_rate
+    tactile = builder.AddSystem(TactileArray(station.plant, station.scene_graph.model_inspector(),
+                                             finger_pads(M.EXPLORING_FINGER), period=period,
+                                             noise_std=t.noise_std, seed=t.seed))
+    builder.Connect(station.diagram.GetOutputPort("contact_results"), tactile.GetInputPort("contact_results"))
+    builder.Connect(station.diagram.GetOutputPort("body_poses"), tactile.GetInputPort("body_poses"))
+    sizes = {p.name: p.rows * p.cols for p in tactile.pads}
+    detector = builder.AddSystem(ContactDetector(sizes, period=period, n_calibration=t.calibration_frames,
+                                                 config=HapticConfig(quantile=t.phi_quantile)))
+    for name in sizes:
+        builder.Connect(tactile.GetOutputPort(f"{name}_pressure"), detector.GetInputPort(f"{name}_pressure"))
+    mux = builder.AddSystem(Multiplexer([1, 2, 1]))
+    mux.set_name("haptic")
+    builder.Connect(detector.GetOutputPort("contact"), mux.get_input_port(0))
+    builder.Connect(detector.GetOutputPort("likelihoods"), mux.get_input_port(1))
+    builder.Connect(detector.GetOutputPort("calibrated"), mux.get_input_port(2))
+    builder.Connect(mux.get_output_port(), planner.GetInputPort("haptic"))
+
+    overlay = None
+    if meshcat is not None:
+        from scenex_drake.systems.meshcat_overlay import MeshcatOverlay
+        overlay = builder.AddSystem(MeshcatOverlay(meshcat, spec_W, scenario.table.height,
+                                                   variance_max=gp_config(scenario).signal_var))
+        builder.Connect(est.GetOutputPort("coarse_grid"), overlay.GetInputPort("coarse_grid"))
+        builder.Connect(gp.GetOutputPort("gp_probability"), overlay.GetInputPort("gp_probability"))
+        builder.Connect(gp.GetOutputPort("gp_variance"), overlay.GetInputPort("gp_variance"))
+        builder.Connect(planner.GetOutputPort("path"), overlay.GetInputPort("path"))
+        builder.Connect(planner.GetOutputPort("measurement"), overlay.GetInputPort("measurement"))
+
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    spec_T = scenario.grid.coarse_spec()
+    truth = _union(object_footprints(scenario, spec_T, station.object_configs), spec_T.shape)
+    fine_T = scenario.grid.fine_spec()
+    truth_fine = _union(object_footprints(scenario, fine_T, station.object_configs), fine_T.shape)
+    return ClosedLoop(diagram, station, vision, est, gp, planner, ctrl, tactile, detector, overlay,
+                      spec_W, truth, truth_fine, start)
+
+
+def _union(masks: dict, shape) -> np.ndarray:
+    out = np.zeros(shape, dtype=bool)
+    for m in masks.values():
+        out |= m
+    return out
+
+
+def _speed_fraction(e) -> float:
+    """Fraction of the joint velocity limits for the sweep (the IK controller's speed knob)."""
+    return float(np.clip(getattr(e, "speed_fraction", 0.25), 1e-3, 1.0))

@@ -1,0 +1,222 @@
+"""One closed-loop exploration run: vision, then touch until done; results on disk as they come.
+
+Files written to the output folder:
+
+* ``measurements.jsonl``: one JSON object per haptic measurement, appended
+  as soon as the GP reflects it (an interrupted run keeps them);
+* ``metrics.json``: the summary (see :func:`run_exploration`);
+* ``grid_vision.png``, ``grid_final.png``, ``grid_gp_mean.png``,
+  ``grid_gp_variance.png`` (and ``grid_fine_*.png``);
+* ``recording.html``: a self-contained Meshcat replay (when recording).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+from tqdm import tqdm
+
+from scenex_drake.core.metrics import auc
+from scenex_drake.errors import ScenexError
+from scenex_drake.plots import save_grid_png
+from scenex_drake.core.gp import GridGP
+from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
+from scenex_drake.sim.vision import observe_scene
+from scenex_drake.systems.planner import STATUS_FIELDS
+
+#: simulated seconds allowed per measurement of the budget, and for start-up
+SECONDS_PER_MEASUREMENT = 6.0
+STARTUP_SECONDS = 10.0
+
+
+def _grid_auc(prob, truth) -> float:
+    truth = np.asarray(truth, bool)
+    if truth.all() or not truth.any():
+        return float("nan")
+    return float(auc(np.asarray(prob).ravel(), truth.ravel()))
+
+
+def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None, record=True,
+                    progress=True, max_sim_time=None) -> dict:
+    """Runs Algorithm 1 in the Drake diagram and writes the results.
+
+    Args:
+        scenario: a validated Scenario.
+        out_dir: output folder (created).
+        strategy, budget: override the scenario's exploration settings; budget
+            0 stops after vision.
+        meshcat: a Meshcat on localhost (needed for ``recording.html``), or None.
+        record: record the run for the HTML replay (needs ``meshcat``).
+        max_sim_time: stop after this many simulated seconds (default: from the budget).
+
+    Returns:
+        The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
+        ``measurements`` [{index, sim_time, cell, contact, og_auc, gp_auc}],
+        ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
+        ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
+    say(f"[simulate] building the closed-loop diagram for {scenario.name!r}")
+    loop = build_closed_loop(scenario, meshcat, strategy=strategy, budget=budget)
+    strategy = strategy or scenario.exploration.strategy
+    budget = scenario.exploration.budget if budget is None else int(budget)
+    diagram = loop.diagram
+    context = diagram.CreateDefaultContext()
+    station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
+    loop.station.diagram.GetInputPort("head_position").FixValue(
+        station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
+
+    say(f"[simulate] vision: {len(scenario.head.fixations)} fixations")
+    vis = observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=progress, keep_images=False)
+    vision_og_auc = _grid_auc(vis.coarse.prob(), loop.truth)
+    vision_fine_auc = _grid_auc(vis.fine.prob(), loop.truth_fine)
+    extent_T = _extent(scenario)
+    save_grid_png(out / "grid_vision.png", vis.coarse.prob(), vis.coarse.observed, truth=loop.truth,
+                  title=f"planning grid after vision (AUC {vision_og_auc:.3f})", extent=extent_T)
+    save_grid_png(out / "grid_fine_vision.png", vis.fine.prob(), vis.fine.observed, truth=loop.truth_fine,
+                  title=f"fine stereo grid after vision (AUC {vision_fine_auc:.3f})", extent=extent_T)
+    say(f"[simulate] vision done: planning-grid AUC {vision_og_auc:.3f}, fine-grid AUC {vision_fine_auc:.3f}, "
+        f"{int(vis.coarse.observed.sum())}/{vis.coarse.observed.size} planning cells known")
+
+    rows: list[dict] = []
+    status = {k: 0 for k in STATUS_FIELDS}
+    sim_time = 0.0
+    if budget > 0:
+        rows, status, sim_time = _touch(loop, diagram, context, out, budget, meshcat if record else None,
+                                        progress, max_sim_time)
+    elif meshcat is not None and record:
+        diagram.ForcedPublish(context)  # the scene and the vision grid, for the replay
+        (out / "recording.html").write_text(meshcat.StaticHtml())
+    gctx = loop.gp_predictor.GetMyContextFromRoot(context)
+    grids = loop.grid_estimator.grids_from_context(loop.grid_estimator.GetMyContextFromRoot(context))
+    if budget == 0 or grids.coarse.observed.sum() == 0:
+        grids.fine = vis.fine
+        grids.coarse = vis.coarse
+    n = loop.world_spec.size
+    shape = loop.world_spec.shape
+    gp_p = np.asarray(loop.gp_predictor.GetOutputPort("gp_probability").Eval(gctx)).reshape(shape)
+    gp_mean = np.asarray(loop.gp_predictor.GetOutputPort("gp_mean").Eval(gctx)).reshape(shape)
+    gp_var = np.asarray(loop.gp_predictor.GetOutputPort("gp_variance").Eval(gctx)).reshape(shape)
+    if float(loop.gp_predictor.GetOutputPort("gp_version").Eval(gctx)[0]) < 0 and grids.coarse.observed.any():
+        # vision only: the GP predictor never ran in the simulation; predict the vision grid directly
+        gp = GridGP(shape, gp_config(scenario))
+        gp.fit_grid(grids.coarse.prob(), grids.coarse.observed, rng=np.random.default_rng(scenario.exploration.seed))
+        gp_mean, gp_var = (np.reshape(a, shape) for a in gp.predict())
+        gp_p = np.reshape(gp.prob(), shape)
+    final_og = _grid_auc(grids.coarse.prob(), loop.truth)
+    final_gp = _grid_auc(gp_p, loop.truth)
+    save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
+                  title=f"planning grid, final ({status['n_measurements']} measurements, AUC {final_og:.3f})",
+                  extent=extent_T)
+    save_grid_png(out / "grid_fine_final.png", grids.fine.prob(), grids.fine.observed, truth=loop.truth_fine,
+                  title="fine stereo grid, final", extent=extent_T)
+    save_grid_png(out / "grid_gp_mean.png", gp_p, None, truth=loop.truth,
+                  title=f"GP prediction P(occ) = Phi(mean) (AUC {final_gp:.3f})", extent=extent_T)
+    save_grid_png(out / "grid_gp_variance.png", gp_var, kind="field", title="GP predictive variance",
+                  extent=extent_T)
+    wall = time.perf_counter() - wall0
+    metrics = {
+        "scenario": scenario.name,
+        "strategy": strategy,
+        "budget": budget,
+        "vision_og_auc": vision_og_auc,
+        "vision_fine_og_auc": vision_fine_auc,
+        "measurements": rows,
+        "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": int(status["n_measurements"]),
+                  "contacts": int(status["n_contacts"]), "replans": int(status["n_replans"]),
+                  "unreachable": int(status["n_unreachable"]), "done": bool(status["done"]),
+                  "known_cells": int(grids.coarse.observed.sum()), "cells": n},
+        "wall_time_s": wall,
+        "sim_time_s": sim_time,
+        "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
+        "grid": {"shape": list(shape), "cell": scenario.grid.coarse_cell, "fine_factor": scenario.grid.fine_factor},
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, allow_nan=True))
+    return metrics
+
+
+def _extent(scenario):
+    spec = scenario.grid.coarse_spec()
+    x0, y0 = spec.origin
+    w, d = spec.extent
+    return (x0, x0 + w, y0, y0 + d)
+
+
+def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time):
+    """Simulates the haptic exploration; returns (rows, status, sim seconds)."""
+    planner, est, gp = loop.planner, loop.grid_estimator, loop.gp_predictor
+    p_ctx = planner.GetMyContextFromRoot(context)
+    g_ctx = gp.GetMyContextFromRoot(context)
+    e_ctx = est.GetMyContextFromRoot(context)
+    n = loop.world_spec.size
+    log = (out / "measurements.jsonl").open("w")
+    rows: list[dict] = []
+    pending: dict[int, dict] = {}
+    state = {"last_seq": 0, "t_done": None}
+    bar = tqdm(total=budget, desc="[simulate] haptic measurements", unit="meas", disable=not progress)
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        m = planner.GetOutputPort("measurement").Eval(p_ctx)
+        seq = int(m[0])
+        if seq > state["last_seq"]:
+            pending[seq] = {"index": seq, "sim_time": t, "cell": [int(m[1]), int(m[2])],
+                            "contact": bool(m[3] > 0.5)}
+            state["last_seq"] = seq
+        if pending:
+            v = int(gp.GetOutputPort("gp_version").Eval(g_ctx)[0])
+            ready = [s for s in pending if s <= v]
+            if ready:
+                grid = est.GetOutputPort("coarse_grid").Eval(e_ctx)
+                gp_p = gp.GetOutputPort("gp_probability").Eval(g_ctx)
+                og, gpa = _grid_auc(grid[:n], loop.truth), _grid_auc(gp_p, loop.truth)
+                for s in sorted(ready):
+                    row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa}
+                    rows.append(row)
+                    log.write(json.dumps(row) + "\n")
+                    log.flush()
+                    bar.update(1)
+                    bar.set_postfix(og_auc=f"{og:.3f}", gp_auc=f"{gpa:.3f}", contacts=sum(r["contact"] for r in rows))
+        status = planner.GetOutputPort("status").Eval(p_ctx)
+        if status[0] > 0.5 and not pending:
+            if state["t_done"] is None:
+                state["t_done"] = t
+            elif t - state["t_done"] > 0.1:   # let the last update reach the grid and the GP
+                return EventStatus.ReachedTermination(planner, "exploration finished")
+        return EventStatus.Succeeded()
+
+    simulator = Simulator(diagram, context)
+    simulator.set_monitor(monitor)
+    visualizer = _visualizer(loop)
+    if meshcat is not None and visualizer is not None:
+        visualizer.StartRecording(False)
+    simulator.Initialize()
+    t_max = max_sim_time or (STARTUP_SECONDS + SECONDS_PER_MEASUREMENT * budget)
+    try:
+        simulator.AdvanceTo(t_max)
+    except RuntimeError as exc:
+        raise ScenexError(f"the simulation failed at t = {context.get_time():.3f} s: {exc}") from None
+    finally:
+        bar.close()
+        log.close()
+    if meshcat is not None and visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        (out / "recording.html").write_text(meshcat.StaticHtml())
+    status = dict(zip(STATUS_FIELDS, planner.GetOutputPort("status").Eval(p_ctx)))
+    return rows, status, context.get_time()
+
+
+def _visualizer(loop):
+    try:
+        return loop.station.diagram.GetSubsystemByName("meshcat_visualizer")
+    except RuntimeError:
+        return None

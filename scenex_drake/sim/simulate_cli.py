@@ -1,0 +1,75 @@
+"""``scenex simulate``: the main job, the closed-loop tabletop exploration."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from scenex_drake import DIAGRAMS_DIR
+from scenex_drake.errors import ScenexError
+
+HELP = ("Run the multi-modal exploration of Algorithm 1 in Drake: the stereo head looks at the "
+        "table (vision), then the arm sweeps one finger over the unknown cells with the chosen "
+        "strategy until the reachable unknown space is empty or the budget is spent (touch). "
+        "Writes OUT/metrics.json, OUT/measurements.jsonl (as they come), OUT/recording.html "
+        "(self-contained Meshcat replay) and OUT/grid_*.png.")
+
+DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_paper_demo.yaml"
+STRATEGIES = ("stc", "u1", "u2", "u3", "random")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
+                        help="scenario YAML file (see diagrams/)")
+    parser.add_argument("--strategy", choices=STRATEGIES, default=None,
+                        help="exploration strategy (default: the scenario's)")
+    parser.add_argument("--budget", type=int, default=None,
+                        help="haptic measurements allowed; 0 = vision only (default: the scenario's)")
+    parser.add_argument("--out", default="out/simulate", help="output folder")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="serve Meshcat live on localhost, print its URL and wait for Ctrl-C at the end")
+    parser.add_argument("--port", type=int, default=0, help="Meshcat port on localhost (0 = the first free one)")
+    parser.add_argument("--no-record", action="store_true", help="do not write recording.html")
+    parser.add_argument("--max-sim-time", type=float, default=None,
+                        help="stop after this many simulated seconds (default: from the budget)")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def run(args) -> int:
+    from scenex_drake.sim.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    if args.budget is not None and args.budget < 0:
+        raise ScenexError(f"--budget must be >= 0 measurements, got {args.budget}")
+    if args.max_sim_time is not None and not args.max_sim_time > 0:
+        raise ScenexError(f"--max-sim-time must be > 0 s, got {args.max_sim_time}")
+    if not 0 <= args.port <= 65535:
+        raise ScenexError(f"--port must be in [0, 65535], got {args.port}")
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from scenex_drake.sim.exploration_run import run_exploration
+
+    meshcat = None
+    if args.meshcat or not args.no_record:
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port or None))
+        if args.meshcat:
+            print(f"[simulate] Meshcat at {meshcat.web_url()}", flush=True)
+    try:
+        m = run_exploration(scenario, args.out, strategy=args.strategy, budget=args.budget, meshcat=meshcat,
+                            record=not args.no_record, progress=not args.quiet, max_sim_time=args.max_sim_time)
+    except MemoryError:
+        raise ScenexError("out of memory during the simulation") from None
+    f = m["final"]
+    print(f"[simulate] {m['scenario']} / {m['strategy']}: vision AUC {m['vision_og_auc']:.3f} -> "
+          f"final grid AUC {f['og_auc']:.3f}, GP AUC {f['gp_auc']:.3f}; {f['measurements']} measurements, "
+          f"{f['contacts']} contacts, {f['replans']} plans, {f['unreachable']} unreachable; "
+          f"{m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.1f} s (RTF {m['real_time_factor']:.2f})")
+    print(f"[simulate] results in {Path(args.out).resolve()}")
+    if args.meshcat:
+        import time
+        print("[simulate] Meshcat still serving; press Ctrl-C to quit", flush=True)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return 0
