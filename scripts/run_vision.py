@@ -28,17 +28,23 @@ def main(argv=None) -> int:
                         help="output directory (default: out/vision/<scenario name>)")
     parser.add_argument("--fovea-radius", type=float, default=None,
                         help="override vision.fovea_radius (m): only points this close to a fixation are used")
+    parser.add_argument("--fixate-objects", action="store_true",
+                        help="replace head.fixations by one fixation at the centre of each visible object")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:
         from scenex_drake.sim.scenario import load_scenario
-        from scenex_drake.sim.vision import run_vision, save_run, summarize
+        from scenex_drake.sim.vision import fixations_on_objects, run_vision, save_run, summarize
 
         scenario = load_scenario(Path(args.scenario))
         if args.fovea_radius is not None:
             if not args.fovea_radius > 0:
                 raise ScenexError(f"--fovea-radius must be > 0 m, got {args.fovea_radius}")
             scenario.vision = dataclasses.replace(scenario.vision, fovea_radius=args.fovea_radius)
+        if args.fixate_objects:
+            scenario.head.fixations = fixations_on_objects(scenario)
+            if not scenario.head.fixations:
+                raise ScenexError("--fixate-objects: the scenario has no visible object to fixate")
         out = args.out or Path("out") / "vision" / scenario.name
         run = run_vision(scenario, progress=not args.no_progress)
         files = save_run(run, out)

@@ -6,7 +6,7 @@ import pytest
 from scenex_drake import DIAGRAMS_DIR
 from scenex_drake.core.grid import expit
 from scenex_drake.sim.scenario import load_scenario
-from scenex_drake.sim.vision import object_footprints, run_vision, save_run, summarize
+from scenex_drake.sim.vision import fixations_on_objects, object_footprints, run_vision, save_run, summarize
 from scenex_drake.systems.grid_estimator import GridEstimator
 from scenex_drake.vision.projection import pack_grid
 from scenex_drake.vision.report import UNKNOWN_RGB
@@ -97,3 +97,11 @@ def test_outputs_written_as_fig2(demo, tmp_path):
     assert tuple(img[(rows - 1 - r) * 6 + 3, c * 6 + 3]) == UNKNOWN_RGB  # +y up in the image
     r, c = np.argwhere(fp["red_box"] & (run.fine.prob() > 0.5))[0]
     assert img[(rows - 1 - r) * 6 + 3, c * 6 + 3].max() < 40  # occupied = dark
+
+
+def test_fixations_on_objects_match_the_hand_picked_ones(demo):
+    scenario, run, _ = demo
+    auto = fixations_on_objects(scenario, run.station.object_configs)
+    assert len(auto) == 2  # the hidden ellipsoid gets no fixation
+    for a, f in zip(auto, scenario.head.fixations):
+        assert np.allclose(a.point, f.point, atol=1e-9)

@@ -316,3 +316,21 @@ def save_run(run: VisionRun, out_dir) -> dict:
                         coarse_prob=run.coarse.prob(), coarse_known=run.coarse.observed)
     files["grids"] = out / "grids.npz"
     return files
+
+
+def fixations_on_objects(scenario, objects=None) -> list:
+    """One fixation per visible object, at its centre (the paper picks fixations by hand).
+
+    Args:
+        scenario: the Scenario (table height and objects).
+        objects: ObjectConfigs to use (default: ``scenario.all_objects()``);
+            invisible ones are skipped.
+
+    Returns:
+        a list of ``Fixation`` with ``point`` set, in object order.
+    """
+    from scenex_drake.sim.scenario import Fixation
+
+    objs = objects if objects is not None else scenario.all_objects()
+    return [Fixation(point=[float(o.position[0]), float(o.position[1]), scenario.table.height + o.height() / 2])
+            for o in objs if o.visible]
