@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.core.session import ExplorationSession
+from scenex_drake.errors import ScenexError
+
+
+def _grid(shape):
+    return np.full(shape, 0.5), np.zeros(shape, bool)
+
+
+def test_stc_walk_without_contacts_measures_every_cell_once_and_returns():
+    shape = (4, 6)
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    prob, known = _grid(shape)
+    path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    assert s.n_replans == 1 and len(path) == 24
+    seen = []
+    while s.moving():
+        m = s.on_measured(False, 0.1, 0.9)
+        seen.append((m.row, m.col))
+    assert len(set(seen)) == 24 and s.needs_plan == 1
+    assert (s.row, s.col) == (0, 0)          # the tour ends where it started
+    assert s.n_measurements == 24 and s.seq == 24
+
+
+def test_contact_keeps_the_arm_in_its_cell_and_asks_for_a_plan():
+    shape = (4, 4)
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    prob, known = _grid(shape)
+    s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    first = s.target_cell()
+    s.on_measured(False, 0.1, 0.9)
+    second = s.target_cell()
+    m = s.on_measured(True, 0.99, 0.01)
+    assert (m.row, m.col) == second and m.contact and m.seq == 2
+    assert (s.row, s.col) == first and s.needs_plan == 1 and not s.moving()
+    assert s.target_cell() == first and s.n_contacts == 1
+    # the contact cell is now known occupied: the next plan avoids it
+    prob[second], known[second] = 0.99, True
+    known[first] = True
+    prob[first] = 0.1
+    path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    assert len(path) > 0 and not any(tuple(c) == second for c in path)
+
+
+def test_state_vector_round_trip():
+    shape = (3, 5)
+    s = ExplorationSession(shape, (1, 2), np.ones(shape, bool), budget=7)
+    prob, known = _grid(shape)
+    s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    s.on_measured(False, 0.2, 0.8)
+    s.on_unreachable()
+    v = s.to_vector()
+    t = ExplorationSession(shape, (0, 0), np.ones(shape, bool), budget=7).from_vector(v)
+    np.testing.assert_array_equal(t.to_vector(), v)
+    assert (t.row, t.col, t.n_measurements, t.n_unreachable) == (s.row, s.col, 1, 1)
+
+
+def test_budget_and_unreachable_own_cell():
+    shape = (3, 3)
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool), budget=2)
+    prob, known = _grid(shape)
+    s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    s.on_measured(False, 0.2, 0.8)
+    s.on_measured(False, 0.2, 0.8)
+    assert s.done == 1 and not s.moving()
+    # IK cannot reach the arm's own start cell: it moves to the nearest other one
+    s2 = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    s2.on_unreachable()
+    assert s2.unreachable[0, 0] and (s2.row, s2.col) in {(0, 1), (1, 0)} and s2.needs_plan == 1
+    with pytest.raises(ScenexError, match="budget"):
+        ExplorationSession(shape, (0, 0), np.ones(shape, bool), budget=-1)
+    with pytest.raises(ScenexError, match="outside"):
+        ExplorationSession(shape, (5, 0), np.ones(shape, bool))
+
+
+def test_unreachable_cells_are_blocked_and_nothing_left_means_done():
+    shape = (2, 2)
+    reach = np.array([[True, False], [False, False]])
+    s = ExplorationSession(shape, (0, 0), reach)
+    prob, known = _grid(shape)
+    known[0, 0] = True
+    prob[0, 0] = 0.1
+    path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    assert len(path) == 0 and s.done == 1
