@@ -136,3 +136,33 @@ def test_fixation_along_the_optical_axis_uses_the_image_centre(scene, segmented)
     iou = _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name])
     print(f"centre-fixation IoU {iou:.3f}")
     assert iou >= 0.8
+
+
+def test_periodic_segmentation_follows_the_stereo_sample(scene):
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from scenex_drake.systems.stereo_depth import StereoDepth
+
+    v = scene.views[0]
+    builder = DiagramBuilder()
+    stereo = builder.AddSystem(StereoDepth(scene.intrinsics, scene.baseline, period=0.1))
+    segm = builder.AddSystem(Segmentation(scene.intrinsics, scene.baseline, period=0.1, offset=0.05))
+    builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    for port, rgb in (("left_color_image", v.left), ("right_color_image", v.right)):
+        im = ImageRgba8U(rgb.shape[1], rgb.shape[0])
+        im.mutable_data[:, :, :3] = rgb
+        im.mutable_data[:, :, 3] = 255
+        stereo.GetInputPort(port).FixValue(stereo.GetMyMutableContextFromRoot(ctx), im)
+    stereo.GetInputPort("X_WC_left").FixValue(stereo.GetMyMutableContextFromRoot(ctx), RigidTransform(v.X_WC))
+    segm.GetInputPort("fixation").FixValue(segm.GetMyMutableContextFromRoot(ctx), np.r_[v.target, 0.0])
+    sim.AdvanceTo(0.07)  # stereo at t = 0, segmentation at t = 0.05 on that sample
+    sctx = segm.GetMyContextFromRoot(ctx)
+    assert segm.GetOutputPort("segment_count").Eval(sctx)[0] == 1
+    labels = segm.GetOutputPort("label_image").Eval(sctx)
+    assert _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name]) >= 0.8

@@ -66,15 +66,19 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
         station: the station Diagram (already added to ``builder``).
         scenario: its Scenario (camera, grid, table pose).
         params: vision settings (default: from ``scenario.vision``).
-        period: when given, stereo and segmentation also run periodically;
-            otherwise only on forced updates (see :func:`observe_scene`).
+        period: when given, stereo (at 0, period, ...) and segmentation (half
+            a period later) also run periodically; otherwise only on forced
+            updates (see :func:`observe_scene`). Aggregation and projection
+            always run on forced updates only.
 
     The Segmentation ``fixation`` input is left unconnected: fix it per view.
     """
     params = params or vision_params(scenario)
     intr, B = camera_intrinsics(scenario), scenario.camera.baseline
     stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, period=period, max_depth=params.max_depth))
-    segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period))
+    # half a period later, so each segmentation sees the stereo sample just taken
+    segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period,
+                                          offset=0.5 * period if period else 0.0))
     agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))
     g = scenario.grid
     proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), params.projection))

@@ -14,9 +14,13 @@ from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 class Segmentation(LeafSystem):
     """Björkman–Kragic figure/ground/plane segmentation around the fixation.
 
-    Runs in a discrete update (forced, and periodic when ``period`` is given)
-    on the current stereo view and stores the label image as discrete state;
-    one object hypothesis per fixation.
+    Runs in a discrete update (forced, and periodic with ``period`` and
+    ``offset`` when ``period`` is given) on the current stereo view and stores
+    the label image as discrete state; one object hypothesis per fixation.
+    Simultaneous discrete updates read the old state, so a periodic
+    segmentation should run after (``offset`` > 0) the stereo sample it uses.
+    ``labelled_points`` pairs the stored labels with the *current* stereo
+    view: update both together.
 
     Input ports:
         stereo_view: StereoView (abstract), e.g. StereoDepth's output.
@@ -35,7 +39,7 @@ class Segmentation(LeafSystem):
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
                  params: seg.SegmentationParams = seg.SegmentationParams(), period: float | None = None,
-                 name: str = "segmentation"):
+                 offset: float = 0.0, name: str = "segmentation"):
         super().__init__()
         self.set_name(name)
         self.intrinsics, self.baseline, self.params = intrinsics, float(baseline), params
@@ -50,7 +54,7 @@ class Segmentation(LeafSystem):
         self._meta = self.DeclareDiscreteState(np.array([0.0, 0.0]))
         self.DeclareForcedDiscreteUpdateEvent(self._segment)
         if period is not None:
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._segment)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._segment)
         labels_ticket = self.discrete_state_ticket(self._labels)
         self.DeclareAbstractOutputPort("label_image", lambda: AbstractValue.Make(np.zeros((h, w), np.int8)),
                                        self._calc_labels, prerequisites_of_calc={labels_ticket})
