@@ -11,8 +11,9 @@ x = 0.33 m towards x = 0.37 m. Two cases:
   run.
 
 Each case runs with and without TactileArray + ContactDetector
-(``scenex_drake.sim.touch.add_touch``, TouchConfig defaults unless set) in the
-same process; only ``Simulator.AdvanceTo`` is timed (station build excluded).
+(``scenex_drake.sim.touch.add_touch``, TouchConfig defaults unless set; the
+detector's ``contact`` and ``likelihoods`` logged every frame) in the same
+process; only ``Simulator.AdvanceTo`` is timed (station build excluded).
 Printed: median wall time per simulated second over ``--repeats`` runs, the
 ratio with/without, the extra wall time per tactile frame, and the median
 process CPU time per simulated second (steadier than wall time when other
@@ -34,7 +35,7 @@ import numpy as np
 def _run(with_touch: bool, with_block: bool, args) -> tuple[float, float, int]:
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
     from scenex_drake.sim.scenario import ObjectConfig, Scenario, TouchConfig
     from scenex_drake.sim.station import build_station
@@ -51,7 +52,10 @@ def _run(with_touch: bool, with_block: bool, args) -> tuple[float, float, int]:
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     if with_touch:
-        add_touch(builder, station, TouchConfig(sample_rate=args.rate, noise_std=args.noise, seed=args.seed))
+        _, det = add_touch(builder, station, TouchConfig(sample_rate=args.rate, noise_std=args.noise, seed=args.seed))
+        # a consumer pulls z_t and the likelihoods every frame, as the exploration loop does
+        LogVectorOutput(det.GetOutputPort("contact"), builder, publish_period=1.0 / args.rate)
+        LogVectorOutput(det.GetOutputPort("likelihoods"), builder, publish_period=1.0 / args.rate)
     src = builder.AddSystem(TrajectorySource(traj))
     builder.Connect(src.get_output_port(), station.diagram.GetInputPort("iiwa_position"))
     sim = Simulator(builder.Build())

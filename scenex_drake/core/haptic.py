@@ -198,12 +198,21 @@ def mahalanobis(h, profile: NoiseProfile) -> np.ndarray:
     Returns:
         d, a float for one frame or shape (n,) for many.
     """
+    return mahalanobis_cholesky(h, profile.mean, profile.chol)
+
+
+def mahalanobis_cholesky(h, mean, chol) -> np.ndarray:
+    """Eq. 1 from mu and the lower Cholesky factor L of Sigma directly.
+
+    ``d = ||L^-1 (h - mu)||``; same shapes as :func:`mahalanobis`.
+    """
     h = np.asarray(h, dtype=float)
+    mean = np.asarray(mean, dtype=float)
     single = h.ndim == 1
     hh = np.atleast_2d(h)
-    if hh.shape[-1] != profile.dim:
-        raise ScenexError(f"tactile frame has {hh.shape[-1]} taxels, the noise profile expects {profile.dim}")
-    y = scipy.linalg.solve_triangular(profile.chol, (hh - profile.mean).T, lower=True, check_finite=False)
+    if hh.shape[-1] != mean.shape[0]:
+        raise ScenexError(f"tactile frame has {hh.shape[-1]} taxels, the noise profile expects {mean.shape[0]}")
+    y = scipy.linalg.solve_triangular(chol, (hh - mean).T, lower=True, check_finite=False)
     d = np.sqrt(np.einsum("ij,ij->j", y, y))
     return float(d[0]) if single else d
 

@@ -9,7 +9,7 @@ from scenex_drake.core.haptic import (
     HapticConfig,
     NoiseProfile,
     log_likelihoods,
-    mahalanobis,
+    mahalanobis_cholesky,
     profile_threshold,
 )
 from scenex_drake.errors import ScenexError
@@ -138,12 +138,15 @@ class ContactDetector(LeafSystem):
     # --- per-frame evaluation ----------------------------------------------------
     def _evaluate(self, context):
         """(calibrated, d (n,), phi (n,), log P(h|occ) (n,), log P(h|emp) (n,))."""
-        profiles = self.profiles(context)
         n = len(self._names)
-        if profiles is None:
+        if context.get_discrete_state(self._meta).get_value()[1] <= 0:
             z = np.zeros(n)
             return False, z, z, z, z
-        d = np.array([mahalanobis(p.Eval(context), prof) for p, prof in zip(self._inputs, profiles)])
+        d = np.empty(n)
+        for i, (port, idx, k) in enumerate(zip(self._inputs, self._pad_state, self._sizes)):
+            s = context.get_discrete_state(idx).get_value()
+            o = self._n_cal * k
+            d[i] = mahalanobis_cholesky(port.Eval(context), s[o : o + k], s[o + k : o + k + k * k].reshape(k, k))
         phi = self._thresholds(context)
         lo, le = log_likelihoods(d, phi, self._cfg)
         return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
