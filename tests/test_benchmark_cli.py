@@ -41,12 +41,16 @@ def test_results_json_keys_values_and_files(tiny_run):
             assert len(s[key]) == 4 and all(np.isfinite(s[key]))
         # every curve starts from the camera map
         assert s["og_auc_mean"][0] == pytest.approx(cam["og_auc"]["mean"], abs=1e-12)
-        assert s["gp_auc_mean"][0] == pytest.approx(cam["gp_auc"]["mean"], abs=1e-12)
+        # ... and from the same exploration GP (fewer training cells than the camera-only one)
+        assert s["gp_auc_mean"][0] == res["strategies"]["stc"]["gp_auc_mean"][0]
+        assert cam["og_auc"]["mean"] < s["gp_auc_mean"][0] <= cam["gp_auc"]["mean"] + 0.02
         assert s["og_auc_mean"][-1] > s["og_auc_mean"][0]
         assert s["n_measurements_mean"] == 30
     cfg = res["config"]
     assert cfg["exploration"]["budget"] == 30 and cfg["n_scenes"] == 2 and cfg["seed"] == 0
-    assert cfg["gp_configs"]["nn"]["kernel"] == "nn" and cfg["planner_configs"]["u3"]["delta"] > 0
+    assert cfg["camera_gp_configs"]["nn"]["kernel"] == "nn" and cfg["camera_gp_configs"]["se"]["n_train"] is None
+    assert cfg["exploration_gp_config"]["n_train"] == 500 and cfg["planner_configs"]["u3"]["delta"] > 0
+    assert cfg["run"]["workers"] == 1
     for name in ("fig5a_utility_og.png", "fig5b_utility_gp.png", "fig5c_stc_vs_u3.png", "fig6_kernels_roc.png"):
         assert (tiny_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     curves = (tiny_run / "curves.csv").read_text().splitlines()

@@ -37,10 +37,10 @@ def add_arguments(parser) -> None:
                              "exploration uses se when listed, else the first")
     parser.add_argument("--scenes", type=int, default=50, help="number of synthetic scenes (ignored with --maps)")
     parser.add_argument("--budget", type=int, default=None,
-                        help="haptic measurements per scene (default: %g x the number of map cells, "
-                             "enough for STC to finish)" % BUDGET_PER_CELL)
+                        help="haptic measurements per scene; when not given, %g x the number of map cells "
+                             "(enough for STC to finish)" % BUDGET_PER_CELL)
     parser.add_argument("--record-every", type=int, default=None,
-                        help="measurements between two AUC checkpoints (default: budget/50, at least 10)")
+                        help="measurements between two AUC checkpoints; when not given, budget/50 (at least 10)")
     parser.add_argument("--seed", type=int, default=0, help="master seed; same seed, same numbers")
     parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (one scene each at a time)")
     parser.add_argument("--out", default="benchmark_out", help="output folder")

@@ -120,7 +120,7 @@ def write_plots(out: Path, res: dict) -> list[Path]:
         ax.plot(k["roc"]["fpr"], k["roc"]["tpr"], label=f"GP {kernel.upper()} (AUC {k['auc']:.3f})")
     ax.plot([0, 1], [0, 1], ":", color="0.6")
     ax.set(xlabel="false positive rate", ylabel="true positive rate",
-           title="Fig. 6: ROC after the camera (mean over scenes)")
+           title="Fig. 6: ROC after the camera")
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "fig6_kernels_roc.png", dpi=100)

@@ -47,11 +47,18 @@ class BenchmarkConfig:
         maps_dir: folder of user ground-truth maps, or None for synthetic.
         scene: scene generator and camera parameters.
         exploration: loop parameters (budget, cadence, touch model, ...).
-        gp: GpConfig fields other than the kernel (dict, GpConfig defaults
-            for anything absent). ``n_train=1000``: at most 1000 training
-            cells, drawn from the camera's known set and kept at that size
-            while measurements arrive (the GP then drops camera cells), so a
-            measurement's GP update costs the same at the end as at the start.
+        camera_gp: GpConfig fields other than the kernel (dict; GpConfig
+            defaults for anything absent) of the camera-only GP maps (Fig. 6
+            and the AUC table). ``n_train=None``: trained on every cell the
+            camera saw (one fit per scene and kernel, so no need to sample).
+        gp: GpConfig fields of the exploration GP. ``n_train=500``: at most
+            500 training cells, drawn from the camera's known set and kept at
+            that size while measurements arrive (the GP drops camera cells,
+            later the oldest ones), so a measurement's rank-one GP update
+            costs the same at the end of a run as at its start (~0.5 ms;
+            1000 cells cost ~3x more, which made the 50-scene run too slow
+            on 2 shared cores). Its AUC at t = 0 is therefore a little below
+            the camera-only GP's.
         planner: PlannerConfig fields other than the strategy (dict).
     """
 
@@ -63,16 +70,18 @@ class BenchmarkConfig:
     maps_dir: str | None = None
     scene: SceneConfig = field(default_factory=SceneConfig)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
-    gp: dict = field(default_factory=lambda: {"n_train": 1000})
+    camera_gp: dict = field(default_factory=lambda: {"n_train": None})
+    gp: dict = field(default_factory=lambda: {"n_train": 500})
     planner: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["strategies"] = list(self.strategies)
         d["kernels"] = list(self.kernels)
-        kernels = dict.fromkeys([*self.kernels, self.exploration_kernel])
-        d["gp_configs"] = {kern: {k: _jsonable(v) for k, v in asdict(_gp_config(self, kern)).items()}
-                           for kern in kernels}
+        d["camera_gp_configs"] = {kern: {k: _jsonable(v) for k, v in asdict(_gp_config(self, kern, True)).items()}
+                                  for kern in self.kernels}
+        d["exploration_gp_config"] = {k: _jsonable(v) for k, v in
+                                      asdict(_gp_config(self, self.exploration_kernel)).items()}
         d["planner_configs"] = {s: {k: _jsonable(v) for k, v in asdict(_planner_config(self, s)).items()}
                                 for s in self.strategies}
         return _jsonable(d)
@@ -94,10 +103,10 @@ def _jsonable(v):
     return v
 
 
-def _gp_config(config: BenchmarkConfig, kernel: str):
+def _gp_config(config: BenchmarkConfig, kernel: str, camera: bool = False):
     from scenex_drake.core.gp import GpConfig
 
-    return GpConfig(**{**config.gp, "kernel": kernel})
+    return GpConfig(**{**(config.camera_gp if camera else config.gp), "kernel": kernel})
 
 
 def _planner_config(config: BenchmarkConfig, strategy: str):
@@ -106,10 +115,10 @@ def _planner_config(config: BenchmarkConfig, strategy: str):
     return PlannerConfig(**{**config.planner, "strategy": strategy})
 
 
-def _make_gp(shape, config: BenchmarkConfig, kernel: str, grid, rng):
+def _make_gp(shape, config: BenchmarkConfig, kernel: str, grid, rng, camera: bool = False):
     from scenex_drake.core.gp import GridGP, targets_from_probabilities
 
-    gp_config = _gp_config(config, kernel)
+    gp_config = _gp_config(config, kernel, camera)
     gp = GridGP(shape, gp_config)
     return GpTracker(gp, grid, rng, lambda p: targets_from_probabilities(p, gp_config))
 
@@ -138,19 +147,16 @@ def run_scene(config: BenchmarkConfig, index: int, truth=None, name: str = "") -
                    "gp_auc": {}, "gp_auc_unknown": {}, "gp_roc_tpr": {}},
         "strategies": {},
     }
-    trackers = {}
-    for k, kernel in enumerate(config.kernels):
-        tracker = _make_gp(truth.shape, config, kernel, grid, _rng(config, index, 1, KERNELS.index(kernel)))
+    cam = out["camera"]
+    for kernel in config.kernels:
+        tracker = _make_gp(truth.shape, config, kernel, grid, _rng(config, index, 1, KERNELS.index(kernel)), True)
         prob = gp_map_probability(tracker.predict()[2].reshape(truth.shape), grid, config.exploration.gp_map)
-        cam = out["camera"]
         cam["gp_auc"][kernel] = auc(prob, truth)
         cam["gp_auc_unknown"][kernel] = auc(prob, truth, unknown)
         cam["gp_roc_tpr"][kernel] = roc_on_grid(prob, truth, FPR_GRID).tolist()
-        trackers[kernel] = tracker
-    base = trackers.get(config.exploration_kernel)
-    if base is None:
-        base = _make_gp(truth.shape, config, config.exploration_kernel, grid,
-                        _rng(config, index, 1, KERNELS.index(config.exploration_kernel)))
+    # the exploration GP is fitted once; every strategy starts from a copy of it
+    base = _make_gp(truth.shape, config, config.exploration_kernel, grid,
+                    _rng(config, index, 3, KERNELS.index(config.exploration_kernel)))
     for strategy in config.strategies:
         planner = make_planner(_planner_config(config, strategy))
         tracker = copy.deepcopy(base)
