@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from scenex_drake.errors import ScenexError
 from scenex_drake.vision.stereo import CameraIntrinsics, disparity_to_camera_points
@@ -259,7 +260,15 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
     dist_fix = np.linalg.norm(np.where(valid[..., None], pC_s, np.inf) - p_fix, axis=-1)
     # ROI: pixels with a 3D point near the fixation; invalid ones by image distance at fixation depth.
     roi_px = intrinsics.fx * params.roi_radius / p_fix[2]
-    in_roi = np.where(valid, dist_fix <= params.roi_radius, np.hypot(uu - u0, vv - v0) <= roi_px)
+    roi_valid = valid & (dist_fix <= params.roi_radius)
+    in_roi = roi_valid.copy()
+    if np.any(~valid) and np.any(valid):
+        # a stereo hole joins the window when it is near the fixation in the image
+        # and touches the window or its nearest valid pixel is in it (so holes in
+        # the sky beyond the table do not, but holes at object edges do)
+        _, (ri, ci) = ndimage.distance_transform_edt(~valid, return_indices=True)
+        touching = ndimage.binary_dilation(roi_valid, iterations=3)
+        in_roi |= ~valid & (np.hypot(uu - u0, vv - v0) <= roi_px) & (roi_valid[ri, ci] | touching)
     if not in_roi.any():
         raise ScenexError("the foveal window around the fixation is empty")
     # Only the foveal window carries evidence: run everything on its bounding box.
