@@ -55,10 +55,10 @@ class SegmentationParams:
         hist_pseudocount: pseudo count added to every histogram bin.
         init_radius: figure initialised from points within this distance (m)
             of the fixation point, minus plane inliers.
-        roi_radius: foveal window: only pixels whose 3D point lies within
-            this horizontal-ish distance (m, measured in the camera's image
-            plane at the fixation depth, i.e. |p - p_fix| over x, y, z) of the
-            fixation point are segmented; inf disables.
+        roi_radius: the foveal window: only pixels whose 3D point lies within
+            this distance (m) of the fixation point are segmented (stereo
+            holes join when they touch the window); the rest is UNSEEN and
+            gives no evidence to the grid.
         ransac_iterations: RANSAC samples for the initial plane.
         ransac_threshold: plane inlier tolerance (px of disparity).
         min_variance: variance floor (px^2) for every spatial Gaussian.

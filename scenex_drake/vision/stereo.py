@@ -132,7 +132,8 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, params: SgbmParams = 
     disp = raw.astype(np.float32) / 16.0
     disp[raw <= (params.min_disparity - 1) * 16] = np.nan
     disp[disp <= 0] = np.nan
-    # The leftmost num_disparities columns have no full search range.
+    # The leftmost columns have no full search range (OpenCV marks them invalid
+    # too; explicit here so the contract does not hang on that).
     disp[:, : params.min_disparity + params.num_disparities - 1] = np.nan
     return disp
 
