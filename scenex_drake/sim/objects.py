@@ -54,8 +54,13 @@ def _shape_xml(shape: str, size) -> str:
 
 
 def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
-               dissipation: float = 5.0, friction: float = 0.6) -> str:
-    """SDF text of one object: body ``<name>_body`` with origin at the shape centre."""
+               dissipation: float = 5.0, friction: float = 0.6, compliance: str = "compliant") -> str:
+    """SDF text of one object: body ``<name>_body`` with origin at the shape centre.
+
+    ``compliance`` 'compliant' (default) or 'rigid' hydroelastic; 'rigid' makes the
+    object-table contact a cheap point contact (rigid vs rigid falls back to
+    points) while the compliant pads still get a hydroelastic surface.
+    """
     ixx, iyy, izz = shape_inertia(obj.shape, obj.size, obj.mass)
     shape = _shape_xml(obj.shape, obj.size)
     r, g, b, a = obj.color
@@ -70,7 +75,7 @@ def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
         <material><diffuse>{r:.4g} {g:.4g} {b:.4g} {a:.4g}</diffuse>
           <drake:diffuse_map>{SPECKLE_URI}</drake:diffuse_map></material></visual>
       <collision name="{obj.name}_collision"><geometry>{shape}</geometry>
-        <drake:proximity_properties><drake:compliant_hydroelastic/>
+        <drake:proximity_properties><drake:{compliance}_hydroelastic/>
           <drake:hydroelastic_modulus>{modulus:.6g}</drake:hydroelastic_modulus>
           <drake:mesh_resolution_hint>{resolution_hint:.6g}</drake:mesh_resolution_hint>
           <drake:hunt_crossley_dissipation>{dissipation:.6g}</drake:hunt_crossley_dissipation>

@@ -44,7 +44,11 @@ class PlantConfig:
             2.1 contact faces per 3.4 mm taxel on a flat 1 mm press (0.006 gives
             6.6: the ellipsoid mesh refines in discrete levels).
         pad_hydroelastic_modulus: pad stiffness (Pa).
-        object_hydroelastic_modulus: object stiffness (Pa).
+        object_compliance: 'compliant' (issue 3: touched objects deform) or
+            'rigid' hydroelastic objects; rigid makes object-table contact a
+            point contact, which is cheaper (scripts/bench_station.py compares
+            both); pads stay compliant either way.
+        object_hydroelastic_modulus: object stiffness (Pa), compliant objects.
         object_resolution_hint: object mesh resolution (m).
         hunt_crossley_dissipation: for pads and objects (s/m).
         friction: Coulomb coefficient (static = dynamic) of objects.
@@ -56,6 +60,7 @@ class PlantConfig:
     contact_surface_representation: str = "polygon"
     pad_resolution_hint: float = 0.008
     pad_hydroelastic_modulus: float = 2e5
+    object_compliance: str = "compliant"
     object_hydroelastic_modulus: float = 1e6
     object_resolution_hint: float = 0.02
     hunt_crossley_dissipation: float = 5.0
@@ -591,6 +596,8 @@ def _validate(sc: Scenario) -> None:
     _need(p.contact_surface_representation in ("polygon", "triangle"),
           f"plant.contact_surface_representation must be 'polygon' or 'triangle', "
           f"got {p.contact_surface_representation!r}")
+    _need(p.object_compliance in ("compliant", "rigid"),
+          f"plant.object_compliance must be 'compliant' or 'rigid', got {p.object_compliance!r}")
     for name in ("pad_resolution_hint", "pad_hydroelastic_modulus", "object_hydroelastic_modulus",
                  "object_resolution_hint"):
         _positive(getattr(p, name), f"plant.{name}")

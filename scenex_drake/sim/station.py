@@ -252,7 +252,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
     for obj in object_configs:
         inst = parser.AddModelsFromString(
             object_sdf(obj, p.object_hydroelastic_modulus, p.object_resolution_hint,
-                       p.hunt_crossley_dissipation, p.friction), "sdf")[0]
+                       p.hunt_crossley_dissipation, p.friction, p.object_compliance), "sdf")[0]
         objects[obj.name] = inst
         z = t.height + obj.height() / 2 + OBJECT_DROP
         plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(f"{obj.name}_body", inst),
