@@ -106,7 +106,6 @@ def test_point_contact_lands_under_the_contact_point():
 
 
 def test_unknown_pad_geometry_is_reported():
-    builder, plant, ta, _, _ = build_rig(detector=False)
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     b2 = DiagramBuilder()
     p2, sg2 = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), b2)
@@ -143,7 +142,7 @@ def test_sdh2_hand_pad_frame_rows_along_the_finger_cols_across():
         plant.world_body(), RigidTransform([surface_x - 0.001 + 0.01, p_pad[1] + 0.015, p_pad[2] + 0.025]),
         Box(0.02, 0.03, 0.05), "object", props)
     plant.Finalize()
-    ta = builder.AddSystem(TactileArray(plant, sg.model_inspector()))  # default: finger f3
+    ta = builder.AddSystem(TactileArray(plant, sg.model_inspector(), noise_std=0.0))  # default: finger f3
     builder.Connect(plant.get_contact_results_output_port(), ta.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_poses_output_port(), ta.GetInputPort("body_poses"))
     sim = Simulator(builder.Build())

@@ -113,7 +113,7 @@ class TactileArray(LeafSystem):
         inspector: SceneGraphInspector,
         pads=None,
         period: float = 0.01,
-        noise_std: float = 0.0,
+        noise_std: float = 200.0,
         seed: int = 0,
         max_edge: float | None = None,
     ):
@@ -123,7 +123,9 @@ class TactileArray(LeafSystem):
             inspector: its SceneGraph's model inspector (pad geometries).
             pads: PadSpecs; default ``finger_pads("f3")``.
             period: sampling period (s).
-            noise_std: std of the additive Gaussian noise per taxel (Pa).
+            noise_std: std of the additive Gaussian noise per taxel (Pa); the
+                default, 200 Pa, is about 3 counts of a Weiss DSA pad (250 kPa
+                over ~3500 counts, MODEL_FACTS sec. 2). 0 gives noise-free images.
             seed: noise seed; the noise of sample k is drawn from
                 ``default_rng((seed, k))``, so a run is reproducible and
                 independent of how often outputs are evaluated.
