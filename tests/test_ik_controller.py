@@ -11,7 +11,8 @@ from pydrake.systems.framework import DiagramBuilder
 from scenex_drake.sim import models as M
 from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
-from scenex_drake.systems.ik_controller import (FingertipIk, FingertipIkController, finger_down_rotation,
+from scenex_drake.systems.ik_controller import (FingertipIk, FingertipIkController, JointTrajectory,
+                                                cartesian_waypoints, finger_down_rotation, phase_timing,
                                                 interpolate, min_jerk, move_duration, pointing_error,
                                                 solve_fingertip_ik, within_reach, wrap_angle,
                                                 yaw_from_direction)
@@ -61,6 +62,40 @@ def test_move_duration_respects_velocity_limits():
     assert q[-1] == pytest.approx([0.4, -1.0])
     # a fingertip speed cap: 0.03 m at a 0.1 m/s peak -> 1.875 * 0.3 s
     assert move_duration([0, 0], [0.01, 0.01], v_max, 0.5, distance=0.03, tip_speed=0.1) == pytest.approx(0.5625)
+
+
+def test_cartesian_waypoints_spacing_and_turn_direction():
+    wps = cartesian_waypoints([0, 0, 0.1], 0.0, [0.025, 0, 0.1], 0.0)
+    assert len(wps) == 3  # 2.5 cm in steps of at most 1 cm
+    assert wps[0][0] == pytest.approx([0.025 / 3, 0, 0.1]) and wps[-1][0] == pytest.approx([0.025, 0, 0.1])
+    turn = cartesian_waypoints([0, 0, 0], 0.0, [0, 0, 0], math.pi / 2)
+    assert len(turn) == 9 and turn[0][1] == pytest.approx(math.radians(10))
+    long = cartesian_waypoints([0, 0, 0], 0.0, [0, 0, 0], math.pi / 2, long_way=True)
+    assert len(long) == 27 and long[0][1] == pytest.approx(-math.radians(10))
+    assert wrap_angle(long[-1][1]) == pytest.approx(math.pi / 2)
+    assert len(cartesian_waypoints([0, 0, 0], 0.0, [1.0, 0, 0], 0.0, max_count=40)) == 40
+
+
+def test_phase_timing_keeps_joints_under_their_speed_share():
+    v_max = np.array([1.0, 2.0])
+    qs = np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.8]])
+    T, u = phase_timing(qs, v_max, 0.5)
+    # segment needs: 0.2 / 0.5 = 0.4 s, 0.8 / 1.0 = 0.8 s -> T = 1.875 * 1.2 s
+    assert T == pytest.approx(2.25) and u == pytest.approx([0.0, 1 / 3, 1.0])
+    traj = JointTrajectory.hold(qs[0], 1.0)
+    traj.add_phase(qs, u, 1.0, T)
+    ts = np.linspace(1.0, 1.0 + T, 4001)
+    q = np.array([traj.value(t) for t in ts])
+    v = np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]
+    assert np.all(v.max(axis=0) <= 0.5 * v_max * 1.01)
+    assert traj.value(0.0) == pytest.approx(qs[0]) and traj.value(9.0) == pytest.approx(qs[-1])
+    # min-jerk: u = 0.5 at T/2, a quarter into the second segment (u 1/3 .. 1)
+    assert traj.value(1.0 + T / 2) == pytest.approx([0.2, 0.2])
+    back = JointTrajectory.from_vector(traj.to_vector(8), 2)
+    assert back.rows == pytest.approx(traj.rows) and back.end_time == pytest.approx(1.0 + T)
+    # the tip-speed cap: 3 cm at 0.1 m/s
+    T2, _ = phase_timing(np.zeros((2, 2)), v_max, 0.5, tip_points=[[0, 0, 0], [0.03, 0, 0]], tip_speed=0.1)
+    assert T2 == pytest.approx(1.875 * 0.3)
 
 
 # ------------------------------------------------------- the station's plant
@@ -129,14 +164,16 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
     target = np.array([0.55, 0.2, TIP_Z])
     diagram.GetInputPort("p_WF_desired").FixValue(root, target)
     # pads to face -y: from q0 (pads +x, joint 7 at -2.03 rad) a +pi/2 turn would
-    # need joint 7 past its -3.05 limit and take the long way round (~6 s)
+    # need joint 7 past its -3.05 limit and take the long way round
     diagram.GetInputPort("motion_yaw").FixValue(root, [-math.pi / 2])
     sim.Initialize()
     assert at_target() == 0.0
     sim.AdvanceTo(0.02)
-    x = ctrl_ctx.get_discrete_state(0).get_value()
-    assert 1.0 < x[15] < 3.0  # move duration (s): 0.29 m at a 0.2 m/s peak, and the joints' share
-    sim.AdvanceTo(3.0)
+    end = ctrl.trajectory(ctrl_ctx).end_time
+    assert 2.0 < end < 8.0  # a 90 deg turn, then 0.27 m at a 0.2 m/s peak
+    sim.AdvanceTo(end - 0.2)
+    assert at_target() == 0.0
+    sim.AdvanceTo(end + 0.3)
     X = tip.CalcPoseInWorld(plant_ctx)
     assert np.linalg.norm(X.translation() - target) < 5e-3
     assert math.degrees(pointing_error(X.rotation())) < 1.0
@@ -146,22 +183,28 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
 
     # an unreachable target: flagged, no exception, the arm holds its pose
     diagram.GetInputPort("p_WF_desired").FixValue(root, [1.2, 0.0, TIP_Z])
-    sim.AdvanceTo(3.2)
+    t = root.get_time()
+    sim.AdvanceTo(t + 0.2)
     assert ik_failed() == 1.0 and at_target() == 0.0
     assert "out of reach" in ctrl.last_reason
     assert np.linalg.norm(tip.CalcPoseInWorld(plant_ctx).translation() - target) < 5e-3
 
-    # the next cell, 3 cm on: the flag clears at once, the tip sweeps at the
-    # sweep height and the pads turn to face +x
+    # the next cell, 3 cm on along +x: the flag clears at once; the pads turn
+    # to face +x in place, then the tip slides on the line at the sweep height
     target2 = target + [0.03, 0.0, 0.0]
     diagram.GetInputPort("p_WF_desired").FixValue(root, target2)
     diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
     assert ik_failed() == 0.0
-    z = []
-    for t in np.arange(3.3, 6.01, 0.1):
-        sim.AdvanceTo(t)
-        z.append(tip.CalcPoseInWorld(plant_ctx).translation()[2])
-    assert np.max(np.abs(np.array(z) - TIP_Z)) < 0.01
+    sim.AdvanceTo(root.get_time() + 0.02)
+    end = ctrl.trajectory(ctrl_ctx).end_time
+    p = []
+    while root.get_time() < end + 0.3:
+        sim.AdvanceTo(root.get_time() + 0.05)
+        p.append(tip.CalcPoseInWorld(plant_ctx).translation())
+    p = np.array(p)
+    assert np.max(np.abs(p[:, 2] - TIP_Z)) < 2e-3  # height over the table
+    assert np.max(np.abs(p[:, 1] - 0.2)) < 2e-3  # off the line between the cells
+    assert np.all((p[:, 0] > 0.55 - 3e-3) & (p[:, 0] < 0.58 + 3e-3))  # overshoot at a 0.2 m/s peak: ~2 mm
     X = tip.CalcPoseInWorld(plant_ctx)
     assert np.linalg.norm(X.translation() - target2) < 5e-3
     pad = X.rotation().matrix()[:, 0]

@@ -2,17 +2,28 @@
 
 The finger points straight down and its tactile pads (the fingertip frame's
 +x) face the direction of motion, so the hand's yaw follows the path (Sec.
-VIII-B of the paper). Each new target is solved once by global IK
-(``InverseKinematics`` + ``Solve``: fingertip position, full fingertip
-orientation within a small angle, quadratic cost to the current q, seeded
-with it, retried from a nominal posture); the arm then follows a minimum-jerk
-joint-space interpolation whose duration keeps every joint under a fraction
-of its velocity limit. A target the IK cannot reach raises ``ik_failed``
-(the planner marks the cell unreachable); nothing is thrown into the
-simulator.
+VIII-B of the paper), at a constant height over the table.
 
-Pure logic (reach test, yaw, orientation, timing, interpolation) lives in plain
-functions tested without a Simulator.
+Each new target is planned once, when it arrives, as a few *phases*, each a
+chain of Cartesian waypoints (<= 1 cm, <= 10 deg apart) solved by global IK
+(``InverseKinematics`` + ``Solve``: fingertip position, full fingertip
+orientation within a small angle, quadratic cost to the previous waypoint's
+q, seeded with it), so that the tip stays on the straight line in between:
+
+1. turn in place to the new yaw, then slide to the target (the sweep); if a
+   waypoint has no solution or the chain jumps to another configuration
+   (typically the last wrist joint at its limit), turn the long way round;
+2. failing that, the same ``lift_height`` higher: rise, turn, move over the
+   target, lower onto it;
+3. failing that, one global IK at the target and a joint-space move.
+
+Each phase is traversed with a minimum-jerk time scaling whose duration keeps
+every joint under a fraction of its velocity limit (and the tip under a peak
+speed). A target none of them reaches raises ``ik_failed`` (the planner marks
+the cell unreachable); nothing is thrown into the simulator.
+
+Pure logic (reach test, yaw, orientation, waypoints, timing, interpolation)
+lives in plain functions tested without a Simulator.
 """
 
 from __future__ import annotations
@@ -88,6 +99,106 @@ def interpolate(q_from, q_to, t_start: float, duration: float, t: float) -> np.n
     q_from = np.asarray(q_from, dtype=float)
     s = (t - t_start) / duration if duration > 0 else 1.0
     return q_from + min_jerk(s) * (np.asarray(q_to, dtype=float) - q_from)
+
+
+def cartesian_waypoints(p0, yaw0: float, p1, yaw1: float, max_step: float = 0.01,
+                        max_yaw_step: float = math.radians(10.0), max_count: int = 40,
+                        long_way: bool = False) -> list:
+    """Poses (p, yaw) on the straight line from (p0, yaw0) to (p1, yaw1), the
+    yaw turning the short way (or the long way round), at most ``max_step`` m
+    and ``max_yaw_step`` rad apart (fewer if that needs more than
+    ``max_count``); the start is excluded, the end included."""
+    p0 = np.asarray(p0, dtype=float)
+    p1 = np.asarray(p1, dtype=float)
+    dyaw = wrap_angle(yaw1 - yaw0)
+    if long_way and abs(dyaw) > 1e-9:
+        dyaw -= math.copysign(2.0 * math.pi, dyaw)
+    n = max(1, math.ceil(float(np.linalg.norm(p1 - p0)) / max_step - 1e-9),
+            math.ceil(abs(dyaw) / max_yaw_step - 1e-9))
+    n = min(n, max_count)
+    return [(p0 + (k / n) * (p1 - p0), wrap_angle(yaw0 + (k / n) * dyaw)) for k in range(1, n + 1)]
+
+
+def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_speed: float = math.inf,
+                 min_duration: float = 0.05) -> tuple[float, np.ndarray]:
+    """Duration (s) and knots ``u`` in [0, 1] of a minimum-jerk traversal of
+    the joint waypoints ``qs`` (m x n).
+
+    Segment k gets the share of the phase its slowest joint needs at
+    ``speed_fraction * v_max`` (or its tip distance at ``tip_speed``), so with
+    the quintic's 1.875x peak of the mean rate no joint exceeds that speed.
+    """
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    if len(qs) < 2:
+        return min_duration, np.zeros(len(qs))
+    need = np.max(np.abs(np.diff(qs, axis=0)) / (speed_fraction * np.asarray(v_max, dtype=float)), axis=1)
+    if tip_points is not None and math.isfinite(tip_speed):
+        need = np.maximum(need, np.linalg.norm(np.diff(np.asarray(tip_points, dtype=float), axis=0), axis=1)
+                          / tip_speed)
+    total = float(need.sum())
+    if total <= 0:
+        return min_duration, np.linspace(0.0, 1.0, len(qs))
+    u = np.concatenate([[0.0], np.cumsum(need) / total])
+    return max(min_duration, 1.875 * total), u
+
+
+class JointTrajectory:
+    """Joint positions as phases of waypoints, each phase traversed with a
+    minimum-jerk time scaling (at rest at both ends), linear in between the
+    waypoints of a phase. Flattens to rows ``[q(n), u, t_a, t_b]`` so that it
+    can live in a discrete state vector."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.rows = np.zeros((0, n + 3))
+
+    @classmethod
+    def hold(cls, q, t: float) -> "JointTrajectory":
+        traj = cls(len(q))
+        traj.rows = np.concatenate([np.asarray(q, dtype=float), [1.0, t, t]])[None, :]
+        return traj
+
+    def add_phase(self, qs, u, t_a: float, duration: float):
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        block = np.column_stack([qs, u, np.full(len(qs), t_a), np.full(len(qs), t_a + duration)])
+        self.rows = np.vstack([self.rows, block])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.rows[-1, self.n + 2])
+
+    def value(self, t: float) -> np.ndarray:
+        n, rows = self.n, self.rows
+        t_a, t_b = rows[:, n + 1], rows[:, n + 2]
+        if t >= t_b[-1]:
+            return rows[-1, :n].copy()
+        if t <= t_a[0]:
+            return rows[0, :n].copy()
+        idx = np.flatnonzero((t_a <= t) & (t < t_b))
+        if idx.size == 0:  # between phases: rest at the end of the one before
+            return rows[np.flatnonzero(t_b <= t)[-1], :n].copy()
+        ph = rows[idx]
+        if len(ph) == 1:
+            return ph[0, :n].copy()
+        u = float(min_jerk((t - ph[0, n + 1]) / (ph[0, n + 2] - ph[0, n + 1])))
+        k = int(np.clip(np.searchsorted(ph[:, n], u, side="right") - 1, 0, len(ph) - 2))
+        du = ph[k + 1, n] - ph[k, n]
+        w = 0.0 if du <= 0 else (u - ph[k, n]) / du
+        return ph[k, :n] + w * (ph[k + 1, :n] - ph[k, :n])
+
+    def to_vector(self, max_rows: int) -> np.ndarray:
+        if len(self.rows) > max_rows:
+            raise ScenexError(f"trajectory has {len(self.rows)} waypoints, more than max_waypoints={max_rows}")
+        out = np.zeros((max_rows, self.n + 3))
+        out[: len(self.rows)] = self.rows
+        return np.concatenate([[len(self.rows)], out.ravel()])
+
+    @classmethod
+    def from_vector(cls, v, n: int) -> "JointTrajectory":
+        traj = cls(n)
+        k = int(v[0])
+        traj.rows = np.asarray(v[1:], dtype=float).reshape(-1, n + 3)[:k].copy()
+        return traj
 
 
 def rotation_error(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
@@ -223,6 +334,87 @@ class FingertipIk:
                         seed[-1] = q7
                         yield seed
 
+    def pad_yaw(self, q_arm) -> float:
+        """Yaw (rad) the pads (fingertip +x) face at ``q_arm``."""
+        x = self.fingertip_pose(q_arm).rotation().matrix()[:, 0]
+        return math.atan2(x[1], x[0])
+
+    def solve_chain(self, q_start, poses, max_joint_step: float = 0.35) -> tuple[bool, list, str]:
+        """IK for each (p_WF, yaw) of ``poses`` in turn, each seeded with (and
+        kept close to) the previous solution; a step moving any joint more
+        than ``max_joint_step`` rad is a jump to another configuration (the
+        tip would leave the line in between) and fails the chain. Returns
+        (ok, the q of every pose solved, reason of the first failure)."""
+        qs, q = [], np.asarray(q_start, dtype=float)
+        for p_WF, yaw in poses:
+            res = self._solve_once(np.asarray(p_WF, dtype=float), finger_down_rotation(yaw), q, q)
+            if not res.ok:
+                return False, qs, res.reason
+            jump = float(np.max(np.abs(res.q - q)))
+            if jump > max_joint_step:
+                return False, qs, f"IK chain jumps {jump:.2f} rad between waypoints"
+            q = res.q
+            qs.append(q)
+        return True, qs, ""
+
+    def plan_move(self, q_now, p_WF, yaw: float, lift_height: float = 0.15,
+                  max_step: float = 0.01, max_yaw_step: float = math.radians(10.0)) -> tuple[bool, list, str]:
+        """Phases of a move from ``q_now`` to the fingertip at ``p_WF`` facing
+        ``yaw`` (see the module docstring for the three plans).
+
+        Returns:
+            (ok, phases, reason); each phase is (qs (m x n), tip points
+            (m x 3)), starting at the previous phase's end (the first at q_now).
+        """
+        p_WF = np.asarray(p_WF, dtype=float).ravel()
+        q_now = np.clip(np.asarray(q_now, dtype=float).ravel(), self.q_lower_ik, self.q_upper_ik)
+        if p_WF.size != 3 or not np.all(np.isfinite(p_WF)) or not math.isfinite(yaw):
+            return False, [], f"target must be finite: p_WF={p_WF}, yaw={yaw}"
+        ok, dist = within_reach(p_WF, self.p_WB(), self.reach_radius)
+        if not ok:
+            return False, [], f"out of reach: {dist:.3f} m from the arm's base > {self.reach_radius:.3f} m"
+        p0, yaw0 = self.fingertip_pose(q_now).translation(), self.pad_yaw(q_now)
+
+        def phase(q_from, qs, poses):
+            return (np.vstack([q_from, *qs]), np.vstack([self.fingertip_pose(q_from).translation(),
+                                                         *[p for p, _ in poses]]))
+
+        # 1. turn in place (the short way, else the long way round), then slide
+        reason = ""
+        for long_way in (False, True):
+            turn = cartesian_waypoints(p0, yaw0, p0, yaw, max_step, max_yaw_step, long_way=long_way)
+            ok1, q_turn, reason = self.solve_chain(q_now, turn)
+            if ok1:
+                slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
+                ok2, q_slide, reason = self.solve_chain(q_turn[-1], slide)
+                if ok2:
+                    return True, [phase(q_now, q_turn, turn), phase(q_turn[-1], q_slide, slide)], ""
+            if abs(wrap_angle(yaw - yaw0)) < 1e-9:
+                break
+        # 2. the same lifted by lift_height (clear of the objects): rise, turn,
+        # move over the target, lower
+        up = np.array([0.0, 0.0, lift_height])
+        rise = cartesian_waypoints(p0, yaw0, p0 + up, yaw0, max_step, max_yaw_step)
+        ok1, q_rise, _ = self.solve_chain(q_now, rise)
+        if ok1:
+            for long_way in (False, True):
+                turn = cartesian_waypoints(p0 + up, yaw0, p0 + up, yaw, max_step, max_yaw_step, long_way=long_way)
+                ok2, q_turn, _ = self.solve_chain(q_rise[-1], turn)
+                if not ok2:
+                    continue
+                over = cartesian_waypoints(p0 + up, yaw, p_WF + up, yaw, max_step, max_yaw_step)
+                ok3, q_over, _ = self.solve_chain(q_turn[-1], over)
+                lower = cartesian_waypoints(p_WF + up, yaw, p_WF, yaw, max_step, max_yaw_step)
+                ok4, q_lower, _ = self.solve_chain(q_over[-1], lower) if ok3 else (False, [], "")
+                if ok4:
+                    return True, [phase(q_now, q_rise, rise), phase(q_rise[-1], q_turn, turn),
+                                  phase(q_turn[-1], q_over, over), phase(q_over[-1], q_lower, lower)], ""
+        # 3. one global IK and a joint-space move (the tip leaves the line)
+        res = self.solve(p_WF, yaw, q_now)
+        if res.ok:
+            return True, [phase(q_now, [res.q], [(p_WF, yaw)])], ""
+        return False, [], res.reason
+
     def _solve_once(self, p_WF, R_WF, q_cost, q_seed) -> IkResult:
         plant, W = self.plant, self.plant.world_frame()
         ik = InverseKinematics(plant, self.context, with_joint_limits=False)
@@ -273,52 +465,59 @@ class FingertipIkController(LeafSystem):
         iiwa_state: BasicVector(2 * n_arm): measured arm [q (rad), v (rad/s)].
 
     Output ports:
-        iiwa_position: BasicVector(n_arm): commanded arm positions (rad),
-            a minimum-jerk interpolation to the IK solution, within the joint
-            position limits and ``speed_fraction`` of the velocity limits.
-        at_target: BasicVector(1): 1.0 when the current target was solved, the
-            move is over and the measured fingertip is within ``tolerance``
-            of it; else 0.0.
-        ik_failed: BasicVector(1): 1.0 when the IK could not reach the
-            current target (out of reach, or no solution); else 0.0.
+        iiwa_position: BasicVector(n_arm): commanded arm positions (rad) along
+            the planned phases, within the joint position limits and
+            ``speed_fraction`` of the velocity limits.
+        at_target: BasicVector(1): 1.0 when the current target was planned,
+            the move is over and the measured fingertip is within
+            ``tolerance`` of it; else 0.0.
+        ik_failed: BasicVector(1): 1.0 when no plan reaches the current
+            target (out of reach, or no IK solution); else 0.0.
 
-    State: discrete [q_from(n), q_to(n), t_start, duration, target(3), yaw,
-    failed, initialised]; updated every ``period`` s: a new target (or yaw)
-    starts a new move from the commanded position.
+    State: discrete [target(3), yaw, failed, initialised, trajectory
+    (1 + max_waypoints * (n + 3))]; every ``period`` s a new target (or yaw)
+    is planned from the commanded position.
     """
 
     def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
-                 tolerance: float = 0.003, yaw_tolerance: float = 1e-3, tip_speed: float = math.inf):
+                 tolerance: float = 0.003, yaw_tolerance: float = 1e-3, tip_speed: float = math.inf,
+                 lift_height: float = 0.15, max_waypoints: int = 160):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
-            period: seconds between target checks (a new target is solved at
-                the next one).
+            period: seconds between target checks (a new target is planned
+                at the next one).
             speed_fraction: share of each joint's velocity limit a move may use.
             tolerance: fingertip distance (m) under which ``at_target`` is 1.
             yaw_tolerance: yaw change (rad) that counts as a new target.
             tip_speed: peak fingertip speed (m/s) of a move, e.g. the
                 scenario's ``exploration.speed``; inf = joint limits only.
+            lift_height: how far the finger rises (m) when it must
+                re-configure the wrist (clear of the objects).
+            max_waypoints: trajectory rows held in the state.
         """
         super().__init__()
-        if not tip_speed > 0:
-            raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
         if not 0 < speed_fraction <= 1:
             raise ScenexError(f"ik speed_fraction must be in (0, 1], got {speed_fraction}")
         if not period > 0:
             raise ScenexError(f"ik period must be > 0 s, got {period}")
+        if not tip_speed > 0:
+            raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
         self.set_name("fingertip_ik_controller")
         self.ik = ik
         self._speed = float(speed_fraction)
         self._tol = float(tolerance)
         self._yaw_tol = float(yaw_tolerance)
         self._tip_speed = float(tip_speed)
+        self._lift = float(lift_height)
+        self._max_wp = int(max_waypoints)
         n = self._n = len(ik.arm_joints)
         self.last_reason = ""
         self._target_in = self.DeclareVectorInputPort("p_WF_desired", 3)
         self._yaw_in = self.DeclareVectorInputPort("motion_yaw", 1)
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
-        init = np.concatenate([np.zeros(2 * n), [0.0, 0.0], np.full(3, np.nan), [0.0, 0.0, 0.0]])
+        init = np.concatenate([np.full(3, np.nan), [0.0, 0.0, 0.0],
+                               JointTrajectory.hold(np.zeros(n), 0.0).to_vector(self._max_wp)])
         self._state = self.DeclareDiscreteState(init)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -334,73 +533,75 @@ class FingertipIkController(LeafSystem):
             "ik_failed", 1, self._calc_failed,
             prerequisites_of_calc={x_dep, self._target_in.ticket(), self._yaw_in.ticket()})
 
-    # -- state layout
-    def _unpack(self, x):
-        n = self._n
-        return dict(q_from=x[:n], q_to=x[n:2 * n], t0=x[2 * n], T=x[2 * n + 1], target=x[2 * n + 2:2 * n + 5],
-                    yaw=x[2 * n + 5], failed=x[2 * n + 6], init=x[2 * n + 7])
-
-    def _pack(self, q_from, q_to, t0, T, target, yaw, failed, init):
-        return np.concatenate([q_from, q_to, [t0, T], target, [yaw, failed, init]])
-
+    # -- state layout: [target(3), yaw, failed, initialised, trajectory...]
     def _x(self, context):
         return context.get_discrete_state(self._state).get_value()
 
-    def _same_target(self, s, target, yaw) -> bool:
-        return (bool(np.all(np.isfinite(s["target"])))
-                and float(np.max(np.abs(s["target"] - target))) < 1e-6
-                and abs(wrap_angle(s["yaw"] - yaw)) < self._yaw_tol)
+    def trajectory(self, context) -> JointTrajectory:
+        """The planned joint trajectory held in ``context``."""
+        return JointTrajectory.from_vector(self._x(context)[6:], self._n)
+
+    def _pack(self, target, yaw, failed, traj: JointTrajectory):
+        return np.concatenate([target, [yaw, failed, 1.0], traj.to_vector(self._max_wp)])
+
+    def _same_target(self, x, target, yaw) -> bool:
+        return (bool(np.all(np.isfinite(x[:3])))
+                and float(np.max(np.abs(x[:3] - target))) < 1e-6
+                and abs(wrap_angle(x[3] - yaw)) < self._yaw_tol)
 
     # -- events
     def _initialise(self, context, discrete_state):
         q = np.asarray(self._state_in.Eval(context))[: self._n]
-        t = context.get_time()
-        discrete_state.set_value(self._state, self._pack(q, q, t, 0.0, np.full(3, np.nan), 0.0, 0.0, 1.0))
+        discrete_state.set_value(self._state, self._pack(np.full(3, np.nan), 0.0, 0.0,
+                                                         JointTrajectory.hold(q, context.get_time())))
         return EventStatus.Succeeded()
 
     def _update(self, context, discrete_state):
         x = self._x(context)
-        s = self._unpack(x)
-        t = context.get_time()
-        if s["init"] < 0.5:
+        if x[5] < 0.5:
             return self._initialise(context, discrete_state)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        if self._same_target(s, target, yaw):
+        if self._same_target(x, target, yaw):
             return EventStatus.DidNothing()
-        q_now = interpolate(s["q_from"], s["q_to"], s["t0"], s["T"], t)
-        res = self.ik.solve(target, yaw, q_now)
-        if res.ok:
-            dist = float(np.linalg.norm(self.ik.fingertip_pose(q_now).translation() - target))
-            T = move_duration(q_now, res.q, self.ik.v_max, self._speed, distance=dist, tip_speed=self._tip_speed)
-            self.last_reason = ""
-            new = self._pack(q_now, res.q, t, T, target, yaw, 0.0, 1.0)
-        else:
-            # hold still where we are; the planner moves on
-            self.last_reason = res.reason
-            new = self._pack(q_now, q_now, t, 0.0, target, yaw, 1.0, 1.0)
-        discrete_state.set_value(self._state, new)
+        t = context.get_time()
+        q_now = self.trajectory(context).value(t)
+        try:
+            ok, phases, reason = self.ik.plan_move(q_now, target, yaw, self._lift)
+        except Exception as exc:  # nothing may escape into the simulator
+            ok, phases, reason = False, [], f"IK planning error: {exc}"
+        traj = JointTrajectory.hold(q_now, t)
+        if ok:
+            t_a = t
+            for qs, tips in phases:
+                T, u = phase_timing(qs, self.ik.v_max, self._speed, tips, self._tip_speed)
+                traj.add_phase(qs, u, t_a, T)
+                t_a += T
+            if len(traj.rows) > self._max_wp:
+                ok, reason = False, f"move needs {len(traj.rows)} waypoints > max_waypoints={self._max_wp}"
+                traj = JointTrajectory.hold(q_now, t)
+        # on failure hold still where we are; the planner moves on
+        self.last_reason = "" if ok else reason
+        discrete_state.set_value(self._state, self._pack(target, yaw, 0.0 if ok else 1.0, traj))
         return EventStatus.Succeeded()
 
     # -- outputs
     def _calc_position(self, context, output: BasicVector):
-        s = self._unpack(self._x(context))
-        output.SetFromVector(interpolate(s["q_from"], s["q_to"], s["t0"], s["T"], context.get_time()))
+        output.SetFromVector(self.trajectory(context).value(context.get_time()))
 
     def _calc_failed(self, context, output: BasicVector):
-        s = self._unpack(self._x(context))
+        x = self._x(context)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        output.SetAtIndex(0, 1.0 if (s["failed"] > 0.5 and self._same_target(s, target, yaw)) else 0.0)
+        output.SetAtIndex(0, 1.0 if (x[4] > 0.5 and self._same_target(x, target, yaw)) else 0.0)
 
     def _calc_at_target(self, context, output: BasicVector):
-        s = self._unpack(self._x(context))
+        x = self._x(context)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        done = context.get_time() >= s["t0"] + s["T"]
-        ok = s["failed"] < 0.5 and done and self._same_target(s, target, yaw)
+        ok = (x[4] < 0.5 and self._same_target(x, target, yaw)
+              and context.get_time() >= self.trajectory(context).end_time)
         if ok:
             q = np.asarray(self._state_in.Eval(context))[: self._n]
-            err = np.linalg.norm(self.ik.fingertip_pose(q).translation() - target)
-            ok = err <= self._tol
+            ok = np.linalg.norm(self.ik.fingertip_pose(q).translation() - target) <= self._tol
         output.SetAtIndex(0, 1.0 if ok else 0.0)
