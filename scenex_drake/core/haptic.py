@@ -228,7 +228,8 @@ def threshold(dim: int, quantile: float = 0.999, n_frames: int | None = None, di
       variable; d^2 is matched in mean and variance to ``a * chi2(b)``
       (Satterthwaite) and ``phi = sqrt(a * chi2.ppf(q, b))``. Needs N > 5.
     * full covariance with N > dim: Hotelling's T^2 for a new observation,
-      ``d^2 ~ dim (N+1)(N-1) / (N (N-dim)) * F(dim, N-dim)``.
+      ``d^2 ~ dim (N+1)(N-1) / (N (N-dim)) * F(dim, N-dim)`` (exact for the
+      sample covariance; used as an approximation for a shrunk one).
 
     Args:
         dim: k, the number of taxels of the pad.
