@@ -1,5 +1,9 @@
 """The station Diagram: ports, holding still, the hidden object, cameras, commands."""
 
+import gc
+import re
+import socket
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -144,3 +148,16 @@ def test_diagram_and_view_commands(tmp_path, capsys):
     html = replay.read_text()
     assert len(html) > 100_000 and "<html" in html.lower()
     assert "localhost" in capsys.readouterr().out
+
+
+def test_view_serves_on_localhost_and_stops(tmp_path, capsys):
+    yaml = tmp_path / "scene.yaml"
+    yaml.write_text(SCENE + "duration: 0.05\n")
+    assert scenex_main(["view", str(yaml), "--no-wait", "--realtime", "0"]) == 0
+    out = capsys.readouterr().out
+    match = re.search(r"Meshcat at http://localhost:(\d+)", out)
+    assert match, out
+    gc.collect()
+    # the server was bound to localhost and is gone once the command returned
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", int(match.group(1))), timeout=1.0).close()
