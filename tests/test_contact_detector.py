@@ -29,6 +29,7 @@ def test_calibrates_then_reports_distances_and_likelihoods():
         # not calibrated yet: no contact, uninformative likelihoods, whatever the frame
         assert _out(det, ctx, "calibrated")[0] == 0.0
         assert _out(det, ctx, "contact")[0] == 0.0
+        assert _out(det, ctx, "fired_pad")[0] == -1.0
         np.testing.assert_array_equal(_out(det, ctx, "likelihoods"), [1.0, 1.0])
         ctx.SetTime(0.01 * (i + 1))
         ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
@@ -50,8 +51,14 @@ def test_calibrates_then_reports_distances_and_likelihoods():
     assert d[0] == pytest.approx(0.0, abs=1e-9) and d[1] == pytest.approx(12.0)
     np.testing.assert_array_equal(_out(det, ctx, "pad_contact"), [0.0, 1.0])
     assert _out(det, ctx, "contact")[0] == 1.0
+    assert _out(det, ctx, "fired_pad")[0] == 1.0
     # Eq. 3 of the pad that fired, and the flat P(h|occ) = exp(-phi/2)
     np.testing.assert_allclose(_out(det, ctx, "likelihoods"), [np.exp(-phi[1] / 2), np.exp(-12.0 / 2)])
+    # back at the means: no contact, and P(h|occ) < P(h|emp) (evidence for empty)
+    det.GetInputPort("b_pressure").FixValue(ctx, fb.mean(axis=0))
+    assert _out(det, ctx, "contact")[0] == 0.0 and _out(det, ctx, "fired_pad")[0] == -1.0
+    p_occ, p_emp = _out(det, ctx, "likelihoods")
+    assert p_emp == pytest.approx(1.0, abs=1e-9) and p_occ < p_emp
     # a further calibration event changes nothing
     before = [ctx.get_discrete_state(i).CopyToVector() for i in range(3)]
     ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))

@@ -37,6 +37,8 @@ class ContactDetector(LeafSystem):
     Output ports:
         contact: BasicVector(1), z_t (1.0 contact, 0.0 no contact).
         pad_contact: BasicVector(n_pads), per pad d_i > phi_i (1.0 / 0.0).
+        fired_pad: BasicVector(1), index (in ``pad_sizes`` order) of the pad
+            that decided a contact, -1.0 when z_t is "no contact".
         distances: BasicVector(n_pads), Mahalanobis distances d_i (Eq. 1).
         likelihoods: BasicVector(2), [P(h|occ), P(h|emp)] (Eq. 3) of the
             deciding pad, for Eq. 2. P(h|emp) underflows to 0 for d > ~1490.
@@ -90,6 +92,7 @@ class ContactDetector(LeafSystem):
         n = len(self._names)
         self.DeclareVectorOutputPort("contact", 1, self._calc_contact, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("pad_contact", n, self._calc_pad_contact, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("fired_pad", 1, self._calc_fired_pad, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("distances", n, self._calc_distances, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("likelihoods", 2, self._calc_likelihoods, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("thresholds", n, self._calc_thresholds, prerequisites_of_calc={self.xd_ticket()})
@@ -158,6 +161,10 @@ class ContactDetector(LeafSystem):
     def _calc_pad_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)
         output.SetFromVector((d > phi).astype(float) if ok else np.zeros(len(d)))
+
+    def _calc_fired_pad(self, context, output):
+        ok, d, phi, lo, le = self._evaluate(context)
+        output.SetAtIndex(0, float(np.argmax(lo - le)) if ok and np.any(d > phi) else -1.0)
 
     def _calc_distances(self, context, output):
         output.SetFromVector(self._evaluate(context)[1])
