@@ -16,11 +16,12 @@ HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding t
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
     parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds (default: the scenario's duration)")
+                        help="simulated seconds; None = the scenario's duration")
     parser.add_argument("--record", metavar="FILE.html", default=None,
-                        help="write a self-contained HTML replay of the run and exit")
+                        help="write a self-contained HTML replay of the run and exit; None = the "
+                             "scenario's meshcat.record_file if meshcat.record is true, else serve")
     parser.add_argument("--port", type=int, default=None,
-                        help="Meshcat port on localhost (default: the scenario's, 0 = first free from 7000)")
+                        help="Meshcat port on localhost; None = the scenario's meshcat.port, 0 = first free from 7000")
     parser.add_argument("--realtime", type=float, default=1.0,
                         help="target real-time rate while serving (0 = as fast as possible; "
                              "recording always runs as fast as possible)")
@@ -38,6 +39,8 @@ def run(args) -> int:
 
     scenario = load_scenario(Path(args.scenario))
     duration = scenario.duration if args.duration is None else args.duration
+    if args.record is None and scenario.meshcat.record and scenario.meshcat.record_file:
+        args.record = scenario.meshcat.record_file
     if not duration >= 0:
         raise ScenexError(f"--duration must be >= 0 s, got {duration}")
     if args.record and not args.record.endswith((".html", ".htm")):
