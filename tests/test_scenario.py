@@ -102,6 +102,7 @@ def test_camera_intrinsics():
     ("plant:\n  discrete_contact_approximation: tamsi\n", "plant.discrete_contact_approximation"),
     ("robot:\n  iiwa_q0: [0, 2.5, 0, 0, 0, 0, 0]\n", "robot.iiwa_q0[1] is outside the joint limit"),
     ("random_objects: {count: 2, hidden: 3}\n", "random_objects.hidden must be in [0, count]"),
+    ("random_objects: {count: 40, footprint: [0.1, 0.12]}\n", "could not place object"),
     ("table: [1, 2\n", "not valid YAML at line 2"),
     ("- 1\n", "expected a mapping"),
 ])

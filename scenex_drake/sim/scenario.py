@@ -696,6 +696,8 @@ def _validate(sc: Scenario) -> None:
     m = sc.meshcat
     _need(0 <= m.port <= 65535, f"meshcat.port must be in [0, 65535], got {m.port}")
     _positive(m.publish_period, "meshcat.publish_period")
+    if sc.random_objects is not None and sc.random_objects.count:
+        sc.all_objects()  # a placement that cannot succeed fails at load time
 
 
 def _validate_object(sc: Scenario, o: ObjectConfig, where: str) -> None:
