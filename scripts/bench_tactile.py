@@ -3,12 +3,12 @@
 
 The station of the default scenario (``scenex_drake.sim.station``) with the
 exploring finger (f3) held 2 cm over the table, swept +x at ``--speed`` from
-x = 0.33 m towards x = 0.37 m. Two cases:
+x = 0.47 m towards x = 0.51 m (y = 0.25 m, inside the sweepable band). Two cases:
 
 * ``free``: no object, the pads never touch anything.
-* ``contact``: a 6 x 8 x 10 cm block whose near face is at x = 0.37 m; the
-  distal pad touches it at about x = 0.356 m and pushes it for the rest of the
-  run.
+* ``contact``: a 6 x 8 x 10 cm block whose near face is at x = 0.51 m; the
+  distal pad touches it at about x = 0.496 m (after ~0.62 s) and pushes it for
+  the rest of the run.
 
 Each case runs with and without TactileArray + ContactDetector
 (``scenex_drake.sim.touch.add_touch``, TouchConfig defaults unless set; the
@@ -43,11 +43,11 @@ def _run(with_touch: bool, with_block: bool, args) -> tuple[float, float, int]:
 
     sc = Scenario()
     if with_block:
-        sc.objects = [ObjectConfig(name="block", shape="box", size=[0.06, 0.08, 0.10], position=[0.40, 0.25],
+        sc.objects = [ObjectConfig(name="block", shape="box", size=[0.06, 0.08, 0.10], position=[0.54, 0.25],
                                    mass=0.5)]
     station = build_station(sc)
     z = sc.table.height + 0.02
-    traj, q_start = sweep_trajectory(station.arm_plant, sc.robot.iiwa_q0, [0.33, 0.25, z], [0.37, 0.25, z],
+    traj, q_start = sweep_trajectory(station.arm_plant, sc.robot.iiwa_q0, [0.47, 0.25, z], [0.51, 0.25, z],
                                      0.1, args.speed)
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)

@@ -123,7 +123,7 @@ def test_half_newton_press_detected_within_20_ms_on_the_pressed_pad():
 
 def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
     """The exploring finger (f3, pads facing +x) sweeps +x at 2 cm over the
-    table into a 10 cm block: no contact before its pads touch, then the distal
+    table, inside the sweepable band of the default scenario, into a 10 cm block: no contact before its pads touch, then the distal
     pad fires (the proximal pad is above the block)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
@@ -134,11 +134,11 @@ def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
     from scenex_drake.sim.touch import add_touch, sweep_trajectory
 
     sc = Scenario()
-    sc.objects = [ObjectConfig(name="block", shape="box", size=[0.06, 0.08, 0.10], position=[0.40, 0.25], mass=0.5)]
+    sc.objects = [ObjectConfig(name="block", shape="box", size=[0.06, 0.08, 0.10], position=[0.54, 0.25], mass=0.5)]
     station = build_station(sc)
     z = sc.table.height + 0.02
     t_start, speed = 0.55, 0.05  # calibration (50 frames at 100 Hz) ends at 0.51 s
-    traj, q_start = sweep_trajectory(station.arm_plant, sc.robot.iiwa_q0, [0.33, 0.25, z], [0.38, 0.25, z],
+    traj, q_start = sweep_trajectory(station.arm_plant, sc.robot.iiwa_q0, [0.47, 0.25, z], [0.52, 0.25, z],
                                      t_start, speed)
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
@@ -180,6 +180,6 @@ def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
     assert touching.any() and fired.any()
     t_touch, t_fire = times[np.argmax(touching)], times[np.argmax(fired)]
     assert t_touch <= t_fire <= t_touch + 0.03  # nothing before the touch, then within 3 frames
-    # the block's near face is at x = 0.37; the pad surface is 14 mm ahead of the finger axis
-    assert 0.35 < x[np.argmax(fired)] < 0.362
+    # the block's near face is at x = 0.51; the pad surface is 14 mm ahead of the finger axis
+    assert 0.49 < x[np.argmax(fired)] < 0.502
     assert not flags[:, 0].any() and flags[fired, 1].all()  # distal pad only
