@@ -133,7 +133,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     joints = [arm.GetJointByName(n) for n in M.IIWA_JOINTS]
     ik = FingertipIk(arm, frame_F, joints, plant_context=ik_ctx, reach_radius=e.reach_radius,
                      q_nominal=np.asarray(scenario.robot.iiwa_q0, float))
-    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=_speed_fraction(e)))
+    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed))
     builder.Connect(planner.GetOutputPort("p_WF_desired"), ctrl.GetInputPort("p_WF_desired"))
     builder.Connect(planner.GetOutputPort("motion_yaw"), ctrl.GetInputPort("motion_yaw"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
@@ -186,7 +186,3 @@ def _union(masks: dict, shape) -> np.ndarray:
         out |= m
     return out
 
-
-def _speed_fraction(e) -> float:
-    """Fraction of the joint velocity limits for the sweep (the IK controller's speed knob)."""
-    return float(np.clip(getattr(e, "speed_fraction", 0.25), 1e-3, 1.0))

@@ -371,7 +371,9 @@ class ExplorationConfig:
             away from the shoulder. Measured by IK (fingertip 2 cm over the table,
             finger down, pads facing +-x and +-y): all four reachable from 0.46 to
             0.78 m, some at 0.38-0.42, none at 0.34.
-        speed: fingertip speed along the path (m/s).
+        speed: peak fingertip speed along the path (m/s).
+        joint_speed_fraction: fraction of the joint velocity limits the arm may use
+            (turns of the hand at a path corner are bounded by it), in (0, 1].
     """
 
     strategy: str = "stc"
@@ -386,7 +388,8 @@ class ExplorationConfig:
     fingertip_height: float = 0.02
     reach_radius: float = 0.78
     reach_inner_radius: float = 0.45
-    speed: float = 0.05
+    speed: float = 0.15
+    joint_speed_fraction: float = 0.5
 
 
 @dataclass
@@ -691,6 +694,8 @@ def _validate(sc: Scenario) -> None:
     _need(0 <= e.reach_inner_radius < e.reach_radius,
           f"exploration.reach_inner_radius must be in [0, reach_radius), got {e.reach_inner_radius}")
     _positive(e.gp_noise_std, "exploration.gp_noise_std", allow_zero=True)
+    _need(0 < e.joint_speed_fraction <= 1,
+          f"exploration.joint_speed_fraction must be in (0, 1], got {e.joint_speed_fraction}")
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")
 
     m = sc.meshcat
