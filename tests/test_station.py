@@ -135,7 +135,21 @@ def test_arm_plant_matches_the_station(held):
     np.testing.assert_allclose(X_sta.rotation().col(0), [1, 0, 0], atol=2e-3)
 
 
-def test_diagram_and_view_commands(tmp_path, capsys):
+@pytest.fixture
+def meshcat_allowed(monkeypatch):
+    """Meshcat (localhost only) on, remote packages still off."""
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "meshcat")
+
+
+def test_view_without_meshcat_permission_says_so(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")
+    yaml = tmp_path / "scene.yaml"
+    yaml.write_text(SCENE)
+    assert scenex_main(["view", str(yaml), "--no-wait"]) == 2
+    assert "DRAKE_ALLOW_NETWORK" in capsys.readouterr().err
+
+
+def test_diagram_and_view_commands(tmp_path, capsys, meshcat_allowed):
     yaml = tmp_path / "scene.yaml"
     yaml.write_text(SCENE + "duration: 0.1\n")
     out = tmp_path / "station.dot"
@@ -150,7 +164,7 @@ def test_diagram_and_view_commands(tmp_path, capsys):
     assert "localhost" in capsys.readouterr().out
 
 
-def test_view_serves_on_localhost_and_stops(tmp_path, capsys):
+def test_view_serves_on_localhost_and_stops(tmp_path, capsys, meshcat_allowed):
     yaml = tmp_path / "scene.yaml"
     yaml.write_text(SCENE + "duration: 0.05\n")
     assert scenex_main(["view", str(yaml), "--no-wait", "--realtime", "0"]) == 0

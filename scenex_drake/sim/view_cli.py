@@ -46,7 +46,13 @@ def run(args) -> int:
     if args.record and not args.record.endswith((".html", ".htm")):
         raise ScenexError(f"--record must name an .html file, got {args.record}")
     port = scenario.meshcat.port if args.port is None else args.port
-    meshcat = Meshcat(MeshcatParams(host="localhost", port=port if port else None))
+    try:
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=port if port else None))
+    except RuntimeError as exc:
+        if "DRAKE_ALLOW_NETWORK" in str(exc):
+            raise ScenexError("Meshcat is disabled by DRAKE_ALLOW_NETWORK; add 'meshcat' to it "
+                              "(e.g. DRAKE_ALLOW_NETWORK=meshcat; the server binds to localhost only)") from None
+        raise
     print(f"[view] Meshcat at {meshcat.web_url()}", flush=True)
     print(f"[view] building the station of {scenario.name}", flush=True)
     station = build_station(scenario, meshcat)
