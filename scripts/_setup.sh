@@ -16,5 +16,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install --quiet -e ".[test]"
   echo "$want" > "$stamp"
 fi
-export DRAKE_ALLOW_NETWORK=none
+# Only Meshcat (bound to localhost by our code) may use the network; remote packages
+# stay off. 'none' would also disable Meshcat, and in pydrake 1.51 even a plain
+# Parser() throws under it (scenex_drake.sim.models.make_parser copes with both).
+export DRAKE_ALLOW_NETWORK=meshcat
 export PATH="$REPO/.venv/bin:$PATH"
