@@ -2,8 +2,9 @@
 
 A short simulation of the station with the MeshcatOverlay fed a fixed grid is
 recorded, saved with ``Meshcat.StaticHtml()`` and screenshotted by Chromium
-(WebGL through SwiftShader); the pixels must show the robot's orange links
-and the grid's unknown-blue cells, and not be one flat colour.
+(WebGL through SwiftShader); the pixels must show the robot's orange links,
+the grid's unknown-blue cells and the path's target marker (shown only by the
+recorded keyframes), and not be one flat colour.
 """
 
 import os
@@ -142,4 +143,8 @@ def test_recorded_replay_shows_robot_and_grid(tmp_path):
     orange = (r > 0.5) & (r - b > 0.35) & (g > 0.25 * r) & (g < 0.7 * r)
     assert blue.sum() > 4000, f"{blue.sum()} unknown-blue pixels"
     assert orange.sum() > 2000, f"{orange.sum()} robot-orange pixels"
+    # the path's green target marker is hidden in the static scene and shown
+    # only by the recorded visibility keyframes: seeing it means the replay ran
+    green = (g > 0.45) & (g - r > 0.3) & (g - b > 0.15)
+    assert green.sum() > 15, f"{green.sum()} target-green pixels"
     assert img.reshape(-1, 3).std(axis=0).max() > 0.1  # not one flat colour

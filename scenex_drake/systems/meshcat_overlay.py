@@ -263,6 +263,9 @@ class MeshcatOverlay(LeafSystem):
                 m.SetTransform(f"{self._prefix}/grid/{i}", RigidTransform(self._p_WC[i] + [0, 0, 0.002]))
                 for k in range(L):
                     m.SetObject(self.grid_box_path(i, k), box, rgbas[k])
+                    # hidden until the first publish, also for a live viewer
+                    # while a recording keeps the keyframes to itself
+                    m.SetProperty(self.grid_box_path(i, k), "visible", False)
         for layer, rgba, dz in (("gp_mean", GP_MEAN_RGBA, 0.003), ("gp_variance", GP_VARIANCE_RGBA, 0.003)):
             if layer not in self._layers:
                 continue
@@ -279,14 +282,18 @@ class MeshcatOverlay(LeafSystem):
             for i in range(n):
                 p = f"{self._prefix}/path/cell/{i}"
                 m.SetObject(p, marker, Rgba(*PATH_RGBA))
+                m.SetProperty(p, "visible", False)
                 m.SetTransform(p, RigidTransform(self._p_WC[i] + [0, 0, 0.02]))
-            m.SetObject(f"{self._prefix}/path/target", Sphere(0.3 * res), Rgba(*TARGET_RGBA))
+            m.SetObject(f"{self._prefix}/path/target", Sphere(0.4 * res), Rgba(*TARGET_RGBA))
+            m.SetProperty(f"{self._prefix}/path/target", "visible", False)
             bar = Box(1.0, 0.08 * res, 0.08 * res)  # unit length, stretched along x by "scale"
             for s in range(self._max_segments):
                 m.SetObject(f"{self._prefix}/path/segment/{s}", bar, Rgba(*PATH_RGBA))
+                m.SetProperty(f"{self._prefix}/path/segment/{s}", "visible", False)
         if "contacts" in self._layers:
             for c in range(self._max_contacts):
                 m.SetObject(f"{self._prefix}/contacts/{c}", Sphere(0.3 * res), Rgba(*CONTACT_RGBA))
+                m.SetProperty(f"{self._prefix}/contacts/{c}", "visible", False)
         for layer in self._layers:
             m.SetProperty(self.layer_path(layer), "visible", layer in visible_layers)
 
