@@ -32,13 +32,15 @@ def _props(modulus=None):
 
 
 def build_rig(period=0.01, noise_std=50.0, seed=0, n_calibration=50, representation="polygon",
-              compliant=True, obstacle="box", detector=True, long_along_x=False):
+              compliant=True, obstacle="box", detector=True, long_along_x=False, rigid_obstacle=False):
     """Returns (diagram, plant, tactile_array, detector or None, joint)."""
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=1e-3, contact_surface_representation=representation), builder)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
-    obst_props = ProximityProperties() if not compliant else _props(1e6)
+    # compliant pads on a compliant or rigid-hydroelastic obstacle give a contact surface;
+    # compliant=False (no hydroelastic properties at all) gives point contact
+    obst_props = ProximityProperties() if not compliant else _props(None if rigid_obstacle else 1e6)
     if not compliant:
         AddContactMaterial(dissipation=2.0, point_stiffness=2e4, friction=CoulombFriction(0.5, 0.5),
                            properties=obst_props)

@@ -61,9 +61,11 @@ def test_shape_pad_frame_puts_rows_along_the_longest_edge():
     np.testing.assert_array_equal(R, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
 
 
-@pytest.mark.parametrize("representation", ["polygon", "triangle"])
-def test_pad_pressed_on_box_reads_the_applied_force(representation):
-    builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, representation=representation)
+@pytest.mark.parametrize("representation, rigid_obstacle", [("polygon", False), ("triangle", False),
+                                                             ("polygon", True)])
+def test_pad_pressed_on_box_reads_the_applied_force(representation, rigid_obstacle):
+    builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, representation=representation,
+                                             rigid_obstacle=rigid_obstacle)
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
