@@ -18,6 +18,12 @@ in the same process, comparing latent mean and latent variance of every cell:
   refitting after every one of them would take many minutes); the
   differences are taken after the last measurement.
 
+BLAS threads are limited to ``--threads`` (default 1) for both predictors
+alike (threadpoolctl, installed with scikit-learn): on this shared 2-core
+machine multi-threaded OpenBLAS under contention from other processes is
+erratic (we saw single calls slow down 5-20x), which would measure the load,
+not the algorithms. ``--threads 0`` keeps the libraries' default.
+
 Times are medians over ``--repeats`` runs; ``--json`` prints one JSON object
 per case per line (keys case, n_train, ours_s, sklearn_s, max_abs_diff_mean,
 max_abs_diff_var, plus speedup and target_speedup). Progress goes to stderr.
@@ -126,6 +132,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sk-refits", type=int, default=3,
                         help="scikit-learn refits timed in the incremental case, spread over the sequence (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the incremental case's new cells (default 0)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="BLAS threads for both predictors (default 1; 0 = library default)")
     parser.add_argument("--length-scale", type=float, default=GpConfig.length_scale, help="SE length scale in cells")
     parser.add_argument("--signal-var", type=float, default=GpConfig.signal_var, help="SE signal variance")
     parser.add_argument("--noise-var", type=float, default=GpConfig.noise_var, help="target noise variance")
@@ -137,6 +145,16 @@ def main(argv=None) -> int:
         parser.error(f"--cases: unknown case(s) {bad}; expected a subset of {','.join(CASES)}")
     if args.repeats < 1 or args.n_new < 1 or args.sk_refits < 1:
         parser.error("--repeats, --n-new and --sk-refits must be >= 1")
+    if args.threads < 0:
+        parser.error("--threads must be >= 0")
+    if args.threads > 0:
+        from threadpoolctl import threadpool_limits
+        with threadpool_limits(limits=args.threads, user_api="blas"):
+            return run(args, cases)
+    return run(args, cases)
+
+
+def run(args, cases) -> int:
 
     config = GpConfig(kernel="se", length_scale=args.length_scale, signal_var=args.signal_var,
                       noise_var=args.noise_var)
@@ -148,7 +166,8 @@ def main(argv=None) -> int:
     part_idx = np.flatnonzero(known)
     part_y = np.sign(scene.camera_grid.prob().ravel()[part_idx] - 0.5)
     log(f"scene seed {args.scene_seed}: {shape[0]}x{shape[1]} cells, {part_idx.size} known after the camera; "
-        f"l={config.length_scale} s2={config.signal_var} noise={config.noise_var} jitter={config.jitter}")
+        f"l={config.length_scale} s2={config.signal_var} noise={config.noise_var} jitter={config.jitter}; "
+        f"BLAS threads: {args.threads or 'library default'}")
 
     results = []
     for case in cases:
@@ -174,7 +193,7 @@ def main(argv=None) -> int:
         for r in results:
             ok = r["speedup"] >= r["target_speedup"] and max(r["max_abs_diff_mean"], r["max_abs_diff_var"]) <= TOLERANCE
             print(f"{r['case']:<12} {r['n_train']:>7} {r['ours_s']:>10.4g} {r['sklearn_s']:>12.4g} "
-                  f"{r['speedup']:>7.1f}x {r['target_speedup']:>6.0f}x {r['max_abs_diff_mean']:>11.2e} "
+                  f"{r['speedup']:>7.1f}x {r['target_speedup']:>6.1f}x {r['max_abs_diff_mean']:>11.2e} "
                   f"{r['max_abs_diff_var']:>10.2e}  {'yes' if ok else 'NO'}")
         print("(incremental: seconds per measurement; ours = add_measurement + predict, "
               "scikit-learn = refit + predict)")
