@@ -119,7 +119,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     r, c, _ = spec_W.cell_of(p_WF0[None, :2])
     start = (int(r[0]), int(c[0]))
     p_WB = np.asarray(scenario.robot.base_position, float)
-    reachable = reachable_cells(spec_W, p_WB[:2], e.reach_radius)
+    reachable = reachable_cells(spec_W, p_WB[:2], e.reach_radius, e.reach_inner_radius)
     planner = builder.AddSystem(ExplorationPlanner(
         spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
         fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed))

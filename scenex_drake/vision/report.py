@@ -8,25 +8,21 @@ import cv2
 import numpy as np
 
 from scenex_drake.core.grid import OccupancyGrid
+from scenex_drake.plots import UNKNOWN_RGB as PLOT_UNKNOWN_RGB
+from scenex_drake.plots import grid_rgb
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.projection import LABEL_OBJECT, LABEL_SURFACE
 
 #: RGB of never-seen cells (Fig. 2: "blue labels are unseen cells")
-UNKNOWN_RGB = (40, 90, 255)
+UNKNOWN_RGB = tuple(int(round(255 * v)) for v in PLOT_UNKNOWN_RGB)
 #: overlay colours of the segmentation labels (RGB)
 SEG_RGB = {seg.FIGURE: (255, 40, 40), seg.BACKGROUND: (60, 60, 200), seg.SURFACE: (40, 200, 60)}
 
 
 def grid_image(grid: OccupancyGrid, scale: int = 8) -> np.ndarray:
-    """RGB image of a grid: grey level = 1 - P(occ) for known cells, blue unknown.
-
-    The table's +y points up in the image and +x to the right.
-    """
-    p = grid.prob()
-    grey = np.round(255 * (1.0 - p)).astype(np.uint8)
-    img = np.repeat(grey[..., None], 3, axis=2)
-    img[~grid.observed] = UNKNOWN_RGB
-    img = img[::-1]
+    """RGB uint8 image of a grid in the colours of ``scenex_drake.plots.grid_rgb``
+    (grey level = 1 - P(occ), blue unknown); the table's +y points up, +x right."""
+    img = np.round(255 * grid_rgb(grid.prob(), grid.observed)).astype(np.uint8)[::-1]
     return np.kron(img, np.ones((scale, scale, 1), np.uint8))
 
 
