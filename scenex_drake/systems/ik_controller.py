@@ -28,6 +28,7 @@ lives in plain functions tested without a Simulator.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -90,7 +91,10 @@ def move_duration(q_from, q_to, v_max, speed_fraction: float = 0.5, min_duration
 def min_jerk(s):
     """Quintic time scaling 10s^3 - 15s^4 + 6s^5 on s clipped to [0, 1]
     (zero velocity and acceleration at both ends)."""
-    s = np.clip(s, 0.0, 1.0)
+    if isinstance(s, float):
+        s = min(max(s, 0.0), 1.0)
+    else:
+        s = np.clip(s, 0.0, 1.0)
     return s ** 3 * (10.0 + s * (-15.0 + 6.0 * s))
 
 
@@ -167,24 +171,34 @@ class JointTrajectory:
     def end_time(self) -> float:
         return float(self.rows[-1, self.n + 2])
 
+    def _phases(self):
+        """(t_b list, [(t_a, t_b, first row, last row + 1)]) of the phases, cached."""
+        if getattr(self, "_phase_cache", None) is None or self._phase_cache[0] is not self.rows:
+            n, rows, groups = self.n, self.rows, []
+            start = 0
+            for i in range(1, len(rows) + 1):
+                if i == len(rows) or rows[i, n + 1] != rows[start, n + 1] or rows[i, n + 2] != rows[start, n + 2]:
+                    groups.append((float(rows[start, n + 1]), float(rows[start, n + 2]), start, i))
+                    start = i
+            self._phase_cache = (self.rows, [g[1] for g in groups], groups)
+        return self._phase_cache[1], self._phase_cache[2]
+
     def value(self, t: float) -> np.ndarray:
+        """Joint positions at time ``t`` (held before the start and after the end)."""
         n, rows = self.n, self.rows
-        t_a, t_b = rows[:, n + 1], rows[:, n + 2]
-        if t >= t_b[-1]:
+        ends, groups = self._phases()
+        g = bisect.bisect_right(ends, t)
+        if g >= len(groups):
             return rows[-1, :n].copy()
-        if t <= t_a[0]:
-            return rows[0, :n].copy()
-        idx = np.flatnonzero((t_a <= t) & (t < t_b))
-        if idx.size == 0:  # between phases: rest at the end of the one before
-            return rows[np.flatnonzero(t_b <= t)[-1], :n].copy()
-        ph = rows[idx]
-        if len(ph) == 1:
-            return ph[0, :n].copy()
-        u = float(min_jerk((t - ph[0, n + 1]) / (ph[0, n + 2] - ph[0, n + 1])))
-        k = int(np.clip(np.searchsorted(ph[:, n], u, side="right") - 1, 0, len(ph) - 2))
-        du = ph[k + 1, n] - ph[k, n]
-        w = 0.0 if du <= 0 else (u - ph[k, n]) / du
-        return ph[k, :n] + w * (ph[k + 1, :n] - ph[k, :n])
+        t_a, t_b, i0, i1 = groups[g]
+        if t <= t_a or i1 - i0 == 1:  # before this phase: at rest at its first waypoint
+            return rows[i0, :n].copy()
+        u = float(min_jerk((t - t_a) / (t_b - t_a)))
+        us = rows[i0:i1, n]
+        k = min(max(bisect.bisect_right(us.tolist(), u) - 1, 0), i1 - i0 - 2)
+        du = us[k + 1] - us[k]
+        w = 0.0 if du <= 0 else (u - us[k]) / du
+        return rows[i0 + k, :n] + w * (rows[i0 + k + 1, :n] - rows[i0 + k, :n])
 
     def to_vector(self, max_rows: int) -> np.ndarray:
         if len(self.rows) > max_rows:
@@ -474,7 +488,7 @@ class FingertipIkController(LeafSystem):
         ik_failed: BasicVector(1): 1.0 when no plan reaches the current
             target (out of reach, or no IK solution); else 0.0.
 
-    State: discrete [target(3), yaw, failed, initialised, trajectory
+    State: discrete [target(3), yaw, failed, initialised, plan id, trajectory
     (1 + max_waypoints * (n + 3))]; every ``period`` s a new target (or yaw)
     is planned from the commanded position.
     """
@@ -516,7 +530,8 @@ class FingertipIkController(LeafSystem):
         self._target_in = self.DeclareVectorInputPort("p_WF_desired", 3)
         self._yaw_in = self.DeclareVectorInputPort("motion_yaw", 1)
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
-        init = np.concatenate([np.full(3, np.nan), [0.0, 0.0, 0.0],
+        self._plan_id, self._cache = 0, None
+        init = np.concatenate([np.full(3, np.nan), [0.0, 0.0, 0.0, 0.0],
                                JointTrajectory.hold(np.zeros(n), 0.0).to_vector(self._max_wp)])
         self._state = self.DeclareDiscreteState(init)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
@@ -533,16 +548,22 @@ class FingertipIkController(LeafSystem):
             "ik_failed", 1, self._calc_failed,
             prerequisites_of_calc={x_dep, self._target_in.ticket(), self._yaw_in.ticket()})
 
-    # -- state layout: [target(3), yaw, failed, initialised, trajectory...]
+    # -- state layout: [target(3), yaw, failed, initialised, plan id, trajectory...]
     def _x(self, context):
         return context.get_discrete_state(self._state).get_value()
 
     def trajectory(self, context) -> JointTrajectory:
         """The planned joint trajectory held in ``context``."""
-        return JointTrajectory.from_vector(self._x(context)[6:], self._n)
+        x = self._x(context)
+        # parsed once per plan: plan ids come from a per-system counter, so
+        # equal ids mean equal trajectories (also across contexts)
+        if self._cache is None or self._cache[0] != x[6]:
+            self._cache = (x[6], JointTrajectory.from_vector(x[7:], self._n))
+        return self._cache[1]
 
     def _pack(self, target, yaw, failed, traj: JointTrajectory):
-        return np.concatenate([target, [yaw, failed, 1.0], traj.to_vector(self._max_wp)])
+        self._plan_id += 1
+        return np.concatenate([target, [yaw, failed, 1.0, self._plan_id], traj.to_vector(self._max_wp)])
 
     def _same_target(self, x, target, yaw) -> bool:
         return (bool(np.all(np.isfinite(x[:3])))
