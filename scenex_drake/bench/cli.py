@@ -44,6 +44,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="master seed; same seed, same numbers")
     parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (one scene each at a time)")
     parser.add_argument("--out", default="benchmark_out", help="output folder")
+    parser.add_argument("--blas-threads", type=int, default=1,
+                        help="BLAS threads per process; the GP's matrices are small, and on shared "
+                             "cores extra BLAS threads made the run several times slower")
     parser.add_argument("--resume", action="store_true",
                         help="keep the scenes already finished in --out (same settings) and run the rest")
 
@@ -59,10 +62,13 @@ def _parse_list(text: str, allowed, what: str) -> tuple:
 
 
 def _job(payload):
+    from threadpoolctl import threadpool_limits
+
     from scenex_drake.bench.runner import run_scene
 
-    config, index, truth, name = payload
-    return run_scene(config, index, truth, name)
+    config, index, truth, name, blas_threads = payload
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        return run_scene(config, index, truth, name)
 
 
 def build_config(args):
@@ -74,6 +80,8 @@ def build_config(args):
     kernels = _parse_list(args.kernels, KERNELS, "kernels")
     if args.workers < 1:
         raise ScenexError(f"--workers must be >= 1, got {args.workers}")
+    if args.blas_threads < 1:
+        raise ScenexError(f"--blas-threads must be >= 1, got {args.blas_threads}")
     if args.budget is not None and args.budget < 0:
         raise ScenexError(f"--budget must be >= 0 measurements, got {args.budget}")
     if args.record_every is not None and args.record_every < 1:
@@ -116,7 +124,7 @@ def run(args) -> int:
             stale.unlink()
         done = {}
     done = {i: s for i, s in done.items() if i < len(jobs)}
-    todo = [(config, i, truth, name) for i, truth, name in jobs if i not in done]
+    todo = [(config, i, truth, name, args.blas_threads) for i, truth, name in jobs if i not in done]
     print(f"scenex benchmark: {len(jobs)} scenes ({len(done)} already done), strategies {','.join(config.strategies)}, "
           f"kernels {','.join(config.kernels)}, budget {config.exploration.budget} measurements, "
           f"{args.workers} worker(s) -> {out}", file=sys.stderr)
@@ -130,10 +138,9 @@ def run(args) -> int:
                 results[r["index"]] = r
                 bar.update(1)
         else:
-            # one BLAS thread per worker: the workers already fill the cores, and
-            # oversubscribed BLAS threads made GP updates several times slower
+            # set before the workers start so their BLAS comes up with that many threads
             for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ.setdefault(var, "1")
+                os.environ.setdefault(var, str(args.blas_threads))
             ctx = mp.get_context("spawn")
             with ctx.Pool(min(args.workers, len(todo))) as pool:
                 for r in pool.imap_unordered(_job, todo):
@@ -143,7 +150,7 @@ def run(args) -> int:
     wall = time.perf_counter() - t0
     scenes = [results[i] for i in sorted(results)]
     res = aggregate(config, scenes, wall_s=wall)
-    res["config"]["run"] = {"workers": args.workers, "out": str(out.resolve()), "resume": bool(args.resume),
+    res["config"]["run"] = {"workers": args.workers, "blas_threads": args.blas_threads, "out": str(out.resolve()), "resume": bool(args.resume),
                             "scenes_resumed": len(done)}
     paths = write_all(out, res, scenes)
     cam = res["camera_only"]
