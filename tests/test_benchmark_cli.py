@@ -119,3 +119,21 @@ def test_bad_input_exit_code_2_and_one_line(tmp_path, capsys, case):
                 "no_free": "no free cell", "strategy": "'u9'", "kernel": "'rbf'"}[case]
     assert expected in err
     assert not (tmp_path / "out" / "results.json").exists()
+
+
+def test_default_budget_and_cadence_follow_the_largest_map(tmp_path):
+    import argparse
+
+    from scenex_drake.bench import cli
+
+    np.save(tmp_path / "small.npy", np.eye(10, 20, dtype=bool))
+    np.save(tmp_path / "large.npy", np.eye(30, 40, dtype=bool))
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    config, jobs = cli.build_config(parser.parse_args(["--maps", str(tmp_path)]))
+    assert [name for _, _, name in jobs] == ["large.npy", "small.npy"]
+    assert config.exploration.budget == 1440  # ceil(1.2 * 30 * 40)
+    assert config.exploration.record_every == 29  # ceil(1440 / 50)
+    config, jobs = cli.build_config(parser.parse_args(["--scenes", "3", "--strategies", "u3,stc,u3"]))
+    assert len(jobs) == 3 and config.strategies == ("u3", "stc")
+    assert config.exploration.budget == 5880 and config.n_scenes == 3
