@@ -127,10 +127,10 @@ def test_incremental_sequence_equals_refit(kernel):
     np.testing.assert_allclose(gp.predict()[1], ref_var, atol=1e-9, rtol=0)
 
 
-def test_cap_replaces_a_camera_sample_and_stays_exact():
+@pytest.mark.parametrize("kernel", ["se", "nn"])
+def test_cap_replaces_a_camera_sample_and_stays_exact(kernel):
     shape = (10, 10)
-    rng = np.random.default_rng(4)
-    config = GpConfig(n_train=25, length_scale=2.0)
+    config = GpConfig(kernel=kernel, n_train=25, length_scale=2.0)
     prob = np.where(blob_map(shape, 1), 0.9, 0.2)
     known = np.zeros(shape, dtype=bool)
     known[:, :6] = True                          # 60 known cells, 25 drawn
@@ -147,6 +147,10 @@ def test_cap_replaces_a_camera_sample_and_stays_exact():
     mean, var = gp.predict()
     np.testing.assert_allclose(mean, ref_mean, atol=1e-9, rtol=0)
     np.testing.assert_allclose(var, ref_var, atol=1e-9, rtol=0)
+    gp.refit()                                    # same cells, from scratch: same posterior
+    assert gp.n_train == 25
+    np.testing.assert_allclose(gp.predict()[0], ref_mean, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(gp.predict()[1], ref_var, atol=1e-9, rtol=0)
 
 
 def test_matches_scikit_learn():

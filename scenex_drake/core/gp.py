@@ -1,4 +1,4 @@
-"""Gaussian-process prediction of an occupancy grid (Sec. VI, Eqs. 4-7).
+"""Gaussian-process prediction of an occupancy grid (Sec. VI "Map prediction", Eqs. 4-7).
 
 The GP regresses state labels ``y`` of known cells on their integer cell
 coordinates (row, col) and predicts the latent mean (Eq. 4) and variance
@@ -28,9 +28,13 @@ How it is fast (all exact up to rounding; no kernel truncation):
   Kronecker product; eigendecomposing the two 1-D tables gives mean and
   variance of every cell in O(R^3 + C^3).
 * Otherwise: Cholesky of ``A = K(X, X) + (noise_var + jitter) I`` and its
-  explicit inverse ``B = A^-1`` (LAPACK potrf/potri), ``alpha = B y``, mean =
-  ``K(*, X) alpha``, variance = ``s2 - sum_v (K(*, X) B)[j, v] K(j, v)`` with
-  ``K(*, X) B`` computed by separable filtering of B's columns.
+  explicit inverse ``B = A^-1`` (LAPACK potrf/potri, M^3 flops in all, where
+  scikit-learn's fit + predict costs 2/3 M^3 + M^2 N), ``alpha = B y``, mean =
+  ``K(*, X) alpha`` (one grid filtering), variance = ``s2 - diag(K(*, X) B
+  K(X, *))`` contracted one grid row at a time through the separable factors
+  (O(C M^2), see ``_se_quad_diag``). The NN kernel is not separable: it takes
+  the textbook route (``V = L^-1 K(X, *)``, variance ``k(j, j) - |V[:, j]|^2``)
+  and keeps ``K(*, X)`` (N x M floats) for the updates.
 * ``add_measurement`` conditions the current posterior on one more cell
   (posterior covariance column ``c = K(*, n) - K(*, X) B k(X, n)``; mean +=
   ``c (y - mu_n) / s``, var -= ``c^2 / s``) and grows ``B`` by the block
@@ -45,6 +49,13 @@ cell of the ``fit_grid`` sample is removed first (exact rank-one downdate), so
 measured cells are never dropped while camera-sampled ones remain, and the
 cost per measurement stays O(n_train^2). With ``n_train=None`` every new cell
 is added and M grows by one per new cell.
+
+Numerics: working with the explicit inverse is accurate when A is well
+conditioned, i.e. ``noise_var`` is not tiny against ``signal_var`` (defaults:
+max |error| ~1e-13 against scikit-learn on 70x70 maps; after ~850 updates on
+a 30x30 grid, 1e-11 against a refit). With a diagonal term near 1e-10 the
+rounding error grows (variances are clipped at 0); ``refit()`` clears any
+drift accumulated by many updates.
 """
 
 from __future__ import annotations
