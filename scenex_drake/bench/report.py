@@ -71,12 +71,12 @@ def write_table(out: Path, res: dict) -> Path:
     return path
 
 
-def _band(ax, s, key, label, color):
+def _band(ax, s, key, label, color, style="-"):
     x = np.asarray(s["measurements"], float)
     m = np.asarray(s[f"{key}_auc_mean"], float)
     sd = np.sqrt(np.asarray(s[f"{key}_auc_var"], float))
-    ax.plot(x, m, color=color, label=label)
-    ax.fill_between(x, m - sd, m + sd, color=color, alpha=0.15, linewidth=0)
+    ax.plot(x, m, style, color=color, label=label)
+    ax.fill_between(x, m - sd, m + sd, color=color, alpha=0.12, linewidth=0)
 
 
 def write_plots(out: Path, res: dict) -> list[Path]:
@@ -105,9 +105,8 @@ def write_plots(out: Path, res: dict) -> list[Path]:
     for name in ("stc", "u3"):
         if name in strat:
             _band(ax, strat[name], "og", f"{name.upper()} OG", colors[name])
-            x = strat[name]["measurements"]
-            ax.plot(x, strat[name]["gp_auc_mean"], "--", color=colors[name], label=f"{name.upper()} GP")
-    ax.set(xlabel="haptic measurements", ylabel="AUC (mean; ± std for OG)", title="Fig. 5(c): STC vs U3")
+            _band(ax, strat[name], "gp", f"{name.upper()} GP", colors[name], "--")
+    ax.set(xlabel="haptic measurements", ylabel="AUC (mean ± std)", title="Fig. 5(c): STC vs U3")
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "fig5c_stc_vs_u3.png", dpi=100)
