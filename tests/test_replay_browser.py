@@ -71,8 +71,7 @@ def _record(html_file, meshcat):
     sim.AdvanceTo(0.5)
     visualizer.StopRecording()
     visualizer.PublishRecording()
-    # look at the table from the front-left, above the arm
-    meshcat.SetCameraPose([-0.2, -0.9, 1.55], [0.55, 0.0, 0.75])
+    overlay.frame_camera()
     html_file.write_text(meshcat.StaticHtml())
 
 

@@ -241,6 +241,19 @@ class MeshcatOverlay(LeafSystem):
         """Show or hide a whole layer (live, and in the recording if a time is given)."""
         self._meshcat.SetProperty(self.layer_path(layer), "visible", bool(visible), time_in_recording)
 
+    def frame_camera(self, direction=(-0.6, -0.75, 0.7), distance: float | None = None):
+        """Points Meshcat's camera at the grid's centre from ``direction``
+        (world, from the target towards the camera), ``distance`` away (m;
+        default ~2.2x the grid's diagonal) so the grid and an arm beside it
+        fill the view. Call before ``StaticHtml`` (the camera pose is saved)."""
+        w, d = self._spec.extent
+        x0, y0 = self._spec.origin
+        target = np.array([x0 + 0.5 * w, y0 + 0.5 * d, self._z])
+        u = np.asarray(direction, dtype=float)
+        u = u / np.linalg.norm(u)
+        dist = float(distance) if distance is not None else 2.2 * math.hypot(w, d)
+        self._meshcat.SetCameraPose(target + dist * u, target)
+
     def contact_points(self, context) -> np.ndarray:
         """(k, 3) contact marker points (world, m) held in ``context``."""
         x = context.get_discrete_state(self._state).get_value()
