@@ -13,7 +13,7 @@ from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
 from scenex_drake.systems.ik_controller import (FingertipIk, FingertipIkController, JointTrajectory,
                                                 cartesian_waypoints, finger_down_rotation, phase_timing,
-                                                interpolate, min_jerk, move_duration, pointing_error,
+                                                min_jerk, pointing_error,
                                                 solve_fingertip_ik, within_reach, wrap_angle,
                                                 yaw_from_direction)
 
@@ -48,20 +48,10 @@ def test_within_reach_is_planar_distance_to_base():
     assert not ok and d == pytest.approx(math.sqrt(0.72))
 
 
-def test_move_duration_respects_velocity_limits():
-    v_max = np.array([1.0, 2.0])
-    # joint 0: 0.4 rad at 0.5 rad/s mean -> 0.8 s; quintic peak 1.875x -> 1.5 s
-    assert move_duration([0, 0], [0.4, 0.4], v_max, 0.5) == pytest.approx(1.5)
-    assert move_duration([0, 0], [0, 0], v_max, 0.5, min_duration=0.05) == 0.05
+def test_min_jerk_clips_and_is_symmetric():
     assert min_jerk(np.array([-1.0, 0.0, 0.5, 1.0, 2.0])).tolist() == pytest.approx([0, 0, 0.5, 1, 1])
-    T = move_duration([0, 0], [0.4, -1.0], v_max, 0.5)
-    ts = np.linspace(0, T, 2001)
-    q = np.array([interpolate([0, 0], [0.4, -1.0], 0.0, T, t) for t in ts])
-    v = np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]
-    assert np.all(v.max(axis=0) <= 0.5 * v_max * 1.001)
-    assert q[-1] == pytest.approx([0.4, -1.0])
-    # a fingertip speed cap: 0.03 m at a 0.1 m/s peak -> 1.875 * 0.3 s
-    assert move_duration([0, 0], [0.01, 0.01], v_max, 0.5, distance=0.03, tip_speed=0.1) == pytest.approx(0.5625)
+    assert min_jerk(0.25) + min_jerk(0.75) == pytest.approx(1.0)
+    assert min_jerk(0.1) == pytest.approx(10e-3 - 15e-4 + 6e-5)
 
 
 def test_cartesian_waypoints_spacing_and_turn_direction():

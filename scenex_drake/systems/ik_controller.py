@@ -75,19 +75,6 @@ def within_reach(p_WF, p_WB, reach_radius: float = REACH_RADIUS) -> tuple[bool, 
     return d <= reach_radius, d
 
 
-def move_duration(q_from, q_to, v_max, speed_fraction: float = 0.5, min_duration: float = 0.05,
-                  distance: float = 0.0, tip_speed: float = math.inf) -> float:
-    """Duration (s) of a minimum-jerk move from ``q_from`` to ``q_to`` whose
-    peak joint speed (1.875 x the mean speed for a quintic) stays at or under
-    ``speed_fraction * v_max`` on every joint, and whose mean fingertip speed
-    over ``distance`` (m) is at most ``tip_speed`` / 1.875 (so its peak is
-    about ``tip_speed``, m/s); at least ``min_duration``."""
-    dq = np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
-    v = speed_fraction * np.asarray(v_max, dtype=float)
-    T = 1.875 * max(float(np.max(dq / v)), distance / tip_speed)
-    return float(max(min_duration, T))
-
-
 def min_jerk(s):
     """Quintic time scaling 10s^3 - 15s^4 + 6s^5 on s clipped to [0, 1]
     (zero velocity and acceleration at both ends)."""
@@ -96,13 +83,6 @@ def min_jerk(s):
     else:
         s = np.clip(s, 0.0, 1.0)
     return s ** 3 * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-def interpolate(q_from, q_to, t_start: float, duration: float, t: float) -> np.ndarray:
-    """Joint positions at time ``t`` on the minimum-jerk move."""
-    q_from = np.asarray(q_from, dtype=float)
-    s = (t - t_start) / duration if duration > 0 else 1.0
-    return q_from + min_jerk(s) * (np.asarray(q_to, dtype=float) - q_from)
 
 
 def cartesian_waypoints(p0, yaw0: float, p1, yaw1: float, max_step: float = 0.01,
