@@ -98,6 +98,11 @@ def _positive(name, value, allow_zero=False):
         raise ScenexError(f"GpConfig.{name} must be {what} finite number, got {value!r}")
 
 
+def _is_int(value):
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
+        and np.isfinite(value) and int(value) == value
+
+
 @dataclass(frozen=True)
 class GpConfig:
     """Every parameter of the GP predictor, with defaults.
@@ -159,10 +164,13 @@ class GpConfig:
         _positive("jitter", self.jitter, allow_zero=True)
         if self.noise_var + self.jitter <= 0:
             raise ScenexError("GpConfig.noise_var + GpConfig.jitter must be > 0 (the diagonal term)")
-        if self.n_train is not None and (int(self.n_train) != self.n_train or self.n_train < 1):
-            raise ScenexError(f"GpConfig.n_train must be a positive integer or None, got {self.n_train!r}")
-        if int(self.learn_max) != self.learn_max or self.learn_max < 2:
+        if self.n_train is not None:
+            if not _is_int(self.n_train) or self.n_train < 1:
+                raise ScenexError(f"GpConfig.n_train must be a positive integer or None, got {self.n_train!r}")
+            object.__setattr__(self, "n_train", int(self.n_train))
+        if not _is_int(self.learn_max) or self.learn_max < 2:
             raise ScenexError(f"GpConfig.learn_max must be an integer >= 2, got {self.learn_max!r}")
+        object.__setattr__(self, "learn_max", int(self.learn_max))
         if self.target not in TARGETS:
             raise ScenexError(f"GpConfig.target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         if not (0 < self.target_clip < 0.5):
