@@ -156,8 +156,9 @@ def main(argv=None) -> int:
 
 def run(args, cases) -> int:
 
+    # blas_threads=None: GridGP leaves the thread setting to --threads, the same for both predictors
     config = GpConfig(kernel="se", length_scale=args.length_scale, signal_var=args.signal_var,
-                      noise_var=args.noise_var)
+                      noise_var=args.noise_var, blas_threads=None)
     scene = make_scene(args.scene_seed)
     truth = scene.truth
     shape = truth.shape

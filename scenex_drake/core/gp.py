@@ -60,6 +60,8 @@ drift accumulated by many updates.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -67,6 +69,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.special
 from scipy.linalg import lapack
+from threadpoolctl import ThreadpoolController
 
 from scenex_drake.errors import ScenexError
 
@@ -137,6 +140,10 @@ class GpConfig:
         target_clip: clip of p for the probit targets.
         squash: ``"mean"`` = Eq. 7 on the latent mean only (the paper);
             ``"moderated"`` = ``Phi(mean / sqrt(1 + var))`` (averaged over the latent).
+        blas_threads: BLAS/LAPACK threads inside this module's calls
+            (threadpoolctl); None leaves the process setting. Default 1: on a
+            loaded 2-core machine threaded OpenBLAS potrf/potri slowed down
+            10-500x (a 500x500 potri: 4 ms single-threaded, 2.2 s threaded).
     """
 
     kernel: str = "se"
@@ -154,6 +161,7 @@ class GpConfig:
     target: str = "sign"
     target_clip: float = 0.01
     squash: str = "mean"
+    blas_threads: int | None = 1
 
     def __post_init__(self):
         if self.kernel not in KERNELS:
@@ -177,6 +185,10 @@ class GpConfig:
             raise ScenexError(f"GpConfig.target_clip must lie in (0, 0.5), got {self.target_clip!r}")
         if self.squash not in SQUASH:
             raise ScenexError(f"GpConfig.squash must be one of {', '.join(SQUASH)}, got {self.squash!r}")
+        if self.blas_threads is not None:
+            if not _is_int(self.blas_threads) or self.blas_threads < 1:
+                raise ScenexError(f"GpConfig.blas_threads must be a positive integer or None, got {self.blas_threads!r}")
+            object.__setattr__(self, "blas_threads", int(self.blas_threads))
         if not isinstance(self.bounds, dict):
             raise ScenexError(f"GpConfig.bounds must be a dict name -> (lo, hi), got {self.bounds!r}")
         for name, b in self.bounds.items():
@@ -199,6 +211,27 @@ class GpConfig:
         """(lo, hi) used when learning ``name`` (defaults filled in)."""
         b = self.bounds.get(name, _default_bounds()[name])
         return float(b[0]), float(b[1])
+
+
+@functools.lru_cache(maxsize=1)
+def _controller():
+    return ThreadpoolController()
+
+
+def _threads(config: GpConfig):
+    """Context limiting BLAS threads to ``config.blas_threads`` (no-op for None)."""
+    if config.blas_threads is None:
+        return contextlib.nullcontext()
+    return _controller().limit(limits=config.blas_threads, user_api="blas")
+
+
+def _limited(method):
+    """Run a GridGP method under its config's BLAS thread limit."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with _threads(self._init_config):
+            return method(self, *args, **kwargs)
+    return wrapper
 
 
 def probit(f) -> np.ndarray:
@@ -342,6 +375,11 @@ def log_marginal_likelihood(shape, train_idx, y, config: GpConfig, return_grad: 
     Returns:
         The log marginal likelihood (float), or (value, gradient array).
     """
+    with _threads(config):
+        return _lml(shape, train_idx, y, config, return_grad)
+
+
+def _lml(shape, train_idx, y, config, return_grad):
     x = np.asarray(train_idx, dtype=np.int64).ravel()
     y = np.asarray(y, dtype=float).ravel()
     kern = _make_kernel(shape, config)
@@ -374,6 +412,11 @@ def learn_hyperparameters(shape, train_idx, y, config: GpConfig) -> GpConfig:
     most ``config.learn_max`` of the training cells (seeded subsample).
     Returns a copy of ``config`` with the learnt values and ``learn=False``.
     """
+    with _threads(config):
+        return _learn(shape, train_idx, y, config)
+
+
+def _learn(shape, train_idx, y, config):
     x = np.asarray(train_idx, dtype=np.int64).ravel()
     y = np.asarray(y, dtype=float).ravel()
     if x.size > config.learn_max:
@@ -470,6 +513,7 @@ class GridGP:
         return self._y[: self._m].copy()
 
     # -- fitting ----------------------------------------------------------------
+    @_limited
     def fit(self, train_idx: np.ndarray, y: np.ndarray) -> None:
         """Condition on targets ``y`` at flat (row-major) cell indices ``train_idx`` (a full refit).
 
@@ -498,6 +542,7 @@ class GridGP:
             self._fit_dense(x, y)
         self._from_fit[: self._m] = True
 
+    @_limited
     def fit_grid(self, prob: np.ndarray, known: np.ndarray, rng=None) -> np.ndarray:
         """Fit on (at most ``config.n_train``) cells drawn from the known set.
 
@@ -524,6 +569,7 @@ class GridGP:
         self.fit(cand, targets_from_probabilities(prob.ravel()[cand], self._init_config))
         return cand
 
+    @_limited
     def refit(self) -> None:
         """Refit from scratch on the current training cells and targets (clears rounding drift)."""
         x, y, from_fit = self.train_idx, self.train_y, None
@@ -626,6 +672,7 @@ class GridGP:
         return probit(mean).reshape(self.shape)
 
     # -- incremental updates ----------------------------------------------------
+    @_limited
     def add_measurement(self, idx: int, y: float) -> None:
         """Condition on one more cell, or give a training cell a new target, without a refit.
 
