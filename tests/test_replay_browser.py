@@ -7,12 +7,6 @@ the grid's unknown-blue cells and the path's target marker (shown only by the
 recorded keyframes), and not be one flat colour.
 """
 
-import os
-import shutil
-import signal
-import subprocess
-
-import cv2
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -24,9 +18,7 @@ from scenex_drake.core.grid import GridSpec
 from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import build_station
 from scenex_drake.systems.meshcat_overlay import MeshcatOverlay
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_TIMEOUT = 180  # s; SwiftShader renders on the CPU
+from browser import CHROMIUM, colour_masks, screenshot
 
 
 def _world_grid(scenario: Scenario) -> GridSpec:
@@ -75,53 +67,6 @@ def _record(html_file, meshcat):
     html_file.write_text(meshcat.StaticHtml())
 
 
-def _pids_using(root) -> list[int]:
-    """Processes whose command line names our (unique, per-test) browser
-    directory: the browser and its helpers (which start their own sessions,
-    so killing the process group is not enough)."""
-    key = str(root).encode()
-    pids = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as f:
-                    if key in f.read():
-                        pids.append(int(entry))
-            except OSError:
-                pass
-    return pids
-
-
-def _screenshot(html, png, root):
-    """Screenshot of ``html`` by headless Chromium; everything it writes (profile,
-    crash database, caches) stays under ``root``; every process it starts is
-    killed before returning."""
-    root.mkdir()
-    env = dict(os.environ, HOME=str(root), XDG_CONFIG_HOME=str(root / "config"),
-               XDG_CACHE_HOME=str(root / "cache"))
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu-sandbox",
-           "--enable-unsafe-swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
-           "--disable-background-networking", "--disable-component-update", "--no-first-run",
-           "--disable-extensions", "--disable-sync", "--no-default-browser-check",
-           "--disable-crash-reporter", "--disable-breakpad",
-           f"--user-data-dir={root / 'profile'}", "--window-size=1280,720", "--hide-scrollbars",
-           "--virtual-time-budget=4000", f"--screenshot={png}", html.as_uri()]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True, env=env)
-    try:
-        _, err = proc.communicate(timeout=CHROMIUM_TIMEOUT)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for pid in _pids_using(root):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-    return proc.returncode, err.decode(errors="replace") if err else ""
-
-
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (apt-get install chromium)")
 def test_recorded_replay_shows_robot_and_grid(tmp_path):
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
@@ -130,20 +75,13 @@ def test_recorded_replay_shows_robot_and_grid(tmp_path):
     del meshcat
     assert html.stat().st_size > 1_000_000  # the meshcat JS alone is ~2 MB
     png = tmp_path / "replay.png"
-    code, err = _screenshot(html, png, tmp_path / "chromium")
+    code, err = screenshot(html, png, tmp_path / "chromium")
     assert png.exists(), f"chromium exited {code} without a screenshot: {err[-2000:]}"
-    bgr = cv2.imread(str(png), cv2.IMREAD_COLOR)
-    assert bgr is not None and bgr.shape[:2] == (720, 1280)
-    img = bgr[..., ::-1].astype(float) / 255.0
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    # the grid's unknown cells: UNKNOWN_RGBA (0.15, 0.35, 0.95) under the scene lights
-    blue = (b > 0.5) & (b - r > 0.3) & (b - g > 0.2)
-    # the iiwa's orange links (1.0, 0.42, 0.04)
-    orange = (r > 0.5) & (r - b > 0.35) & (g > 0.25 * r) & (g < 0.7 * r)
-    assert blue.sum() > 4000, f"{blue.sum()} unknown-blue pixels"
-    assert orange.sum() > 2000, f"{orange.sum()} robot-orange pixels"
+    m = colour_masks(png)
+    assert m["shape"] == (720, 1280)
+    assert m["blue"].sum() > 4000, f"{m['blue'].sum()} unknown-blue pixels"
+    assert m["orange"].sum() > 2000, f"{m['orange'].sum()} robot-orange pixels"
     # the path's green target marker is hidden in the static scene and shown
     # only by the recorded visibility keyframes: seeing it means the replay ran
-    green = (g > 0.45) & (g - r > 0.3) & (g - b > 0.15)
-    assert green.sum() > 15, f"{green.sum()} target-green pixels"
-    assert img.reshape(-1, 3).std(axis=0).max() > 0.1  # not one flat colour
+    assert m["green"].sum() > 15, f"{m['green'].sum()} target-green pixels"
+    assert m["spread"] > 0.1  # not one flat colour

@@ -94,6 +94,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
                                         progress, max_sim_time)
     elif meshcat is not None and record:
         diagram.ForcedPublish(context)  # the scene and the vision grid, for the replay
+        if loop.overlay is not None:
+            loop.overlay.frame_camera()
         (out / "recording.html").write_text(meshcat.StaticHtml())
     gctx = loop.gp_predictor.GetMyContextFromRoot(context)
     grids = loop.grid_estimator.grids_from_context(loop.grid_estimator.GetMyContextFromRoot(context))
@@ -210,6 +212,8 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
     if meshcat is not None and visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
+        if loop.overlay is not None:
+            loop.overlay.frame_camera()  # open the replay looking at the table, not from afar
         (out / "recording.html").write_text(meshcat.StaticHtml())
     status = dict(zip(STATUS_FIELDS, planner.GetOutputPort("status").Eval(p_ctx)))
     return rows, status, context.get_time()

@@ -29,7 +29,7 @@ objects:
     shape: box
     size: [0.06, 0.06, 0.08]
     position: [0.535, 0.185]
-    color: [0.2, 0.3, 0.85, 1.0]
+    color: [0.55, 0.35, 0.2, 1.0]  # not blue: blue is the grid's unknown colour
     mass: 0.3
     visible: false
 head:
