@@ -30,20 +30,19 @@ objects:
     position: [0.56, 0.13]
     yaw: 0.3
     color: [0.85, 0.15, 0.12, 1.0]
-    mass: 0.4
+    mass: 0.8
   - name: green_cylinder
     shape: cylinder
     size: [0.04, 0.12]
     position: [0.66, -0.13]
     color: [0.15, 0.65, 0.2, 1.0]
-    mass: 0.3
-  - name: hidden_ellipsoid
-    shape: ellipsoid
-    size: [0.05, 0.04, 0.035]
+    mass: 0.6
+  - name: hidden_cylinder
+    shape: cylinder
+    size: [0.035, 0.08]
     position: [0.53, -0.06]
-    yaw: 0.8
     color: [0.2, 0.3, 0.85, 1.0]
-    mass: 0.2
+    mass: 0.6
     visible: false
 head:
   base_position: [1.3, 0.0, 1.3]

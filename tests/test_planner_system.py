@@ -92,3 +92,15 @@ def test_reachable_cells_radius():
     r = reachable_cells(spec, (0.0, 0.0), 0.2)
     # centres (0.05,0.05) (0.15,0.05) (0.25,0.05) / (0.05,0.15) (0.15,0.15) (0.25,0.15)
     np.testing.assert_array_equal(r, [[True, True, False], [True, False, False]])
+
+
+def test_replans_after_contact_timeout_when_the_pads_stay_pressed(rig):
+    planner, ctx = rig                         # period 0.02 s, contact_timeout 1 s = 50 ticks
+    _tick(planner, ctx, 3)
+    planner.GetInputPort("haptic").FixValue(ctx, np.array([1.0, 0.95, 0.002, 1.0]))
+    _tick(planner, ctx, 3)
+    planner.GetInputPort("grid_version").FixValue(ctx, [1.0])
+    _tick(planner, ctx, 45)
+    assert _status(planner, ctx)["n_replans"] == 1
+    _tick(planner, ctx, 10)
+    assert _status(planner, ctx)["n_replans"] == 2

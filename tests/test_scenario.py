@@ -21,7 +21,7 @@ random_objects:
 def test_paper_demo_scene():
     sc = load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml")
     objs = sc.all_objects()
-    assert [o.name for o in objs] == ["red_box", "green_cylinder", "hidden_ellipsoid"]
+    assert [o.name for o in objs] == ["red_box", "green_cylinder", "hidden_cylinder"]
     assert [o.visible for o in objs] == [True, True, False]
     assert sc.grid.coarse_shape() == (18, 10)  # 180 planning cells of 3 cm
     assert sc.grid.resolution() == pytest.approx(0.01)

@@ -43,15 +43,15 @@ def test_vision_grid_auc_and_hidden_object_unknown(demo):
         print(f"  {name}: {o['cells']} cells, {o['known_cells']} known, {o['occupied_cells']} occupied")
     assert s["auc"] >= 0.8
     hidden = [o.name for o in run.station.object_configs if not o.visible]
-    assert hidden == ["hidden_ellipsoid"]
+    assert hidden == ["hidden_cylinder"]
     fp = object_footprints(scenario, run.fine.spec, run.station.object_configs)
-    assert fp["hidden_ellipsoid"].sum() > 20
-    assert not run.fine.observed[fp["hidden_ellipsoid"]].any()
-    assert np.allclose(run.fine.prob()[fp["hidden_ellipsoid"]], 0.5)
+    assert fp["hidden_cylinder"].sum() > 20
+    assert not run.fine.observed[fp["hidden_cylinder"]].any()
+    assert np.allclose(run.fine.prob()[fp["hidden_cylinder"]], 0.5)
     for name in ("red_box", "green_cylinder"):
         assert s["objects"][name]["occupied_cells"] >= 0.6 * s["objects"][name]["cells"]
     # the hidden object never shows up in the label images
-    body = int(run.station.object_body("hidden_ellipsoid").index())
+    body = int(run.station.object_body("hidden_cylinder").index())
     assert not any(np.any(v.label == body) for v in run.views)
 
 
@@ -92,7 +92,7 @@ def test_outputs_written_as_fig2(demo, tmp_path):
 
     img = cv2.imread(str(files["grid_fine"]))[:, :, ::-1]
     fp = object_footprints(scenario, run.fine.spec, run.station.object_configs)
-    r, c = np.argwhere(fp["hidden_ellipsoid"])[0]
+    r, c = np.argwhere(fp["hidden_cylinder"])[0]
     rows = run.fine.spec.rows
     assert tuple(img[(rows - 1 - r) * 6 + 3, c * 6 + 3]) == UNKNOWN_RGB  # +y up in the image
     r, c = np.argwhere(fp["red_box"] & (run.fine.prob() > 0.5))[0]

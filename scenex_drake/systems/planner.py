@@ -29,7 +29,8 @@ class ExplorationPlanner(LeafSystem):
     A measurement is taken when the fingertip reaches the target cell (no
     contact) or when the detector fires on the way into it (contact); after a
     contact the finger falls back to its cell and the planner re-plans once the
-    pads are quiet again. A target the IK cannot reach is marked unreachable.
+    pads are quiet again (or after ``contact_timeout`` seconds, when a pushed
+    object keeps pressing on them). A target the IK cannot reach is marked unreachable.
     The grid lives in the world's xy plane (table axis-aligned).
 
     Input ports:
@@ -52,12 +53,13 @@ class ExplorationPlanner(LeafSystem):
 
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
                  budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
-                 max_path_output: int = 512):
+                 max_path_output: int = 512, contact_timeout: float = 1.0):
         super().__init__()
         self.set_name("exploration_planner")
         self._spec, self._planner, self._seed = spec, planner, int(seed)
         self._z = float(fingertip_z)
         self._settle = int(settle_ticks)
+        self._timeout = max(self._settle, int(round(contact_timeout / period)))
         self._kout = int(max_path_output)
         n = spec.size
         self._session = ExplorationSession(spec.shape, start_cell, reachable, budget)
@@ -108,7 +110,8 @@ class ExplorationPlanner(LeafSystem):
             ready = self._grid_version.Eval(context)[0] >= s.seq
             if self._planner.needs_variance:
                 ready = ready and self._gp_version.Eval(context)[0] >= s.seq
-            quiet = contact < 0.5 and settled and self._at_target.Eval(context)[0] > 0.5
+            # a pushed object may keep pressing on the pads: re-plan anyway after a while
+            quiet = (contact < 0.5 or age >= self._timeout) and settled and self._at_target.Eval(context)[0] > 0.5
             if ready and quiet:
                 grid = self._grid.Eval(context)
                 n = self._spec.size
