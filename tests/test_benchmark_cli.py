@@ -49,7 +49,7 @@ def test_results_json_keys_values_and_files(tiny_run):
     cfg = res["config"]
     assert cfg["exploration"]["budget"] == 30 and cfg["n_scenes"] == 2 and cfg["seed"] == 0
     assert cfg["camera_gp_configs"]["nn"]["kernel"] == "nn" and cfg["camera_gp_configs"]["se"]["n_train"] is None
-    assert cfg["exploration_gp_config"]["n_train"] == 500 and cfg["planner_configs"]["u3"]["delta"] > 0
+    assert cfg["exploration_gp_config"]["n_train"] == 1000 and cfg["planner_configs"]["u3"]["delta"] > 0
     assert cfg["run"]["workers"] == 1
     for name in ("fig5a_utility_og.png", "fig5b_utility_gp.png", "fig5c_stc_vs_u3.png", "fig6_kernels_roc.png"):
         assert (tiny_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -139,3 +139,32 @@ def test_touch_model_start_cell_and_config_errors():
     with pytest.raises(ScenexError, match="variance"):
         explore(truth, OccupancyGrid(GridSpec((5, 4))), make_planner(PlannerConfig(strategy="u1")), None,
                 ExplorationConfig(budget=5), np.random.default_rng(0))
+
+
+def test_tracker_adds_only_informative_cells():
+    grid = OccupancyGrid(GridSpec((9, 9)))
+    grid.update((np.array([4]), np.array([4])), 0.05, 0.95)  # one known free cell in the middle
+    gcfg = GpConfig(length_scale=3.0, signal_var=1.0, noise_var=0.1)
+    tracker = GpTracker(GridGP((9, 9), gcfg), grid, np.random.default_rng(0),
+                        lambda p: targets_from_probabilities(p, gcfg), min_var=0.2)
+    var = tracker.predict()[1].reshape(9, 9)
+    # next to the training cell: 1 - k^2 / (1 + 0.1), k = exp(-1/18)
+    assert var[4, 5] == pytest.approx(1 - np.exp(-1 / 9) / 1.1, abs=1e-6)  # 0.1858 < 0.2
+    tracker.measured(4 * 9 + 5, 0.05)   # free, as predicted, low variance: skipped
+    assert tracker.gp.n_train == 1 and tracker.n_updates == 0
+    tracker.measured(4 * 9 + 3, 0.95)   # occupied against a "free" mean: added
+    assert tracker.gp.n_train == 2 and tracker.n_updates == 1
+    tracker.measured(0, 0.05)           # far away, variance ~1: added
+    assert tracker.gp.n_train == 3
+    tracker.measured(0, 0.05)           # same target again: nothing to do
+    tracker.measured(0, 0.95)           # new target of a training cell: re-targeted, not added
+    assert tracker.gp.n_train == 3 and tracker.n_updates == 3
+    assert tracker.gp.train_y[list(tracker.gp.train_idx).index(0)] == 1.0
+
+
+def test_start_avoids_a_sealed_corner_pocket():
+    truth = np.zeros((6, 6), dtype=bool)
+    truth[3, 0:4] = truth[3:6, 3] = True   # walls off cells (4..5, 0..2) in the top-left corner
+    assert start_cell(truth) == (2, 0)     # nearest cell of the big free region (not (5, 0))
+    truth2 = np.zeros((6, 6), dtype=bool)
+    assert start_cell(truth2) == (5, 0)

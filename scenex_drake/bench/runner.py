@@ -51,14 +51,15 @@ class BenchmarkConfig:
             defaults for anything absent) of the camera-only GP maps (Fig. 6
             and the AUC table). ``n_train=None``: trained on every cell the
             camera saw (one fit per scene and kernel, so no need to sample).
-        gp: GpConfig fields of the exploration GP. ``n_train=500``: at most
-            500 training cells, drawn from the camera's known set and kept at
-            that size while measurements arrive (the GP drops camera cells,
-            later the oldest ones), so a measurement's rank-one GP update
-            costs the same at the end of a run as at its start (~0.5 ms;
-            1000 cells cost ~3x more, which made the 50-scene run too slow
-            on 2 shared cores). Its AUC at t = 0 is therefore a little below
-            the camera-only GP's.
+        gp: GpConfig fields of the exploration GP. ``n_train=1000``: at most
+            1000 training cells, drawn from the camera's known set and kept at
+            that size while measurements arrive (the GP drops camera cells
+            first), so a rank-one GP update costs the same at the end of a
+            run as at its start (~1.5 ms). Together with
+            ``ExplorationConfig.gp_min_var`` (only informative cells join)
+            a run makes a few hundred GP updates instead of thousands. Its
+            AUC at t = 0 is a little below the camera-only GP's (a sample of
+            the camera cells rather than all of them).
         planner: PlannerConfig fields other than the strategy (dict).
     """
 
@@ -71,7 +72,7 @@ class BenchmarkConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     camera_gp: dict = field(default_factory=lambda: {"n_train": None})
-    gp: dict = field(default_factory=lambda: {"n_train": 500})
+    gp: dict = field(default_factory=lambda: {"n_train": 1000})
     planner: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -120,7 +121,8 @@ def _make_gp(shape, config: BenchmarkConfig, kernel: str, grid, rng, camera: boo
 
     gp_config = _gp_config(config, kernel, camera)
     gp = GridGP(shape, gp_config)
-    return GpTracker(gp, grid, rng, lambda p: targets_from_probabilities(p, gp_config))
+    return GpTracker(gp, grid, rng, lambda p: targets_from_probabilities(p, gp_config),
+                     0.0 if camera else config.exploration.gp_min_var)
 
 
 def _rng(config: BenchmarkConfig, index: int, *keys: int) -> np.random.Generator:

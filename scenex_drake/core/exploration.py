@@ -26,6 +26,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+import scipy.ndimage
 
 from scenex_drake.core.grid import OccupancyGrid
 from scenex_drake.core.metrics import auc
@@ -82,9 +83,20 @@ class ExplorationConfig:
             GP is predicted at each (O(N) after incremental updates), so this
             sets the cost of recording. Also at t = 0 and at the budget.
         start: the arm's initial cell ``(row, col)``, or ``"top_left"``: the
-            free ground-truth cell nearest to (rows-1, 0), i.e. the top-left
-            corner of the map drawn with +y up, where the hand starts in the
-            paper's demo (Sec. VIII-B).
+            cell nearest to (rows-1, 0), i.e. the top-left corner of the map
+            drawn with +y up, where the hand starts in the paper's demo (Sec.
+            VIII-B), among the cells of the largest 4-connected free region
+            of the ground truth (so the arm is not sealed in a corner pocket).
+        gp_min_var: a measured cell that is not yet a GP training cell joins
+            the training set only when it is informative: the GP's latent
+            variance there exceeds this, or the sign of the GP's mean
+            disagrees with the cell's target. A sweep measures neighbouring
+            cells one after another; most add nothing the GP does not
+            already predict, and every added cell costs an O(M^2) update and,
+            once the training cap is reached, evicts a camera cell. 0.2 of
+            the default signal variance 1: about the variance one cell away
+            from a single training cell (length scale 3). 0 adds every
+            measured cell.
         touch: the synthetic haptic sensor.
         gp_map: how the GP-predicted map is formed: ``"fill_unknown"`` keeps
             the OG's value on known cells and uses the GP's P(occ) (Eq. 7)
@@ -100,6 +112,7 @@ class ExplorationConfig:
     touch: SyntheticTouch = field(default_factory=SyntheticTouch)
     gp_map: str = "fill_unknown"
     blocked_above: float = 0.5
+    gp_min_var: float = 0.2
 
     def __post_init__(self):
         if int(self.budget) < 0:
@@ -108,6 +121,8 @@ class ExplorationConfig:
             raise ScenexError(f"record_every must be >= 1 measurement, got {self.record_every}")
         if self.gp_map not in ("fill_unknown", "gp"):
             raise ScenexError(f"gp_map must be 'fill_unknown' or 'gp', got {self.gp_map!r}")
+        if not self.gp_min_var >= 0:
+            raise ScenexError(f"gp_min_var must be >= 0 (a latent variance), got {self.gp_min_var}")
         if not (0.0 < self.blocked_above < 1.0):
             raise ScenexError(f"blocked_above must be a probability in (0, 1), got {self.blocked_above}")
 
@@ -159,9 +174,13 @@ def start_cell(truth: np.ndarray, start="top_left") -> tuple[int, int]:
     if isinstance(start, str):
         if start != "top_left":
             raise ScenexError(f"start must be 'top_left' or a (row, col) cell, got {start!r}")
-        free_r, free_c = np.nonzero(~truth)
-        if free_r.size == 0:
+        if truth.all():
             raise ScenexError("the ground-truth map has no free cell for the arm to start in")
+        # a finger moving in the plane cannot leave a pocket sealed by objects:
+        # start in the largest 4-connected free region
+        labels, n = scipy.ndimage.label(~truth)
+        largest = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n + 1)[1:]))
+        free_r, free_c = np.nonzero(labels == largest)
         i = np.argmin((free_r - (rows - 1)) ** 2 + free_c ** 2)
         return int(free_r[i]), int(free_c[i])
     r, c = int(start[0]), int(start[1])
@@ -182,12 +201,12 @@ def gp_map_probability(gp_prob: np.ndarray, grid: OccupancyGrid, mode: str) -> n
 class GpTracker:
     """Keeps a ``GridGP`` fitted on the camera grid up to date, measurement by measurement.
 
-    After each haptic measurement the cell's new GP target is handed to
+    After each haptic measurement the cell's GP target is handed to
     ``GridGP.add_measurement`` (a rank-one update for a new training cell, a
-    mean-only update for a new target of a training cell) -- but only when
-    that target differs from the last one this tracker gave for the cell, so
-    re-measuring a cell with the same outcome costs nothing. The GP is never
-    refitted.
+    mean-only update for a new target of a training cell) when it is news:
+    for a cell the tracker already gave the GP, only a changed target; for
+    any other cell, only when it is informative (``min_var``, see
+    ``ExplorationConfig.gp_min_var``). The GP is never refitted.
 
     Args:
         gp: an unfitted ``GridGP``.
@@ -195,11 +214,13 @@ class GpTracker:
         rng: draws the training cells.
         targets: maps an array of P(occ) to GP targets
             (``gp.targets_from_probabilities`` with the GP's config).
+        min_var: latent variance above which a new cell is informative.
     """
 
-    def __init__(self, gp, grid: OccupancyGrid, rng: np.random.Generator, targets):
+    def __init__(self, gp, grid: OccupancyGrid, rng: np.random.Generator, targets, min_var: float = 0.0):
         self.gp = gp
         self._targets = targets
+        self.min_var = float(min_var)
         self.given = np.full(grid.spec.size, np.nan)
         train_idx = np.asarray(gp.fit_grid(grid.prob(), grid.known_mask(), rng), dtype=np.int64).ravel()
         self.given[train_idx] = targets(grid.prob().ravel()[train_idx])
@@ -209,8 +230,13 @@ class GpTracker:
     def measured(self, flat_idx: int, p_occ: float) -> None:
         """Cell ``flat_idx`` was measured and now has P(occ) = ``p_occ``."""
         y = float(self._targets(np.array([p_occ]))[0])
-        if self.given[flat_idx] == y:
+        last = self.given[flat_idx]
+        if last == y:
             return
+        if np.isnan(last) and self.min_var > 0:
+            mean, var, _ = self.predict()
+            if var[flat_idx] <= self.min_var and np.sign(mean[flat_idx]) == np.sign(y):
+                return
         self.given[flat_idx] = y
         self.gp.add_measurement(int(flat_idx), y)
         self.n_updates += 1
