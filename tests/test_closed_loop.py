@@ -77,3 +77,16 @@ def test_recording_shows_robot_and_grid_in_a_browser(run, tmp_path):
     assert m["yellow"].sum() > 2000, f"{m['yellow'].sum()} pad-yellow pixels"
     assert m["black"].sum() > 5000, f"{m['black'].sum()} finger-black pixels"
     assert m["spread"] > 0.1
+
+
+def test_closed_loop_diagram_names_every_system_and_wire():
+    from scenex_drake.sim.diagram_cli import closed_loop_dot
+
+    dot = closed_loop_dot(load_scenario(SCENE))
+    for name in ("station", "stereo_depth", "segmentation", "cloud_aggregator", "grid_projection",
+                 "grid_estimator", "gp_predictor", "exploration_planner", "fingertip_ik_controller",
+                 "tactile_array", "contact_detector", "haptic"):
+        assert name in dot, name
+    for port in ("p_WF_desired", "motion_yaw", "vision_grid", "coarse_grid", "gp_variance", "measurement",
+                 "iiwa_position", "at_target", "ik_failed", "proximal_pressure", "distal_pressure"):
+        assert port in dot, port

@@ -1,4 +1,4 @@
-"""``scenex diagram``: write a scenario's station diagram (SVG through graphviz, or DOT)."""
+"""``scenex diagram``: write a scenario's station or closed-loop diagram (SVG through graphviz, or DOT)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from pathlib import Path
 
 from scenex_drake.errors import ScenexError
 
-HELP = ("Build the station of SCENARIO.yaml and write its system diagram to --out. "
+HELP = ("Build the station (or, with --closed-loop, the whole exploration diagram) of "
+        "SCENARIO.yaml and write its system diagram to --out. "
         "With graphviz's `dot` on the PATH an .svg/.png/.pdf file is rendered; a .dot/.gv "
         "file, or any file when `dot` is missing, gets the DOT text (the suffix then "
         "becomes .dot).")
@@ -19,12 +20,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="output file: .svg, .png, .pdf or .dot")
     parser.add_argument("--max-depth", type=int, default=1,
                         help="how many levels of nested diagrams to expand")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="draw the whole exploration diagram (station, vision, grid estimator, GP, "
+                             "planner, IK, touch) instead of the station alone")
 
 
 def station_dot(scenario, max_depth: int = 1) -> str:
     """The DOT text of the scenario's station."""
     from scenex_drake.sim.station import make_station
     return make_station(scenario).GetGraphvizString(max_depth=max_depth)
+
+
+def closed_loop_dot(scenario, max_depth: int = 1) -> str:
+    """The DOT text of the scenario's closed-loop exploration diagram."""
+    from scenex_drake.sim.closed_loop import build_closed_loop
+    return build_closed_loop(scenario).diagram.GetGraphvizString(max_depth=max_depth)
 
 
 def run(args) -> int:
@@ -35,8 +45,9 @@ def run(args) -> int:
         raise ScenexError(f"--max-depth must be >= 1, got {args.max_depth}")
     out = Path(args.out)
     fmt = out.suffix.lower().lstrip(".")
-    print(f"[diagram] building the station of {scenario.name}", flush=True)
-    dot_text = station_dot(scenario, args.max_depth)
+    what = "closed-loop diagram" if args.closed_loop else "station"
+    print(f"[diagram] building the {what} of {scenario.name}", flush=True)
+    dot_text = (closed_loop_dot if args.closed_loop else station_dot)(scenario, args.max_depth)
     out.parent.mkdir(parents=True, exist_ok=True)
     dot = shutil.which("dot")
     if fmt in ("svg", "png", "pdf") and dot:
