@@ -60,7 +60,7 @@ def write_table(out: Path, res: dict) -> Path:
     lines += ["", "| kernel | GP map AUC (all cells) | AUC on the camera's unknown cells only |", "|---|---|---|"]
     for kernel, k in res["kernels"].items():
         lines.append(f"| {kernel.upper()} | {k['auc']:.4f} ± {k['auc_std']:.4f} | {k['auc_unknown_cells']:.4f} |")
-    lines += ["", "| strategy | measurements made (mean) | stopped: explored / unreachable / budget | "
+    lines += ["", "| strategy | measurements made (mean) | stopped: unknown set empty / no reachable unknown cell left / budget | "
               "OG AUC at end | GP AUC at end |", "|---|---|---|---|---|"]
     for name, s in res["strategies"].items():
         r = s["stop_reasons"]
