@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -42,8 +43,13 @@ def main(argv=None) -> int:
     parser.add_argument("--budget", type=int, default=5880, help="measurements per run (benchmark default)")
     parser.add_argument("--intervals", type=int, default=20, help="checkpoint intervals per run")
     parser.add_argument("--seed", type=int, default=0, help="master seed")
+    parser.add_argument("--threads", type=int, default=1, help="BLAS threads (the benchmark's default is 1)")
     args = parser.parse_args(argv)
+    with threadpool_limits(limits=args.threads, user_api="blas"):
+        return _run(args)
 
+
+def _run(args) -> int:
     config = BenchmarkConfig(seed=args.seed)
     config = with_budget(config, args.budget, max(1, args.budget // args.intervals))
     print(f"budget {args.budget}, record every {config.exploration.record_every} measurements, "
