@@ -80,8 +80,16 @@ def test_coarse_from_fine_rules():
     f.update_inverse((np.array([1]), np.array([3])), 0.95 / 0.2 / (0.95 / 0.2 + 0.05 / 0.8))
     # block (1,0): one fine cell seen -> below the known fraction
     f.update_inverse((np.array([2]), np.array([0])), 0.2)
-    g.coarse_from_fine(CoarseFromFine(known_fraction=0.5))
+    g.coarse_from_fine(CoarseFromFine(known_fraction=0.5, mode="peak"))
     P = g.coarse.prob()
     assert P[0, 0] == pytest.approx(0.2) and P[0, 1] == pytest.approx(0.95)
     np.testing.assert_array_equal(g.coarse.known_mask(), [[True, True], [False, False]])
     assert P[1, 0] == 0.5 and P[1, 1] == 0.5
+    g.coarse_from_fine(CoarseFromFine(known_fraction=0.5, mode="mean"))
+    P = g.coarse.prob()
+    # mean log-odds of three cells at 0.2 and one at 0.95
+    assert P[0, 1] == pytest.approx(expit((3 * logit(0.2) + logit(0.95)) / 4))
+    assert P[0, 0] == pytest.approx(0.2) and P[1, 0] == 0.5
+    np.testing.assert_array_equal(g.coarse.known_mask(), [[True, True], [False, False]])
+    with pytest.raises(ScenexError, match="mode"):
+        CoarseFromFine(mode="max")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.grid import GridSpec, logit
+from scenex_drake.core.grid import GridSpec, expit, logit
 from scenex_drake.systems.grid_estimator import GridEstimator
 
 
@@ -37,7 +37,9 @@ def test_waits_for_vision_then_initialises_both_grids(system):
     coarse = est.GetOutputPort("coarse_grid").Eval(ctx)
     p, k = coarse[:6].reshape(2, 3), coarse[6:].reshape(2, 3)
     np.testing.assert_array_equal(k, [[1, 0, 0], [1, 0, 0]])
-    assert p[0, 0] == pytest.approx(0.9) and p[1, 0] == pytest.approx(0.2) and p[0, 1] == 0.5
+    # the default rule averages the block's evidence (one fine cell at 0.9, three at 0.2)
+    assert p[0, 0] == pytest.approx(expit((logit(0.9) + 3 * logit(0.2)) / 4))
+    assert p[1, 0] == pytest.approx(0.2) and p[0, 1] == 0.5
     fine = est.GetOutputPort("fine_grid").Eval(ctx)
     assert fine[:nf].reshape(est.fine_spec.shape)[0, 0] == pytest.approx(0.9)
 

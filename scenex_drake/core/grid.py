@@ -190,13 +190,28 @@ class CoarseFromFine:
     """How the coarse planning grid is initialised from the fine stereo grid.
 
     A coarse cell is known when at least ``known_fraction`` of its fine cells
-    are known. Its log-odds is then the largest fine log-odds in its block when
-    any known fine cell there is occupied (p > 0.5): a finger-sized cell with an
-    object in it is not free for the finger. Otherwise it is the mean of the
-    known fine cells' log-odds.
+    are known. Its log-odds is then, with ``mode``:
+
+    * ``"mean"`` (default): the mean log-odds of its known fine cells, i.e.
+      the evidence spread over the cell's area. A finger-sized cell that an
+      object only clips stays free-ish and gets touched, which is how touch
+      refines the stereo map at the objects' edges.
+    * ``"peak"``: the largest fine log-odds when any known fine cell is
+      occupied (p > 0.5), else the mean: a conservative grid in which a cell
+      with any object in it is never entered.
+
+    On the demo scene the vision-only planning grid scores AUC 0.927 with
+    "mean" and 0.885 with "peak" against the true footprints.
     """
 
     known_fraction: float = 0.5
+    mode: str = "mean"
+
+    def __post_init__(self):
+        if self.mode not in ("mean", "peak"):
+            raise ScenexError(f"coarse-from-fine mode must be 'mean' or 'peak', got {self.mode!r}")
+        if not 0.0 < self.known_fraction <= 1.0:
+            raise ScenexError(f"coarse-from-fine known_fraction must be in (0, 1], got {self.known_fraction}")
 
 
 class TwoLevelGrid:
@@ -232,7 +247,10 @@ class TwoLevelGrid:
         known = n_known >= max(1, int(np.ceil(rule.known_fraction * k * k)))
         lo_known = np.where(ob, lo, 0.0)
         mean = lo_known.sum(axis=2) / np.maximum(n_known, 1)
-        peak = np.where(ob, lo, -np.inf).max(axis=2)
-        value = np.where(peak > 0, peak, mean)
+        if rule.mode == "peak":
+            peak = np.where(ob, lo, -np.inf).max(axis=2)
+            value = np.where(peak > 0, peak, mean)
+        else:
+            value = mean
         self.coarse.logodds = np.where(known, value, 0.0)
         self.coarse.observed = known
