@@ -1,63 +1,9 @@
-"""Headless Chromium for the replay tests: screenshots of a Meshcat StaticHtml
-file and the colour classes the tests look for in them."""
-
-import os
-import shutil
-import signal
-import subprocess
+"""Colour classes the replay tests look for in Chromium screenshots."""
 
 import cv2
 import numpy as np
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_TIMEOUT = 180  # s; SwiftShader renders on the CPU
-
-
-def pids_using(root) -> list[int]:
-    """Processes whose command line names our (unique, per-test) browser
-    directory: the browser and its helpers (which start their own sessions,
-    so killing the process group is not enough)."""
-    key = str(root).encode()
-    pids = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as f:
-                    if key in f.read():
-                        pids.append(int(entry))
-            except OSError:
-                pass
-    return pids
-
-
-def screenshot(html, png, root):
-    """Screenshot of ``html`` by headless Chromium; everything it writes (profile,
-    crash database, caches) stays under ``root``; every process it starts is
-    killed before returning."""
-    root.mkdir()
-    env = dict(os.environ, HOME=str(root), XDG_CONFIG_HOME=str(root / "config"),
-               XDG_CACHE_HOME=str(root / "cache"))
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu-sandbox",
-           "--enable-unsafe-swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
-           "--disable-background-networking", "--disable-component-update", "--no-first-run",
-           "--disable-extensions", "--disable-sync", "--no-default-browser-check",
-           "--disable-crash-reporter", "--disable-breakpad",
-           f"--user-data-dir={root / 'profile'}", "--window-size=1280,720", "--hide-scrollbars",
-           "--virtual-time-budget=4000", f"--screenshot={png}", html.as_uri()]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True, env=env)
-    try:
-        _, err = proc.communicate(timeout=CHROMIUM_TIMEOUT)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for pid in pids_using(root):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-    return proc.returncode, err.decode(errors="replace") if err else ""
+from scenex_drake.browser import CHROMIUM, screenshot  # noqa: F401  (re-exported for the tests)
 
 
 def colour_masks(png) -> dict:
