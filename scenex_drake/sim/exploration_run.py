@@ -124,6 +124,10 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
                   title=f"GP prediction P(occ) = Phi(mean) (AUC {final_gp:.3f})", extent=extent_T)
     save_grid_png(out / "grid_gp_variance.png", gp_var, kind="field", title="GP predictive variance",
                   extent=extent_T)
+    moved = _object_displacements(loop, context)
+    if moved and progress:
+        worst = max(moved, key=moved.get)
+        say(f"[simulate] objects pushed by touch: largest displacement {moved[worst] * 1e3:.1f} mm ({worst})")
     wall = time.perf_counter() - wall0
     metrics = {
         "scenario": scenario.name,
@@ -139,10 +143,27 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "wall_time_s": wall,
         "sim_time_s": sim_time,
         "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
+        "object_displacement_m": moved,
         "grid": {"shape": list(shape), "cell": scenario.grid.coarse_cell, "fine_factor": scenario.grid.fine_factor},
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1, allow_nan=True))
     return metrics
+
+
+def _object_displacements(loop, context) -> dict:
+    """Horizontal distance (m) each object moved from where the scenario put it.
+
+    Objects can be pushed by the hand (the paper saw it on its robot too); the
+    map is scored against the initial footprints, so this says how far the
+    scene drifted from them.
+    """
+    station = loop.station
+    plant_ctx = station.plant.GetMyContextFromRoot(context)
+    out = {}
+    for obj in station.object_configs:
+        p = station.object_body(obj.name).EvalPoseInWorld(plant_ctx).translation()
+        out[obj.name] = float(np.hypot(p[0] - obj.position[0], p[1] - obj.position[1]))
+    return out
 
 
 def _extent(scenario):
