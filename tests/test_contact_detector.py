@@ -183,3 +183,34 @@ def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
     # the block's near face is at x = 0.51; the pad surface is 14 mm ahead of the finger axis
     assert 0.49 < x[np.argmax(fired)] < 0.502
     assert not flags[:, 0].any() and flags[fired, 1].all()  # distal pad only
+
+
+def test_min_consecutive_frames_rejects_a_lone_outlier():
+    det = ContactDetector({"a": 2}, period=0.01, n_calibration=8, min_consecutive=2)
+    ctx = det.CreateDefaultContext()
+    frames = np.random.default_rng(1).normal(50.0, 3.0, (8, 2))
+
+    def event(t):
+        ctx.SetTime(t)
+        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
+
+    for i, f in enumerate(frames):
+        det.GetInputPort("a_pressure").FixValue(ctx, f)
+        event(0.01 * (i + 1))
+    outlier = frames.mean(axis=0) + np.array([20.0 * frames[:, 0].std(ddof=1), 0.0])
+    det.GetInputPort("a_pressure").FixValue(ctx, outlier)
+    assert _out(det, ctx, "pad_contact")[0] == 1.0          # the pad exceeds phi ...
+    assert _out(det, ctx, "contact")[0] == 0.0              # ... but one frame is not a contact
+    assert _out(det, ctx, "fired_pad")[0] == -1.0
+    p_occ, p_emp = _out(det, ctx, "likelihoods")
+    assert p_occ == pytest.approx(p_emp)                    # and it is no evidence either way
+    event(0.1)                                              # the next frame exceeds too
+    assert _out(det, ctx, "contact")[0] == 1.0
+    p_occ, p_emp = _out(det, ctx, "likelihoods")
+    assert p_occ > p_emp
+    det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0))
+    event(0.11)
+    det.GetInputPort("a_pressure").FixValue(ctx, outlier)
+    assert _out(det, ctx, "contact")[0] == 0.0              # the run starts again
+    with pytest.raises(ScenexError, match="min_consecutive"):
+        ContactDetector({"a": 2}, min_consecutive=0)

@@ -149,7 +149,8 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.Connect(station.diagram.GetOutputPort("body_poses"), tactile.GetInputPort("body_poses"))
     sizes = {p.name: p.rows * p.cols for p in tactile.pads}
     detector = builder.AddSystem(ContactDetector(sizes, period=period, n_calibration=t.calibration_frames,
-                                                 config=HapticConfig(quantile=t.phi_quantile)))
+                                                 config=HapticConfig(quantile=t.phi_quantile),
+                                                 min_consecutive=t.consecutive_frames))
     for name in sizes:
         builder.Connect(tactile.GetOutputPort(f"{name}_pressure"), detector.GetInputPort(f"{name}_pressure"))
     mux = builder.AddSystem(Multiplexer([1, 2, 1]))

@@ -339,6 +339,8 @@ class TouchConfig:
         calibration_frames: no-contact frames for the noise profile.
         phi_quantile: chi-square quantile of the contact threshold phi (per pad
             and frame; 1 - 1e-6 because a cell is ~120 tests, see core.haptic).
+        consecutive_frames: frames in a row some pad must exceed phi for a
+            contact (2 rejects a lone noise outlier, at 10 ms more latency).
         seed: noise seed.
     """
 
@@ -346,6 +348,7 @@ class TouchConfig:
     noise_std: float = 200.0
     calibration_frames: int = 50
     phi_quantile: float = 0.999999
+    consecutive_frames: int = 2
     seed: int = 0
 
 
@@ -681,6 +684,8 @@ def _validate(sc: Scenario) -> None:
     _positive(tc.sample_rate, "touch.sample_rate")
     _positive(tc.noise_std, "touch.noise_std", allow_zero=True)
     _need(tc.calibration_frames >= 2, f"touch.calibration_frames must be >= 2, got {tc.calibration_frames}")
+    _need(int(tc.consecutive_frames) >= 1,
+          f"touch.consecutive_frames must be an integer >= 1, got {tc.consecutive_frames}")
     _need(0 < tc.phi_quantile < 1, f"touch.phi_quantile must be in (0, 1), got {tc.phi_quantile}")
 
     e = sc.exploration

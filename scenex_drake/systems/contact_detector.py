@@ -53,6 +53,7 @@ class ContactDetector(LeafSystem):
         n_calibration: int = 50,
         calibration_start: float | None = None,
         config: HapticConfig | None = None,
+        min_consecutive: int = 1,
     ):
         """
         Args:
@@ -64,6 +65,10 @@ class ContactDetector(LeafSystem):
                 default one period, so the first frame read is the sensor's
                 sample at t = 0.
             config: haptic model choices (threshold, covariance rule, P(h|occ)).
+            min_consecutive: z_t = contact only when some pad exceeds phi in
+                this many consecutive frames (1 = every frame on its own); a
+                lone outlier frame then reads as no contact with equal
+                likelihoods, i.e. no evidence either way.
         """
         super().__init__()
         self.set_name("contact_detector")
@@ -73,6 +78,9 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"contact detector period must be positive seconds, got {period!r}")
         if int(n_calibration) < 6:
             raise ScenexError(f"contact detector n_calibration must be >= 6 frames, got {n_calibration!r}")
+        if int(min_consecutive) < 1:
+            raise ScenexError(f"contact detector min_consecutive must be >= 1 frame, got {min_consecutive!r}")
+        self._m = int(min_consecutive)
         self._names = tuple(pad_sizes)
         self._sizes = tuple(int(pad_sizes[n]) for n in self._names)
         self._n_cal = int(n_calibration)
@@ -82,8 +90,8 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"contact detector calibration_start must be >= 0 s, got {calibration_start!r}")
 
         self._inputs = [self.DeclareVectorInputPort(f"{n}_pressure", k) for n, k in zip(self._names, self._sizes)]
-        # [frames collected, calibrated flag]
-        self._meta = self.DeclareDiscreteState(2)
+        # [frames collected, calibrated flag, consecutive exceeding frames before the current one]
+        self._meta = self.DeclareDiscreteState(3)
         # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
         self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
@@ -107,6 +115,10 @@ class ContactDetector(LeafSystem):
         meta = context.get_discrete_state(self._meta).get_value()
         count, done = int(meta[0]), meta[1] > 0
         if done:
+            # the input now is the frame the outputs have been reporting since the last event
+            ok, d, phi, _, _ = self._evaluate(context)
+            run = meta[2] + 1.0 if ok and np.any(d > phi) else 0.0
+            discrete_state.set_value(self._meta, [count, 1.0, run])
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
             s = discrete_state.get_mutable_value(idx)
@@ -122,7 +134,7 @@ class ContactDetector(LeafSystem):
                 s[o + k : o + k + k * k] = prof.chol.ravel()
                 s[-2] = profile_threshold(prof, self._cfg)
                 s[-1] = prof.shrinkage
-        discrete_state.set_value(self._meta, [count, 1.0 if count == self._n_cal else 0.0])
+        discrete_state.set_value(self._meta, [count, 1.0 if count == self._n_cal else 0.0, 0.0])
 
     def profiles(self, context) -> list[NoiseProfile] | None:
         """The fitted noise profiles, or None before calibration completes."""
@@ -154,9 +166,14 @@ class ContactDetector(LeafSystem):
         lo, le = log_likelihoods(d, phi, self._cfg)
         return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
 
+    def _confirmed(self, context, ok, d, phi) -> bool:
+        """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""
+        run = context.get_discrete_state(self._meta).get_value()[2]
+        return bool(ok and np.any(d > phi) and run + 1 >= self._m)
+
     def _calc_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)
-        output.SetAtIndex(0, float(ok and np.any(d > phi)))
+        output.SetAtIndex(0, float(self._confirmed(context, ok, d, phi)))
 
     def _calc_pad_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)
@@ -164,17 +181,20 @@ class ContactDetector(LeafSystem):
 
     def _calc_fired_pad(self, context, output):
         ok, d, phi, lo, le = self._evaluate(context)
-        output.SetAtIndex(0, float(np.argmax(lo - le)) if ok and np.any(d > phi) else -1.0)
+        output.SetAtIndex(0, float(np.argmax(lo - le)) if self._confirmed(context, ok, d, phi) else -1.0)
 
     def _calc_distances(self, context, output):
         output.SetFromVector(self._evaluate(context)[1])
 
     def _calc_likelihoods(self, context, output):
-        ok, _, _, lo, le = self._evaluate(context)
+        ok, d, phi, lo, le = self._evaluate(context)
         if not ok:
             output.SetFromVector([1.0, 1.0])
             return
         i = int(np.argmax(lo - le))
+        if np.any(d > phi) and not self._confirmed(context, ok, d, phi):
+            output.SetFromVector([np.exp(le[i]), np.exp(le[i])])  # an unconfirmed outlier: no evidence
+            return
         output.SetFromVector([np.exp(lo[i]), np.exp(le[i])])
 
     def _calc_thresholds(self, context, output):
