@@ -204,8 +204,10 @@ def test_min_consecutive_frames_rejects_a_lone_outlier():
     assert _out(det, ctx, "fired_pad")[0] == -1.0
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_occ == pytest.approx(p_emp)                    # and it is no evidence either way
-    event(0.1)                                              # the next frame exceeds too
-    assert _out(det, ctx, "contact")[0] == 1.0
+    event(0.1)                                              # the detector ticks: the frame is counted once
+    assert _out(det, ctx, "contact")[0] == 0.0
+    det.GetInputPort("a_pressure").FixValue(ctx, outlier + [0.5, -0.3])
+    assert _out(det, ctx, "contact")[0] == 1.0              # a second exceeding frame: contact
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_occ > p_emp
     det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0))

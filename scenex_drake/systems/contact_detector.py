@@ -90,8 +90,11 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"contact detector calibration_start must be >= 0 s, got {calibration_start!r}")
 
         self._inputs = [self.DeclareVectorInputPort(f"{n}_pressure", k) for n, k in zip(self._names, self._sizes)]
-        # [frames collected, calibrated flag, consecutive exceeding frames before the current one]
+        # [frames collected, calibrated flag, consecutive exceeding frames up to the last counted one]
         self._meta = self.DeclareDiscreteState(3)
+        # distances of the last counted frame: tells whether the current input was counted already
+        # (the tactile sampler and this system may tick at the same instant or one after the other)
+        self._last_d = self.DeclareDiscreteState(len(pad_sizes))
         # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
         self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
@@ -117,8 +120,9 @@ class ContactDetector(LeafSystem):
         if done:
             # the input now is the frame the outputs have been reporting since the last event
             ok, d, phi, _, _ = self._evaluate(context)
-            run = meta[2] + 1.0 if ok and np.any(d > phi) else 0.0
+            run = self._run_length(context, ok, d, phi)
             discrete_state.set_value(self._meta, [count, 1.0, run])
+            discrete_state.set_value(self._last_d, d)
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
             s = discrete_state.get_mutable_value(idx)
@@ -166,10 +170,17 @@ class ContactDetector(LeafSystem):
         lo, le = log_likelihoods(d, phi, self._cfg)
         return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
 
+    def _run_length(self, context, ok, d, phi) -> float:
+        """Consecutive exceeding frames ending with the current input frame."""
+        if not (ok and np.any(d > phi)):
+            return 0.0
+        run = context.get_discrete_state(self._meta).get_value()[2]
+        counted = np.array_equal(d, context.get_discrete_state(self._last_d).get_value())
+        return float(run if counted else run + 1.0)
+
     def _confirmed(self, context, ok, d, phi) -> bool:
         """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""
-        run = context.get_discrete_state(self._meta).get_value()[2]
-        return bool(ok and np.any(d > phi) and run + 1 >= self._m)
+        return bool(ok and self._run_length(context, ok, d, phi) >= self._m)
 
     def _calc_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)
