@@ -33,7 +33,6 @@ def _record(html_file, meshcat):
     scenario = Scenario()
     station = build_station(scenario, meshcat)
     spec = _world_grid(scenario)
-    n = spec.size
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     overlay = builder.AddSystem(MeshcatOverlay(meshcat, spec, scenario.table.height, max_path_output=16,

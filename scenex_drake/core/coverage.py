@@ -55,8 +55,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order, minimum_spanning_tree
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, bfs, check_plan_inputs, grid_graph, reachable_from,
-                                         stitch, to_cells)
+from scenex_drake.core.gridpaths import (EMPTY_PATH, bfs, check_plan_inputs, reachable_targets, stitch,
+                                         to_cells)
 from scenex_drake.errors import ScenexError
 
 MST_METHODS = ("prim", "scipy")
@@ -263,10 +263,7 @@ class SpanningTreeCoverage:
         """
         start, unknown, free, _ = check_plan_inputs(start, unknown, blocked)
         rows, cols = unknown.shape
-        graph = grid_graph(free)
-        reach = reachable_from(graph, unknown.shape, start)
-        targets = unknown & reach
-        targets[start] = False
+        graph, reach, targets = reachable_targets(start, unknown, free)
         if not targets.any():
             return EMPTY_PATH.copy()
         vertex, h_ok, v_ok = block_graph(targets, reach)

@@ -75,6 +75,16 @@ def reachable_from(graph: csr_matrix, shape, start) -> np.ndarray:
     return mask.reshape(shape)
 
 
+def reachable_targets(start, unknown: np.ndarray, free: np.ndarray):
+    """The grid graph over ``free``, the cells reachable from ``start``, and the
+    unknown reachable cells other than ``start`` (what a plan may aim at)."""
+    graph = grid_graph(free)
+    reach = reachable_from(graph, unknown.shape, start)
+    targets = unknown & reach
+    targets[start] = False
+    return graph, reach, targets
+
+
 def path_from_predecessors(pred: np.ndarray, src: int, dst: int) -> np.ndarray:
     """Flat node path ``src .. dst`` (both included) from a predecessor row."""
     out = [dst]

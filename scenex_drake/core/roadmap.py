@@ -55,7 +55,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from scenex_drake.core.gridpaths import (EMPTY_PATH, check_plan_inputs, grid_graph, nearest,
-                                         path_from_predecessors, reachable_from, to_cells)
+                                         path_from_predecessors, reachable_targets, to_cells)
 from scenex_drake.errors import ScenexError
 
 UTILITIES = ("u1", "u2", "u3")
@@ -317,10 +317,7 @@ class RoadmapPlanner:
         start, unknown, free, variance = check_plan_inputs(start, unknown, blocked, variance,
                                                            needs_variance=True)
         rows, cols = unknown.shape
-        graph = grid_graph(free)
-        reach = reachable_from(graph, unknown.shape, start)
-        targets = unknown & reach
-        targets[start] = False
+        graph, reach, targets = reachable_targets(start, unknown, free)
         if not targets.any():
             return EMPTY_PATH.copy()
         rm = build_roadmap(start, free, reach, targets, variance, self.n_samples,

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from pydrake.geometry import Box, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.errors import ScenexError
