@@ -29,6 +29,15 @@ SUMMARIES = {
 }
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default unless it is None (the help text then says what None means)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is argparse.SUPPRESS or "%(default)" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def _build_parser(selected: str | None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scenex",
@@ -40,7 +49,7 @@ def _build_parser(selected: str | None) -> argparse.ArgumentParser:
         if name == selected:
             module = importlib.import_module(module_name)
             p = sub.add_parser(name, help=SUMMARIES[name], description=module.HELP,
-                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                               formatter_class=_HelpFormatter)
             module.add_arguments(p)
             p.set_defaults(_module=module)
         else:

@@ -57,8 +57,14 @@ def _parse_list(text: str, allowed, what: str) -> tuple:
         raise ScenexError(f"--{what} is empty; expected a comma list from {','.join(allowed)}")
     bad = [s for s in items if s not in allowed]
     if bad:
-        raise ScenexError(f"unknown {what[:-1]} {bad[0]!r} in --{what}; expected a comma list from {','.join(allowed)}")
+        raise ScenexError(f"unknown entry {bad[0]!r} in --{what}; expected a comma list from {','.join(allowed)}")
     return tuple(dict.fromkeys(items))
+
+
+def _ignore_sigint():
+    """Pool workers leave Ctrl-C to the parent, which keeps the finished scenes and says so."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _job(payload):
@@ -114,7 +120,10 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ScenexError(f"--out {str(out)!r} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenexError(f"--out {str(out)!r} cannot be created: {exc.strerror or exc}") from None
     digest = config.digest()
     if args.resume:
         done = done_scenes(out, digest)
@@ -142,7 +151,7 @@ def run(args) -> int:
             for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
                 os.environ.setdefault(var, str(args.blas_threads))
             ctx = mp.get_context("spawn")
-            with ctx.Pool(min(args.workers, len(todo))) as pool:
+            with ctx.Pool(min(args.workers, len(todo)), initializer=_ignore_sigint) as pool:
                 for r in pool.imap_unordered(_job, todo):
                     write_scene(out, digest, r)
                     results[r["index"]] = r

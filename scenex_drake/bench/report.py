@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
+
+from scenex_drake import jsonio
 
 from scenex_drake.bench.runner import PAPER_GP_AUC, PAPER_OG_AUC
 
@@ -130,7 +131,7 @@ def write_plots(out: Path, res: dict) -> list[Path]:
 
 def write_all(out: Path, res: dict, scenes: list[dict]) -> list[Path]:
     out = Path(out)
-    (out / "results.json").write_text(json.dumps(res, indent=1))
+    (out / "results.json").write_text(jsonio.dumps(res, indent=1))
     paths = [out / "results.json", *write_csv(out, res), write_camera_csv(out, scenes, list(res["kernels"])),
              write_table(out, res), *write_plots(out, res)]
     return paths

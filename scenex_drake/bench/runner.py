@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenex_drake import jsonio
+
 from scenex_drake.core.exploration import ExplorationConfig, GpTracker, explore, gp_map_probability
 from scenex_drake.core.metrics import auc, roc_on_grid
 from scenex_drake.core.scenes import SceneConfig, make_scene
@@ -189,7 +191,7 @@ def write_scene(out_dir: Path, config_digest: str, result: dict) -> None:
     path = scene_path(out_dir, result["index"])
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"config_digest": config_digest, **result}))
+    tmp.write_text(jsonio.dumps({"config_digest": config_digest, **result}))
     tmp.replace(path)
 
 
@@ -223,7 +225,7 @@ def _stats(curves: list) -> tuple[list, list]:
 def aggregate(config: BenchmarkConfig, scenes: list[dict], wall_s: float | None = None) -> dict:
     """``results.json``: camera-only AUCs, kernel ROC, mean/var AUC curves per strategy."""
     scenes = sorted(scenes, key=lambda s: s["index"])
-    og = np.array([s["camera"]["og_auc"] for s in scenes])
+    og = np.array([s["camera"]["og_auc"] for s in scenes], dtype=float)  # null (NaN) -> nan
     res = {
         "n_scenes": len(scenes),
         "camera_only": {
@@ -231,20 +233,23 @@ def aggregate(config: BenchmarkConfig, scenes: list[dict], wall_s: float | None 
             "gp_auc": {},
             "paper": {"og_auc": PAPER_OG_AUC, "gp_auc": PAPER_GP_AUC},
             "og_roc": {"fpr": FPR_GRID.tolist(),
-                       "tpr": np.nanmean([s["camera"]["og_roc_tpr"] for s in scenes], axis=0).tolist()},
+                       "tpr": np.nanmean(np.array([s["camera"]["og_roc_tpr"] for s in scenes], dtype=float),
+                                          axis=0).tolist()},
         },
         "kernels": {},
         "strategies": {},
         "config": config.as_dict(),
     }
     for kernel in config.kernels:
-        a = np.array([s["camera"]["gp_auc"][kernel] for s in scenes])
-        au = np.array([s["camera"]["gp_auc_unknown"][kernel] for s in scenes])
+        a = np.array([s["camera"]["gp_auc"][kernel] for s in scenes], dtype=float)
+        au = np.array([s["camera"]["gp_auc_unknown"][kernel] for s in scenes], dtype=float)
         res["kernels"][kernel] = {
             "auc": float(np.nanmean(a)), "auc_std": float(np.nanstd(a)),
-            "auc_unknown_cells": float(np.nanmean(au)),
+            # NaN (null in results.json) when no scene had both classes among its unknown cells
+            "auc_unknown_cells": float(np.nanmean(au)) if np.isfinite(au).any() else float("nan"),
             "roc": {"fpr": FPR_GRID.tolist(),
-                    "tpr": np.nanmean([s["camera"]["gp_roc_tpr"][kernel] for s in scenes], axis=0).tolist()},
+                    "tpr": np.nanmean(np.array([s["camera"]["gp_roc_tpr"][kernel] for s in scenes], dtype=float),
+                                       axis=0).tolist()},
         }
     ek = config.exploration_kernel
     if ek in res["kernels"]:

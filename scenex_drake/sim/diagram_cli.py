@@ -11,8 +11,8 @@ from scenex_drake.errors import ScenexError
 HELP = ("Build the station (or, with --closed-loop, the whole exploration diagram) of "
         "SCENARIO.yaml and write its system diagram to --out. "
         "With graphviz's `dot` on the PATH an .svg/.png/.pdf file is rendered; a .dot/.gv "
-        "file, or any file when `dot` is missing, gets the DOT text (the suffix then "
-        "becomes .dot).")
+        "file gets the DOT text, and so does an .svg/.png/.pdf when `dot` is missing (the "
+        "suffix then becomes .dot).")
 
 
 def add_arguments(parser) -> None:
@@ -45,6 +45,12 @@ def run(args) -> int:
         raise ScenexError(f"--max-depth must be >= 1, got {args.max_depth}")
     out = Path(args.out)
     fmt = out.suffix.lower().lstrip(".")
+    if fmt not in ("svg", "png", "pdf", "dot", "gv"):
+        raise ScenexError(f"--out must end in .svg, .png, .pdf, .dot or .gv, got {out.name}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenexError(f"--out {out}: its folder cannot be created: {exc.strerror or exc}") from None
     what = "closed-loop diagram" if args.closed_loop else "station"
     print(f"[diagram] building the {what} of {scenario.name}", flush=True)
     dot_text = (closed_loop_dot if args.closed_loop else station_dot)(scenario, args.max_depth)
@@ -58,8 +64,6 @@ def run(args) -> int:
         print(f"[diagram] wrote {out} ({fmt.upper()} via {dot})")
         return 0
     if fmt not in ("dot", "gv"):
-        if fmt not in ("svg", "png", "pdf"):
-            raise ScenexError(f"--out must end in .svg, .png, .pdf or .dot, got {out.name}")
         out = out.with_suffix(".dot")
         print("[diagram] graphviz `dot` not found: writing DOT text instead")
     out.write_text(dot_text)

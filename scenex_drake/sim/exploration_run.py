@@ -12,7 +12,6 @@ Files written to the output folder:
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
 
+from scenex_drake import jsonio
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
@@ -28,6 +28,9 @@ from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
 from scenex_drake.sim.vision import observe_scene
 from scenex_drake.systems.planner import STATUS_FIELDS
+
+#: files of a run (removed from the output folder when a new run starts there)
+RESULT_FILES = ("metrics.json", "measurements.jsonl", "recording.html")
 
 #: simulated seconds allowed per measurement of the budget, and for start-up
 SECONDS_PER_MEASUREMENT = 6.0
@@ -60,8 +63,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
         ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_out_dir(out_dir)
     wall0 = time.perf_counter()
     say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
     say(f"[simulate] building the closed-loop diagram for {scenario.name!r}")
@@ -116,7 +118,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
     final_gp = _grid_auc(gp_p, loop.truth)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
-                  title=f"planning grid, final ({status['n_measurements']} measurements, AUC {final_og:.3f})",
+                  title=f"planning grid, final ({int(status['n_measurements'])} measurements, AUC {final_og:.3f})",
                   extent=extent_T)
     save_grid_png(out / "grid_fine_final.png", grids.fine.prob(), grids.fine.observed, truth=loop.truth_fine,
                   title="fine stereo grid, final", extent=extent_T)
@@ -146,8 +148,23 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "object_displacement_m": moved,
         "grid": {"shape": list(shape), "cell": scenario.grid.coarse_cell, "fine_factor": scenario.grid.fine_factor},
     }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, allow_nan=True))
+    (out / "metrics.json").write_text(jsonio.dumps(metrics, indent=1))
     return metrics
+
+
+def prepare_out_dir(out_dir) -> Path:
+    """Creates the output folder (or checks it is one) and removes the files of an earlier run."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenexError(f"--out {out} cannot be created: {exc.strerror or exc}") from None
+    for name in RESULT_FILES:
+        (out / name).unlink(missing_ok=True)
+    for old in out.glob("grid_*.png"):
+        old.unlink()
+    (out / "measurements.jsonl").touch()
+    return out
 
 
 def _object_displacements(loop, context) -> dict:
@@ -204,7 +221,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
                 for s in sorted(ready):
                     row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa}
                     rows.append(row)
-                    log.write(json.dumps(row) + "\n")
+                    log.write(jsonio.dumps(row) + "\n")
                     log.flush()
                     bar.update(1)
                     bar.set_postfix(og_auc=f"{og:.3f}", gp_auc=f"{gpa:.3f}", contacts=sum(r["contact"] for r in rows))

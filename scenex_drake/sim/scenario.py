@@ -24,7 +24,8 @@ import numpy as np
 
 from scenex_drake.errors import ScenexError
 
-STRATEGIES = ("stc", "u1", "u2", "u3")
+STRATEGIES = ("stc", "u1", "u2", "u3", "random")
+MAX_IMAGE_SIDE = 4096  # px; a 640 x 480 image is the default
 SHAPES = ("box", "cylinder", "ellipsoid")
 CONTACT_MODELS = ("hydroelastic", "hydroelastic_with_fallback", "point")
 APPROXIMATIONS = ("sap", "similar", "lagged")  # the coupled hand needs a SAP-based solver
@@ -488,6 +489,8 @@ def load_scenario(path_or_text) -> Scenario:
     where = str(path_or_text) if is_file else "<scenario text>"
     if is_file:
         path = Path(path_or_text)
+        if path.is_dir():
+            raise ScenexError(f"scenario {path} is a folder, expected a YAML file")
         if not path.is_file():
             raise ScenexError(f"scenario file {path} does not exist")
         text = path.read_text()
@@ -518,7 +521,7 @@ def yaml_load_scenario_text(text: str) -> Scenario:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenexError(f"not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
     if raw is None:
-        raw = {}
+        raise ScenexError("the scenario is empty: expected a YAML mapping of scenario fields")
     _check_schema(raw, Scenario, "")
     try:
         return yaml_load_typed(schema=Scenario, data=text)
@@ -655,7 +658,8 @@ def _validate(sc: Scenario) -> None:
               "outside the head's [-0.524, 1.396]")
 
     c = sc.camera
-    _need(c.width > 0 and c.height > 0, f"camera.width and camera.height must be > 0 px, got {c.width}x{c.height}")
+    _need(0 < c.width <= MAX_IMAGE_SIDE and 0 < c.height <= MAX_IMAGE_SIDE,
+          f"camera.width and camera.height must be in (0, {MAX_IMAGE_SIDE}] px, got {c.width}x{c.height}")
     _need(c.fx > 0 or 0 < c.fov_y < math.pi, "camera: give fx > 0 (px) or fov_y in (0, pi) rad")
     _positive(c.near, "camera.near")
     _need(c.far > c.near, f"camera.far must exceed camera.near, got {c.far} <= {c.near}")
@@ -668,6 +672,13 @@ def _validate(sc: Scenario) -> None:
     _positive(g.coarse_cell, "grid.coarse_cell")
     _need(int(g.fine_factor) >= 1, f"grid.fine_factor must be an integer >= 1, got {g.fine_factor}")
     _need(min(g.coarse_shape()) >= 1, "grid.extent must hold at least one coarse cell each way")
+    t = sc.table
+    x0, y0 = float(g.origin[0]), float(g.origin[1])
+    x1, y1 = x0 + float(g.extent[0]), y0 + float(g.extent[1])
+    _need(x0 >= -t.length / 2 - 1e-9 and x1 <= t.length / 2 + 1e-9 and y0 >= -t.width / 2 - 1e-9
+          and y1 <= t.width / 2 + 1e-9,
+          f"grid: origin {list(g.origin)} with extent {list(g.extent)} (table frame) must lie on the "
+          f"{t.length} x {t.width} m table top")
 
     v = sc.vision
     _need(v.num_disparities > 0 and v.num_disparities % 16 == 0,
@@ -732,7 +743,7 @@ def _validate_random(r: RandomObjectsConfig) -> None:
     _need(r.shapes and not bad, f"random_objects.shapes must be from {', '.join(SHAPES)}, got {r.shapes}")
     for name in ("footprint", "height"):
         lo, hi = _finite_list(getattr(r, name), 2, f"random_objects.{name}")
-        _need(0 < lo <= hi, f"random_objects.{name} must be [min, max] with 0 < min <= max, got {[lo, hi]}")
+        _need(0 < lo <= hi, f"random_objects.{name} must be [min, max] with 0 < min <= max, got {[float(lo), float(hi)]}")
     if r.region:
         x0, y0, x1, y1 = _finite_list(r.region, 4, "random_objects.region")
         _need(x1 > x0 and y1 > y0, "random_objects.region must be [xmin, ymin, xmax, ymax] with max > min")

@@ -44,13 +44,13 @@ def run(args) -> int:
         raise ScenexError(f"--max-sim-time must be > 0 s, got {args.max_sim_time}")
     if not 0 <= args.port <= 65535:
         raise ScenexError(f"--port must be in [0, 65535], got {args.port}")
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from scenex_drake.sim.exploration_run import prepare_out_dir, run_exploration
+    from scenex_drake.sim.meshcat_server import start_meshcat
 
-    from scenex_drake.sim.exploration_run import run_exploration
-
+    prepare_out_dir(args.out)
     meshcat = None
     if args.meshcat or not args.no_record:
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port or None))
+        meshcat = start_meshcat(args.port, "--no-record")
         if args.meshcat:
             print(f"[simulate] Meshcat at {meshcat.web_url()}", flush=True)
     try:

@@ -30,10 +30,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pydrake.geometry import Meshcat, MeshcatParams
     from pydrake.systems.analysis import Simulator
     from tqdm import tqdm
 
+    from scenex_drake.sim.meshcat_server import start_meshcat
     from scenex_drake.sim.scenario import load_scenario
     from scenex_drake.sim.station import build_station
 
@@ -46,13 +46,16 @@ def run(args) -> int:
     if args.record and not args.record.endswith((".html", ".htm")):
         raise ScenexError(f"--record must name an .html file, got {args.record}")
     port = scenario.meshcat.port if args.port is None else args.port
-    try:
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=port if port else None))
-    except RuntimeError as exc:
-        if "DRAKE_ALLOW_NETWORK" in str(exc):
-            raise ScenexError("Meshcat is disabled by DRAKE_ALLOW_NETWORK; add 'meshcat' to it "
-                              "(e.g. DRAKE_ALLOW_NETWORK=meshcat; the server binds to localhost only)") from None
-        raise
+    if not 0 <= port <= 65535:
+        raise ScenexError(f"--port must be in [0, 65535], got {port}")
+    if args.realtime < 0:
+        raise ScenexError(f"--realtime must be >= 0, got {args.realtime}")
+    if args.record:
+        try:
+            Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ScenexError(f"--record {args.record}: its folder cannot be created: {exc.strerror or exc}") from None
+    meshcat = start_meshcat(port)
     print(f"[view] Meshcat at {meshcat.web_url()}", flush=True)
     print(f"[view] building the station of {scenario.name}", flush=True)
     station = build_station(scenario, meshcat)
