@@ -51,8 +51,10 @@ class BenchmarkConfig:
         exploration: loop parameters (budget, cadence, touch model, ...).
         camera_gp: GpConfig fields other than the kernel (dict; GpConfig
             defaults for anything absent) of the camera-only GP maps (Fig. 6
-            and the AUC table). ``n_train=None``: trained on every cell the
-            camera saw (one fit per scene and kernel, so no need to sample).
+            and the AUC table). ``n_train=5000``: every cell the camera saw on
+            a 70 x 70 map (4900 cells), a seeded sample of 5000 on larger user
+            maps, whose memory would otherwise grow with the square of the
+            known cells (8.5 GB at 150 x 150).
         gp: GpConfig fields of the exploration GP. ``n_train=1000``: at most
             1000 training cells, drawn from the camera's known set and kept at
             that size while measurements arrive (the GP drops camera cells
@@ -73,7 +75,7 @@ class BenchmarkConfig:
     maps_dir: str | None = None
     scene: SceneConfig = field(default_factory=SceneConfig)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
-    camera_gp: dict = field(default_factory=lambda: {"n_train": None})
+    camera_gp: dict = field(default_factory=lambda: {"n_train": 5000})
     gp: dict = field(default_factory=lambda: {"n_train": 1000})
     planner: dict = field(default_factory=dict)
 
