@@ -48,7 +48,7 @@ def test_results_json_keys_values_and_files(tiny_run):
         assert s["n_measurements_mean"] == 30
     cfg = res["config"]
     assert cfg["exploration"]["budget"] == 30 and cfg["n_scenes"] == 2 and cfg["seed"] == 0
-    assert cfg["camera_gp_configs"]["nn"]["kernel"] == "nn" and cfg["camera_gp_configs"]["se"]["n_train"] is None
+    assert cfg["camera_gp_configs"]["nn"]["kernel"] == "nn" and cfg["camera_gp_configs"]["se"]["n_train"] == 5000
     assert cfg["exploration_gp_config"]["n_train"] == 1000 and cfg["planner_configs"]["u3"]["delta"] > 0
     assert cfg["run"]["workers"] == 1
     for name in ("fig5a_utility_og.png", "fig5b_utility_gp.png", "fig5c_stc_vs_u3.png", "fig6_kernels_roc.png"):
