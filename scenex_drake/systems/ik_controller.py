@@ -238,7 +238,10 @@ class FingertipIk:
         reach_radius: planar reach radius from the base (m).
         position_tolerance: half-width of the position box (m).
         angle_tolerance: allowed angle from the desired orientation (rad).
-        q_nominal: second seed when the first solve fails (rad).
+        q_nominal: second seed when the first solve fails (rad), and the
+            posture the solutions are weakly pulled toward.
+        nominal_weight: weight of that pull relative to staying near the
+            current q (0 = none).
         limit_margin: solutions keep this far inside the position limits
             (rad); a target on a limit makes the simulated joint-limit
             constraint fight the position controller.
@@ -246,7 +249,8 @@ class FingertipIk:
 
     def __init__(self, plant, fingertip_frame, arm_joints, plant_context=None, base_frame=None,
                  reach_radius: float = REACH_RADIUS, position_tolerance: float = 2.5e-4,
-                 angle_tolerance: float = 2e-3, q_nominal=None, limit_margin: float = 0.03):
+                 angle_tolerance: float = 2e-3, q_nominal=None, limit_margin: float = 0.03,
+                 nominal_weight: float = 0.05):
         self.plant = plant
         self.frame_F = fingertip_frame
         self.arm_joints = list(arm_joints)
@@ -264,6 +268,7 @@ class FingertipIk:
         self.q_upper_ik = self.q_upper - self.limit_margin
         self.q_nominal = np.clip(np.asarray(q_nominal, dtype=float) if q_nominal is not None
                                  else np.zeros(len(self.arm_joints)), self.q_lower_ik, self.q_upper_ik)
+        self.nominal_weight = float(nominal_weight)
 
     @classmethod
     def for_arm_plant(cls, arm_plant, q_nominal=None, **kwargs) -> "FingertipIk":
@@ -424,6 +429,11 @@ class FingertipIk:
             prog.AddBoundingBoxConstraint(fixed, fixed, q[others])
         prog.AddBoundingBoxConstraint(self.q_lower_ik, self.q_upper_ik, q[self.arm_index])
         prog.AddQuadraticErrorCost(np.eye(len(self.arm_index)), np.asarray(q_cost), q[self.arm_index])
+        if self.nominal_weight > 0:
+            # the arm is redundant: without a pull toward the nominal posture, a long sweep lets
+            # the null space drift toward the joint limits, where chains fail and moves get long
+            prog.AddQuadraticErrorCost(self.nominal_weight * np.eye(len(self.arm_index)), self.q_nominal,
+                                       q[self.arm_index])
         prog.SetInitialGuess(q, q_full_guess)
         try:
             result = Solve(prog)
