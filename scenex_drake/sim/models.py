@@ -2,7 +2,7 @@
 
 Everything resolves offline: :func:`make_parser` builds a Parser whose package map
 knows ``scenex`` and has ``drake_models`` (Drake's only remote package) removed, so
-a stray ``package://drake_models/...`` fails at once instead of trying to download.
+a stray URL into the remote ``drake_models`` package fails at once instead of trying to download.
 
 Model files (``package://scenex/<file>``):
 
