@@ -3,7 +3,9 @@
 import cv2
 import numpy as np
 
-from scenex_drake.browser import CHROMIUM, screenshot  # noqa: F401  (re-exported for the tests)
+from scenex_drake.browser import CHROMIUM, screenshot
+
+__all__ = ["CHROMIUM", "colour_masks", "screenshot"]
 
 
 def colour_masks(png) -> dict:

@@ -107,13 +107,12 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     n = loop.world_spec.size
     shape = loop.world_spec.shape
     gp_p = np.asarray(loop.gp_predictor.GetOutputPort("gp_probability").Eval(gctx)).reshape(shape)
-    gp_mean = np.asarray(loop.gp_predictor.GetOutputPort("gp_mean").Eval(gctx)).reshape(shape)
     gp_var = np.asarray(loop.gp_predictor.GetOutputPort("gp_variance").Eval(gctx)).reshape(shape)
     if float(loop.gp_predictor.GetOutputPort("gp_version").Eval(gctx)[0]) < 0 and grids.coarse.observed.any():
         # vision only: the GP predictor never ran in the simulation; predict the vision grid directly
         gp = GridGP(shape, gp_config(scenario))
         gp.fit_grid(grids.coarse.prob(), grids.coarse.observed, rng=np.random.default_rng(scenario.exploration.seed))
-        gp_mean, gp_var = (np.reshape(a, shape) for a in gp.predict())
+        gp_var = np.reshape(gp.predict()[1], shape)
         gp_p = np.reshape(gp.prob(), shape)
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
     final_gp = _grid_auc(gp_p, loop.truth)
