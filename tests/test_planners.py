@@ -9,6 +9,8 @@ from scenex_drake.core.planners import STRATEGIES, PlannerConfig, RandomWalkPlan
 from scenex_drake.core.roadmap import RoadmapPlanner
 from scenex_drake.errors import ScenexError
 
+from planner_walk import explore_by_touch
+
 
 @pytest.mark.parametrize("kw,field", [
     ({"strategy": "greedy"}, "strategy"),
@@ -112,26 +114,9 @@ def test_exploration_loop_finishes_for_every_strategy(strategy):
     truth = np.zeros((14, 14), bool)
     truth[3:6, 3:8] = True
     truth[9:12, 8:12] = True
-    unknown = np.ones_like(truth)
-    blocked = np.zeros_like(truth)
-    here = (0, 0)
-    unknown[here] = False
-    rng = np.random.default_rng(0)
     planner = make_planner(PlannerConfig(strategy=strategy, n_samples=40, connect_radius=6.0,
                                          random_walk_length=30))
-    steps = 0
-    while steps < 20000:
-        var = np.where(unknown, 1.0, 0.01) if planner.needs_variance else None
-        path = planner.plan(here, unknown, blocked, var, rng)
-        if len(path) == 0:
-            break
-        for cell in map(tuple, path):
-            steps += 1
-            unknown[cell] = False
-            if truth[cell]:
-                blocked[cell] = True
-                break
-            here = cell
+    unknown, blocked, here, steps = explore_by_touch(planner, truth, max_steps=20000)
     lab, _ = label(~blocked)
     assert not (unknown & ~truth & (lab == lab[here])).any()
     if strategy == "stc":

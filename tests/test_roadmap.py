@@ -9,6 +9,8 @@ from scenex_drake.core.roadmap import (RoadmapPlanner, build_roadmap, discounted
                                        supercover, supercover_paths, utilities)
 from scenex_drake.errors import ScenexError
 
+from planner_walk import explore_by_touch
+
 
 def _check_sweep(path, start, blocked):
     full = np.vstack([np.asarray(start)[None], path])
@@ -233,22 +235,7 @@ def test_exploration_with_u3_measures_all_reachable_free_cells():
     truth = np.zeros((16, 16), bool)
     truth[3:7, 4:9] = True
     truth[10:14, 10:15] = True
-    unknown = np.ones_like(truth)
-    blocked = np.zeros_like(truth)
-    here = (0, 0)
-    unknown[here] = False
-    rng = np.random.default_rng(0)
     planner = RoadmapPlanner("u3", n_samples=40, connect_radius=6.0)
-    for _ in range(400):
-        var = np.where(unknown, 1.0, 0.01)
-        path = planner.plan(here, unknown, blocked, var, rng)
-        if len(path) == 0:
-            break
-        for cell in map(tuple, path):
-            unknown[cell] = False
-            if truth[cell]:
-                blocked[cell] = True
-                break
-            here = cell
+    unknown, blocked, here, _ = explore_by_touch(planner, truth, max_plans=400)
     lab, _ = label(~blocked)
     assert not (unknown & ~truth & (lab == lab[here])).any()

@@ -61,18 +61,24 @@ def test_shape_pad_frame_puts_rows_along_the_longest_edge():
     np.testing.assert_array_equal(R, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
 
 
+def _press(builder, plant, joint, force=0.5, seconds=0.4):
+    """Presses the rig's pad onto its obstacle with ``force`` (N) for ``seconds``;
+    returns the root and plant contexts."""
+    sim = Simulator(builder.Build())
+    ctx = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    joint.set_translation(pctx, 1e-4)
+    plant.get_actuation_input_port().FixValue(pctx, [-force])
+    sim.AdvanceTo(seconds)
+    return ctx, pctx
+
+
 @pytest.mark.parametrize("representation, rigid_obstacle", [("polygon", False), ("triangle", False),
                                                              ("polygon", True)])
 def test_pad_pressed_on_box_reads_the_applied_force(representation, rigid_obstacle):
     builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, representation=representation,
                                              rigid_obstacle=rigid_obstacle)
-    diagram = builder.Build()
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
-    pctx = plant.GetMyMutableContextFromRoot(ctx)
-    joint.set_translation(pctx, 1e-4)
-    plant.get_actuation_input_port().FixValue(pctx, [-0.5])
-    sim.AdvanceTo(0.4)
+    ctx, pctx = _press(builder, plant, joint)
     tctx = ta.GetMyContextFromRoot(ctx)
     distal = ta.GetOutputPort("distal_pressure").Eval(tctx).reshape(13, 6)
     proximal = ta.GetOutputPort("proximal_pressure").Eval(tctx)
@@ -88,13 +94,7 @@ def test_point_contact_lands_under_the_contact_point():
     # rigid pad on a rigid sphere: no hydroelastic surface, point-pair fallback
     builder, plant, ta, _, joint = build_rig(noise_std=0.0, detector=False, compliant=False, obstacle="sphere",
                                              long_along_x=True)
-    diagram = builder.Build()
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
-    pctx = plant.GetMyMutableContextFromRoot(ctx)
-    joint.set_translation(pctx, 1e-4)
-    plant.get_actuation_input_port().FixValue(pctx, [-0.5])
-    sim.AdvanceTo(0.4)
+    ctx, pctx = _press(builder, plant, joint)
     cr = plant.get_contact_results_output_port().Eval(pctx)
     assert cr.num_hydroelastic_contacts() == 0 and cr.num_point_pair_contacts() == 1
     distal = ta.GetOutputPort("distal_pressure").Eval(ta.GetMyContextFromRoot(ctx)).reshape(13, 6)
