@@ -125,6 +125,79 @@ def test_out_of_reach_and_infeasible_targets_fail_with_a_reason(ik):
     assert not ok and "finite" in reason
 
 
+# ------------------------------------------------- re-configuring moves
+# pads facing -x over (0.465, -0.195); the next cell is 3 cm on along +y
+P_FROM, P_TO = np.array([0.465, -0.195, TIP_Z]), np.array([0.465, -0.165, TIP_Z])
+
+
+class _RefusesTurns(FingertipIk):
+    """IK whose Cartesian chains refuse any change of yaw below ``max_turn_z``
+    (the wrist at its limit, as a test can force it)."""
+
+    max_turn_z = math.inf
+
+    def solve_chain(self, q_start, poses, max_joint_step=0.35):
+        yaw_now = self.pad_yaw(q_start)
+        if any(abs(wrap_angle(y - yaw_now)) > 0.02 and p[2] < self.max_turn_z for p, y in poses):
+            return False, [], "turning refused by the test"
+        return super().solve_chain(q_start, poses, max_joint_step)
+
+
+def _refusing_ik(scenario, max_turn_z):
+    ik = _RefusesTurns.for_arm_plant(make_arm_plant(scenario), q_nominal=scenario.robot.iiwa_q0)
+    ik.max_turn_z = max_turn_z
+    res = ik.solve(P_FROM, math.pi, Q_NOMINAL)
+    assert res.ok, res.reason
+    return ik, res.q
+
+
+def _tips(ik, qs):
+    return np.array([ik.fingertip_pose(q).translation() for q in qs])
+
+
+def _assert_slides_in_at_sweep_height(ik, phases, yaw):
+    """The last phase is the measurement sweep from P_FROM to P_TO: on the line
+    at the sweep height, pads facing the motion."""
+    tips = _tips(ik, phases[-1][0])
+    assert np.max(np.abs(tips[:, 2] - TIP_Z)) < 1e-3
+    assert np.max(np.abs(tips[:, 0] - P_FROM[0])) < 1e-3  # on the line x = 0.465
+    assert np.linalg.norm(tips[0] - P_FROM) < 1e-3 and np.linalg.norm(tips[-1] - P_TO) < 1e-3
+    assert np.all(np.diff(tips[:, 1]) > 0)  # monotone along +y
+    for q in phases[-1][0]:
+        assert abs(wrap_angle(ik.pad_yaw(q) - yaw)) < math.radians(1.0)
+
+
+def test_a_blocked_turn_is_made_lifted_over_the_start_never_lowered_onto_the_target(scenario):
+    ik, q0 = _refusing_ik(scenario, max_turn_z=TIP_Z + 0.05)
+    ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)
+    assert ok, reason
+    # rise, turn 15 cm up, lower back onto the start, slide
+    assert len(phases) == 4
+    rise, turn, lower = (_tips(ik, qs) for qs, _ in phases[:3])
+    assert np.max(np.abs(rise[:, :2] - P_FROM[:2])) < 1e-3 and rise[-1][2] == pytest.approx(TIP_Z + 0.15, abs=1e-3)
+    assert np.max(np.abs(turn - (P_FROM + [0, 0, 0.15]))) < 1e-3  # turns in place, up there
+    assert np.max(np.abs(lower[:, :2] - P_FROM[:2])) < 1e-3 and np.linalg.norm(lower[-1] - P_FROM) < 1e-3
+    _assert_slides_in_at_sweep_height(ik, phases, math.pi / 2)
+
+
+def test_the_last_resort_joint_move_is_made_lifted_then_the_finger_slides_in(scenario):
+    ik, q0 = _refusing_ik(scenario, max_turn_z=math.inf)
+    ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)
+    assert ok, reason
+    assert len(phases) == 4
+    (q_a, q_b), _ = phases[1]
+    # the joint-space move starts and ends 15 cm over the start, the pads turned
+    for q in (q_a, q_b):
+        assert np.linalg.norm(ik.fingertip_pose(q).translation() - (P_FROM + [0, 0, 0.15])) < 1e-3
+    assert abs(wrap_angle(ik.pad_yaw(q_b) - math.pi / 2)) < math.radians(1.0)
+    lower = _tips(ik, phases[2][0])
+    assert np.max(np.abs(lower[:, :2] - P_FROM[:2])) < 1e-3 and lower[-1][2] == pytest.approx(TIP_Z, abs=1e-3)
+    _assert_slides_in_at_sweep_height(ik, phases, math.pi / 2)
+    # a target no IK reaches still fails with a reason
+    ok, _, reason = ik.plan_move(q0, [0.05, 0.0, TIP_Z], math.pi / 2)
+    assert not ok and "no solution" in reason
+
+
 # ------------------------------------------------------ the system, simulated
 def _station_with_controller(scenario):
     builder = DiagramBuilder()

@@ -18,6 +18,7 @@ def rig():
         "coarse_grid": np.concatenate([np.full(n, 0.5), np.zeros(n)]),
         "grid_version": [0.0], "gp_variance": np.ones(n), "gp_version": [0.0],
         "haptic": [0.0, 0.01, 0.9, 1.0], "at_target": [1.0], "ik_failed": [0.0],
+        "blocked": [0.0],
     }
     for name, value in fix.items():
         planner.GetInputPort(name).FixValue(ctx, np.asarray(value, float))
@@ -104,3 +105,27 @@ def test_replans_after_contact_timeout_when_the_pads_stay_pressed(rig):
     assert _status(planner, ctx)["n_replans"] == 1
     _tick(planner, ctx, 10)
     assert _status(planner, ctx)["n_replans"] == 2
+
+
+def test_a_blocked_move_leaves_the_cell_unmeasured_and_unreachable(rig):
+    planner, ctx = rig
+    _tick(planner, ctx, 3)                     # planned; the finger sets off for the first cell
+    first = tuple(int(v) for v in planner.GetOutputPort("path").Eval(ctx)[1:3])
+    planner.GetInputPort("at_target").FixValue(ctx, [0.0])
+    planner.GetInputPort("blocked").FixValue(ctx, [1.0])
+    _tick(planner, ctx, 3)
+    st = _status(planner, ctx)
+    assert st["n_blocked"] == 1 and st["n_measurements"] == 0 and st["n_unreachable"] == 0
+    assert planner.GetOutputPort("measurement").Eval(ctx)[0] == 0
+    s = planner.session(ctx)
+    assert s.unreachable[first] and (s.row, s.col) == (0, 0)
+    # the finger is sent back to its own cell; stopped on the way back, it
+    # re-plans from where it is, around the excluded cell
+    np.testing.assert_allclose(planner.GetOutputPort("p_WF_desired").Eval(ctx)[:2], SPEC.cell_center(0, 0))
+    planner.GetInputPort("blocked").FixValue(ctx, [1.0])
+    _tick(planner, ctx, 4)
+    assert _status(planner, ctx)["n_replans"] == 2
+    path = planner.GetOutputPort("path").Eval(ctx)
+    cells = {tuple(int(v) for v in path[1 + 2 * k: 3 + 2 * k]) for k in range(int(path[0]))}
+    everything = {(r, c) for r in range(SPEC.shape[0]) for c in range(SPEC.shape[1])}
+    assert cells == everything - {first}  # STC covers the rest, passing its start again

@@ -14,7 +14,10 @@ One step of Algorithm 1 maps onto the methods as follows:
   measurement for ``P = update(P, z_t)``. On contact the arm stays in (falls
   back to) the cell it came from and a re-plan is requested (``until z_t = occ``);
 * ``on_unreachable()``: IK could not reach the target: the cell is excluded and
-  a re-plan is requested.
+  a re-plan is requested;
+* ``on_blocked()``: the arm was stopped on its way into the target by an
+  object the pads do not face (the finger's side or back): no measurement,
+  the cell is excluded as unreachable, and the arm stays in its cell.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from scenex_drake.errors import ScenexError
 
 # scalar slots of the state vector, in order
 _SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_contacts",
-            "n_replans", "n_unreachable", "needs_plan", "done")
+            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked")
 
 
 @dataclass
@@ -69,6 +72,7 @@ class ExplorationSession:
         self.row, self.col = r, c
         self.path_len = self.path_idx = 0
         self.seq = self.n_measurements = self.n_contacts = self.n_replans = self.n_unreachable = 0
+        self.n_blocked = 0
         self.needs_plan = 1
         self.done = 0
 
@@ -150,6 +154,16 @@ class ExplorationSession:
         if not self.budget_left():
             self.done = 1
         return m
+
+    def on_blocked(self) -> None:
+        """The arm was stopped on its way into the target cell, by contact
+        the tactile pads cannot feel: exclude the cell, stay, re-plan."""
+        if not self.moving():
+            raise RuntimeError("on_blocked called with no target cell")
+        r, c = self.target_cell()
+        self.unreachable[r, c] = True
+        self.n_blocked += 1
+        self.needs_plan = 1
 
     def on_unreachable(self) -> None:
         """IK failed for the target cell: exclude it and re-plan.

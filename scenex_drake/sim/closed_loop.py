@@ -133,13 +133,15 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     joints = [arm.GetJointByName(n) for n in M.IIWA_JOINTS]
     ik = FingertipIk(arm, frame_F, joints, plant_context=ik_ctx, reach_radius=e.reach_radius,
                      q_nominal=np.asarray(scenario.robot.iiwa_q0, float))
-    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed))
+    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
+                                                   block_distance=e.block_distance))
     builder.Connect(planner.GetOutputPort("p_WF_desired"), ctrl.GetInputPort("p_WF_desired"))
     builder.Connect(planner.GetOutputPort("motion_yaw"), ctrl.GetInputPort("motion_yaw"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
     builder.Connect(ctrl.GetOutputPort("iiwa_position"), station.diagram.GetInputPort("iiwa_position"))
     builder.Connect(ctrl.GetOutputPort("at_target"), planner.GetInputPort("at_target"))
     builder.Connect(ctrl.GetOutputPort("ik_failed"), planner.GetInputPort("ik_failed"))
+    builder.Connect(ctrl.GetOutputPort("blocked"), planner.GetInputPort("blocked"))
 
     period = 1.0 / t.sample_rate
     tactile = builder.AddSystem(TactileArray(station.plant, station.scene_graph.model_inspector(),

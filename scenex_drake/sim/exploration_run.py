@@ -59,7 +59,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     Returns:
         The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
-        ``measurements`` [{index, sim_time, cell, contact, og_auc, gp_auc}],
+        ``measurements`` [{index, sim_time, cell, contact, og_auc, gp_auc,
+        max_object_shift_m}],
         ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
         ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
     """
@@ -139,7 +140,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "measurements": rows,
         "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": int(status["n_measurements"]),
                   "contacts": int(status["n_contacts"]), "replans": int(status["n_replans"]),
-                  "unreachable": int(status["n_unreachable"]), "done": bool(status["done"]),
+                  "unreachable": int(status["n_unreachable"]), "blocked": int(status["n_blocked"]),
+                  "done": bool(status["done"]),
                   "known_cells": int(grids.coarse.observed.sum()), "cells": n},
         "wall_time_s": wall,
         "sim_time_s": sim_time,
@@ -217,8 +219,9 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
                 grid = est.GetOutputPort("coarse_grid").Eval(e_ctx)
                 gp_p = gp.GetOutputPort("gp_probability").Eval(g_ctx)
                 og, gpa = _grid_auc(grid[:n], loop.truth), _grid_auc(gp_p, loop.truth)
+                shift = max(_object_displacements(loop, root_context).values(), default=0.0)
                 for s in sorted(ready):
-                    row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa}
+                    row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa, "max_object_shift_m": shift}
                     rows.append(row)
                     log.write(jsonio.dumps(row) + "\n")
                     log.flush()

@@ -378,6 +378,10 @@ class ExplorationConfig:
         speed: peak fingertip speed along the path (m/s).
         joint_speed_fraction: fraction of the joint velocity limits the arm may use
             (turns of the hand at a path corner are bounded by it), in (0, 1].
+        block_distance: the arm counts as blocked when its fingertip lags
+            this far (m) behind the commanded one (an object against the
+            finger's side or back, which has no pads); it stops and the cell
+            is left unmeasured. 0 = never.
     """
 
     strategy: str = "stc"
@@ -394,6 +398,7 @@ class ExplorationConfig:
     reach_inner_radius: float = 0.45
     speed: float = 0.15
     joint_speed_fraction: float = 0.5
+    block_distance: float = 0.01
 
 
 @dataclass
@@ -710,6 +715,7 @@ def _validate(sc: Scenario) -> None:
     _need(0 <= e.reach_inner_radius < e.reach_radius,
           f"exploration.reach_inner_radius must be in [0, reach_radius), got {e.reach_inner_radius}")
     _positive(e.gp_noise_std, "exploration.gp_noise_std", allow_zero=True)
+    _need(e.block_distance >= 0, f"exploration.block_distance must be >= 0 m, got {e.block_distance}")
     _need(0 < e.joint_speed_fraction <= 1,
           f"exploration.joint_speed_fraction must be in (0, 1], got {e.joint_speed_fraction}")
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")

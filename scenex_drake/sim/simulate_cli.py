@@ -61,7 +61,7 @@ def run(args) -> int:
     f = m["final"]
     print(f"[simulate] {m['scenario']} / {m['strategy']}: vision AUC {m['vision_og_auc']:.3f} -> "
           f"final grid AUC {f['og_auc']:.3f}, GP AUC {f['gp_auc']:.3f}; {f['measurements']} measurements, "
-          f"{f['contacts']} contacts, {f['replans']} plans, {f['unreachable']} unreachable; "
+          f"{f['contacts']} contacts, {f['replans']} plans, {f['unreachable']} unreachable, {f['blocked']} blocked; "
           f"{m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.1f} s (RTF {m['real_time_factor']:.2f})")
     print(f"[simulate] results in {Path(args.out).resolve()}")
     if args.meshcat:

@@ -13,9 +13,15 @@ q, seeded with it), so that the tip stays on the straight line in between:
 1. turn in place to the new yaw, then slide to the target (the sweep); if a
    waypoint has no solution or the chain jumps to another configuration
    (typically the last wrist joint at its limit), turn the long way round;
-2. failing that, the same ``lift_height`` higher: rise, turn, move over the
-   target, lower onto it;
-3. failing that, one global IK at the target and a joint-space move.
+2. failing that, the turn ``lift_height`` higher: rise, turn, lower back onto
+   the start, then the same slide;
+3. failing that, one global IK at the target, the slide and the lift solved
+   backwards from it, and a joint-space move between the two lifted poses.
+
+The finger never comes down onto its target: every plan ends with the
+horizontal slide into it, pads first, because that sweep *is* the haptic
+measurement of the cell. Lowered onto an unknown cell, the finger would
+land on (or beside) an object, push it, and feel nothing on its pads.
 
 Each phase is traversed with a minimum-jerk time scaling whose duration keeps
 every joint under a fraction of its velocity limit (and the tip under a peak
@@ -42,6 +48,9 @@ from scenex_drake.errors import ScenexError
 
 #: the paper (Sec. VIII-B): every table point within 780 mm of the arm's base is reachable
 REACH_RADIUS = 0.78
+
+#: the controller's status slot
+STATUS_OK, STATUS_FAILED, STATUS_BLOCKED = 0.0, 1.0, 2.0
 
 
 # ----------------------------------------------------------------- pure logic
@@ -390,8 +399,8 @@ class FingertipIk:
                     return True, [phase(q_now, q_turn, turn), phase(q_turn[-1], q_slide, slide)], ""
             if abs(wrap_angle(yaw - yaw0)) < 1e-9:
                 break
-        # 2. the same lifted by lift_height (clear of the objects): rise, turn,
-        # move over the target, lower
+        # 2. the same turn lifted by lift_height (clear of the objects): rise,
+        # turn, lower back onto the start, then the same slide
         up = np.array([0.0, 0.0, lift_height])
         rise = cartesian_waypoints(p0, yaw0, p0 + up, yaw0, max_step, max_yaw_step)
         ok1, q_rise, _ = self.solve_chain(q_now, rise)
@@ -399,20 +408,32 @@ class FingertipIk:
             for long_way in (False, True):
                 turn = cartesian_waypoints(p0 + up, yaw0, p0 + up, yaw, max_step, max_yaw_step, long_way=long_way)
                 ok2, q_turn, _ = self.solve_chain(q_rise[-1], turn)
-                if not ok2:
-                    continue
-                over = cartesian_waypoints(p0 + up, yaw, p_WF + up, yaw, max_step, max_yaw_step)
-                ok3, q_over, _ = self.solve_chain(q_turn[-1], over)
-                lower = cartesian_waypoints(p_WF + up, yaw, p_WF, yaw, max_step, max_yaw_step)
-                ok4, q_lower, _ = self.solve_chain(q_over[-1], lower) if ok3 else (False, [], "")
+                lower = cartesian_waypoints(p0 + up, yaw, p0, yaw, max_step, max_yaw_step)
+                ok3, q_lower, _ = self.solve_chain(q_turn[-1], lower) if ok2 else (False, [], "")
+                slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
+                ok4, q_slide, _ = self.solve_chain(q_lower[-1], slide) if ok3 else (False, [], "")
                 if ok4:
                     return True, [phase(q_now, q_rise, rise), phase(q_rise[-1], q_turn, turn),
-                                  phase(q_turn[-1], q_over, over), phase(q_over[-1], q_lower, lower)], ""
-        # 3. one global IK and a joint-space move (the tip leaves the line)
+                                  phase(q_turn[-1], q_lower, lower), phase(q_lower[-1], q_slide, slide)], ""
+        # 3. a global IK at the target, its slide and lift planned backwards from
+        # there; the one joint-space move (the tip leaves the line) is made lifted
         res = self.solve(p_WF, yaw, q_now)
-        if res.ok:
-            return True, [phase(q_now, [res.q], [(p_WF, yaw)])], ""
-        return False, [], res.reason
+        if not res.ok:
+            return False, [], res.reason
+        back = cartesian_waypoints(p_WF, yaw, p0, yaw, max_step, max_yaw_step)
+        okb, q_back, reason = self.solve_chain(res.q, back)
+        if okb and ok1:
+            lift = cartesian_waypoints(p0, yaw, p0 + up, yaw, max_step, max_yaw_step)
+            okl, q_lift, reason = self.solve_chain(q_back[-1], lift)
+            if okl:
+                slide_qs = q_back[-2::-1] + [res.q]
+                lower = [(p, yaw) for p, _ in lift[-2::-1]] + [(p0, yaw)]
+                slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
+                return True, [phase(q_now, q_rise, rise),
+                              phase(q_rise[-1], [q_lift[-1]], [(p0 + up, yaw)]),
+                              phase(q_lift[-1], q_lift[-2::-1] + [q_back[-1]], lower),
+                              phase(q_back[-1], slide_qs, slide)], ""
+        return False, [], reason or "no lifted re-configuration reaches the target's slide"
 
     def _solve_once(self, p_WF, R_WF, q_cost, q_seed) -> IkResult:
         plant, W = self.plant, self.plant.world_frame()
@@ -477,15 +498,20 @@ class FingertipIkController(LeafSystem):
             ``tolerance`` of it; else 0.0.
         ik_failed: BasicVector(1): 1.0 when no plan reaches the current
             target (out of reach, or no IK solution); else 0.0.
+        blocked: BasicVector(1): 1.0 when the measured fingertip fell more
+            than ``block_distance`` behind the commanded one on the way to
+            the current target (something the pads do not face is in the
+            way); the arm then holds where it is, so as not to push it on.
 
-    State: discrete [target(3), yaw, failed, initialised, plan id, trajectory
-    (1 + max_waypoints * (n + 3))]; every ``period`` s a new target (or yaw)
-    is planned from the commanded position.
+    State: discrete [target(3), yaw, status (0 ok, 1 IK failed, 2 blocked),
+    initialised, plan id, trajectory (1 + max_waypoints * (n + 3))]; every
+    ``period`` s a new target (or yaw) is planned from the commanded position,
+    or from the measured one when the two are apart (the arm was stopped).
     """
 
     def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, yaw_tolerance: float = 1e-3, tip_speed: float = math.inf,
-                 lift_height: float = 0.15, max_waypoints: int = 160):
+                 lift_height: float = 0.15, max_waypoints: int = 160, block_distance: float = 0.01):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -499,6 +525,8 @@ class FingertipIkController(LeafSystem):
             lift_height: how far the finger rises (m) when it must
                 re-configure the wrist (clear of the objects).
             max_waypoints: trajectory rows held in the state.
+            block_distance: fingertip tracking error (m) that counts as
+                blocked; 0 = never.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -507,6 +535,8 @@ class FingertipIkController(LeafSystem):
             raise ScenexError(f"ik period must be > 0 s, got {period}")
         if not tip_speed > 0:
             raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
+        if not block_distance >= 0:
+            raise ScenexError(f"ik block_distance must be >= 0 m, got {block_distance}")
         self.set_name("fingertip_ik_controller")
         self.ik = ik
         self._speed = float(speed_fraction)
@@ -515,6 +545,7 @@ class FingertipIkController(LeafSystem):
         self._tip_speed = float(tip_speed)
         self._lift = float(lift_height)
         self._max_wp = int(max_waypoints)
+        self._block = float(block_distance)
         n = self._n = len(ik.arm_joints)
         self.last_reason = ""
         self._target_in = self.DeclareVectorInputPort("p_WF_desired", 3)
@@ -537,8 +568,11 @@ class FingertipIkController(LeafSystem):
         self.DeclareVectorOutputPort(
             "ik_failed", 1, self._calc_failed,
             prerequisites_of_calc={x_dep, self._target_in.ticket(), self._yaw_in.ticket()})
+        self.DeclareVectorOutputPort(
+            "blocked", 1, self._calc_blocked,
+            prerequisites_of_calc={x_dep, self._target_in.ticket(), self._yaw_in.ticket()})
 
-    # -- state layout: [target(3), yaw, failed, initialised, plan id, trajectory...]
+    # -- state layout: [target(3), yaw, status, initialised, plan id, trajectory...]
     def _x(self, context):
         return context.get_discrete_state(self._state).get_value()
 
@@ -551,9 +585,9 @@ class FingertipIkController(LeafSystem):
             self._cache = (x[6], JointTrajectory.from_vector(x[7:], self._n))
         return self._cache[1]
 
-    def _pack(self, target, yaw, failed, traj: JointTrajectory):
+    def _pack(self, target, yaw, status, traj: JointTrajectory):
         self._plan_id += 1
-        return np.concatenate([target, [yaw, failed, 1.0, self._plan_id], traj.to_vector(self._max_wp)])
+        return np.concatenate([target, [yaw, status, 1.0, self._plan_id], traj.to_vector(self._max_wp)])
 
     def _same_target(self, x, target, yaw) -> bool:
         return (bool(np.all(np.isfinite(x[:3])))
@@ -573,10 +607,21 @@ class FingertipIkController(LeafSystem):
             return self._initialise(context, discrete_state)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        if self._same_target(x, target, yaw):
-            return EventStatus.DidNothing()
         t = context.get_time()
-        q_now = self.trajectory(context).value(t)
+        q_cmd = self.trajectory(context).value(t)
+        q_meas = np.clip(np.asarray(self._state_in.Eval(context))[: self._n], self.ik.q_lower_ik, self.ik.q_upper_ik)
+        lag = float(np.linalg.norm(self.ik.fingertip_pose(q_meas).translation()
+                                   - self.ik.fingertip_pose(q_cmd).translation()))
+        if self._same_target(x, target, yaw):
+            if x[4] == STATUS_OK and 0 < self._block < lag:
+                self.last_reason = (f"blocked {lag * 1e3:.0f} mm short of the commanded fingertip "
+                                    f"on the way to {np.round(target, 3).tolist()}")
+                discrete_state.set_value(self._state, self._pack(target, yaw, STATUS_BLOCKED,
+                                                                 JointTrajectory.hold(q_meas, t)))
+                return EventStatus.Succeeded()
+            return EventStatus.DidNothing()
+        # a stopped or deflected arm starts its next move from where it is
+        q_now = q_meas if lag > self._tol else q_cmd
         try:
             ok, phases, reason = self.ik.plan_move(q_now, target, yaw, self._lift)
         except Exception as exc:  # nothing may escape into the simulator
@@ -593,7 +638,7 @@ class FingertipIkController(LeafSystem):
                 traj = JointTrajectory.hold(q_now, t)
         # on failure hold still where we are; the planner moves on
         self.last_reason = "" if ok else reason
-        discrete_state.set_value(self._state, self._pack(target, yaw, 0.0 if ok else 1.0, traj))
+        discrete_state.set_value(self._state, self._pack(target, yaw, STATUS_OK if ok else STATUS_FAILED, traj))
         return EventStatus.Succeeded()
 
     # -- outputs
@@ -604,13 +649,19 @@ class FingertipIkController(LeafSystem):
         x = self._x(context)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        output.SetAtIndex(0, 1.0 if (x[4] > 0.5 and self._same_target(x, target, yaw)) else 0.0)
+        output.SetAtIndex(0, 1.0 if (x[4] == STATUS_FAILED and self._same_target(x, target, yaw)) else 0.0)
+
+    def _calc_blocked(self, context, output: BasicVector):
+        x = self._x(context)
+        target = np.asarray(self._target_in.Eval(context), dtype=float)
+        yaw = float(self._yaw_in.Eval(context)[0])
+        output.SetAtIndex(0, 1.0 if (x[4] == STATUS_BLOCKED and self._same_target(x, target, yaw)) else 0.0)
 
     def _calc_at_target(self, context, output: BasicVector):
         x = self._x(context)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
-        ok = (x[4] < 0.5 and self._same_target(x, target, yaw)
+        ok = (x[4] == STATUS_OK and self._same_target(x, target, yaw)
               and context.get_time() >= self.trajectory(context).end_time)
         if ok:
             q = np.asarray(self._state_in.Eval(context))[: self._n]

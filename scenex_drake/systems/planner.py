@@ -10,7 +10,7 @@ from scenex_drake.core.session import ExplorationSession
 from scenex_drake.systems.grid_estimator import MEASUREMENT_SIZE
 
 #: layout of the ``status`` output
-STATUS_FIELDS = ("done", "n_measurements", "n_contacts", "n_replans", "n_unreachable", "seq")
+STATUS_FIELDS = ("done", "n_measurements", "n_contacts", "n_replans", "n_unreachable", "seq", "n_blocked")
 
 
 def reachable_cells(spec: GridSpec, p_WB_xy, reach_radius: float, min_radius: float = 0.0) -> np.ndarray:
@@ -30,7 +30,9 @@ class ExplorationPlanner(LeafSystem):
     contact) or when the detector fires on the way into it (contact); after a
     contact the finger falls back to its cell and the planner re-plans once the
     pads are quiet again (or after ``contact_timeout`` seconds, when a pushed
-    object keeps pressing on them). A target the IK cannot reach is marked unreachable.
+    object keeps pressing on them). A target the IK cannot reach, or that the
+    arm is blocked on the way to (by an object touching the finger anywhere
+    but its pads: no tactile measurement), is marked unreachable.
     The grid lives in the world's xy plane (table axis-aligned).
 
     Input ports:
@@ -42,13 +44,14 @@ class ExplorationPlanner(LeafSystem):
             (0/1)]; nothing is measured before the detector is calibrated.
         at_target: BasicVector(1): 1 when the fingertip is at the commanded target.
         ik_failed: BasicVector(1): 1 when the IK cannot reach the commanded target.
+        blocked: BasicVector(1): 1 when the arm was stopped on its way to the target.
 
     Output ports:
         p_WF_desired: BasicVector(3): fingertip target in world (m).
         motion_yaw: BasicVector(1): yaw (rad, about world z) of the direction of travel.
         measurement: BasicVector(6): [seq, row, col, contact, P(z|occ), P(z|emp)].
         path: BasicVector(1 + 2K): [length, r0, c0, r1, c1, ...] of the remaining path.
-        status: BasicVector(6): see STATUS_FIELDS.
+        status: BasicVector(7): see STATUS_FIELDS.
     """
 
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
@@ -75,6 +78,7 @@ class ExplorationPlanner(LeafSystem):
         self._haptic = self.DeclareVectorInputPort("haptic", 4)
         self._at_target = self.DeclareVectorInputPort("at_target", 1)
         self._ik_failed = self.DeclareVectorInputPort("ik_failed", 1)
+        self._blocked = self.DeclareVectorInputPort("blocked", 1)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         deps = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort("p_WF_desired", 3, self._calc_target, prerequisites_of_calc=deps)
@@ -110,8 +114,10 @@ class ExplorationPlanner(LeafSystem):
             ready = self._grid_version.Eval(context)[0] >= s.seq
             if self._planner.needs_variance:
                 ready = ready and self._gp_version.Eval(context)[0] >= s.seq
-            # a pushed object may keep pressing on the pads: re-plan anyway after a while
-            quiet = (contact < 0.5 or age >= self._timeout) and settled and self._at_target.Eval(context)[0] > 0.5
+            # a pushed object may keep pressing on the pads: re-plan anyway after a while;
+            # an arm blocked on its way back re-plans from where it stopped
+            back = self._at_target.Eval(context)[0] > 0.5 or self._blocked.Eval(context)[0] > 0.5
+            quiet = (contact < 0.5 or age >= self._timeout) and settled and back
             if ready and quiet:
                 grid = self._grid.Eval(context)
                 n = self._spec.size
@@ -124,6 +130,8 @@ class ExplorationPlanner(LeafSystem):
                 last = np.array([m.seq, m.row, m.col, 1.0, m.p_z_given_occ, m.p_z_given_emp])
             elif self._ik_failed.Eval(context)[0] > 0.5:
                 s.on_unreachable()
+            elif self._blocked.Eval(context)[0] > 0.5:
+                s.on_blocked()
             elif self._at_target.Eval(context)[0] > 0.5:
                 m = s.on_measured(False, p_occ, p_emp)
                 last = np.array([m.seq, m.row, m.col, 0.0, m.p_z_given_occ, m.p_z_given_emp])
