@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from scenex_drake.sim import models as M
-from scenex_drake.sim.scenario import Scenario
+from scenex_drake.sim.scenario import ObjectConfig, Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
 from scenex_drake.systems.ik_controller import (FingertipIk, FingertipIkController, JointTrajectory,
                                                 cartesian_waypoints, finger_down_rotation, phase_timing,
@@ -273,3 +273,45 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
     pad = X.rotation().matrix()[:, 0]
     assert abs(math.degrees(math.atan2(pad[1], pad[0]))) < 1.0
     assert at_target() == 1.0
+
+
+def test_an_arm_blocked_off_its_pads_stops_and_says_so():
+    # a 40 kg block 6 mm ahead of the pads: the finger cannot push it, so the
+    # fingertip falls behind the commanded one, and at 1 cm the arm holds
+    block = ObjectConfig(name="block", shape="box", size=[0.06, 0.06, 0.06], position=[0.60, 0.20], mass=40.0)
+    scenario = Scenario(objects=[block])
+    diagram, station, ctrl = _station_with_controller(scenario)
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
+    plant_ctx = station.plant.GetMyContextFromRoot(root)
+    tip = station.plant.GetFrameByName(M.FINGERTIP_FRAME, station.hand)
+    ctrl_ctx = ctrl.GetMyContextFromRoot(root)
+    out = lambda name: ctrl.GetOutputPort(name).Eval(ctrl_ctx)  # noqa: E731
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
+    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
+    sim.Initialize()
+    sim.AdvanceTo(0.02)
+    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    assert out("at_target")[0] == 1.0 and out("blocked")[0] == 0.0  # free motion never counts as blocked
+    p_block0 = station.object_body("block").EvalPoseInWorld(plant_ctx).translation()
+    target = np.array([0.62, 0.20, TIP_Z])
+    diagram.GetInputPort("p_WF_desired").FixValue(root, target)
+    t0 = root.get_time()
+    while out("blocked")[0] == 0.0 and root.get_time() < t0 + 2.0:
+        sim.AdvanceTo(root.get_time() + 0.01)
+    assert out("blocked")[0] == 1.0 and out("at_target")[0] == 0.0 and out("ik_failed")[0] == 0.0
+    assert "blocked" in ctrl.last_reason
+    q_hold = out("iiwa_position").copy()
+    sim.AdvanceTo(root.get_time() + 0.5)
+    np.testing.assert_allclose(out("iiwa_position"), q_hold)  # holds, does not push on
+    p = tip.CalcPoseInWorld(plant_ctx).translation()
+    assert 0.555 < p[0] < 0.575  # stopped at the block's face (x = 0.57), well short of 0.62
+    moved = station.object_body("block").EvalPoseInWorld(plant_ctx).translation() - p_block0
+    assert np.linalg.norm(moved[:2]) < 2e-3
+    # a new target clears the flag, and the move back starts from where the arm is
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
+    sim.AdvanceTo(root.get_time() + 0.02)
+    assert out("blocked")[0] == 0.0
+    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    assert out("at_target")[0] == 1.0
