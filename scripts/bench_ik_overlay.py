@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 
 import numpy as np
@@ -108,7 +109,11 @@ def _sim_bench(n_moves: int):
     for p in tqdm(cells[1:], desc="sim moves"):
         diagram.GetInputPort("p_WF_desired").FixValue(root, p)
         sim.AdvanceTo(root.get_time() + 0.02)
-        while ctrl.GetOutputPort("at_target").Eval(ctx)[0] < 0.5:
+        t_give_up = ctrl.trajectory(ctx).end_time + 2.0
+        while ctrl.GetOutputPort("at_target").Eval(ctx)[0] < 0.5 and root.get_time() < t_give_up:
+            if ctrl.GetOutputPort("ik_failed").Eval(ctx)[0] > 0.5 or ctrl.GetOutputPort("blocked").Eval(ctx)[0] > 0.5:
+                print(f"bench_ik_overlay: move to {np.round(p, 3).tolist()} not made: {ctrl.last_reason}", file=sys.stderr)
+                break
             sim.AdvanceTo(root.get_time() + 0.05)
     wall_ik, sim_t = time.perf_counter() - t0, root.get_time()
 

@@ -88,5 +88,5 @@ def test_closed_loop_diagram_names_every_system_and_wire():
                  "tactile_array", "contact_detector", "haptic"):
         assert name in dot, name
     for port in ("p_WF_desired", "motion_yaw", "vision_grid", "coarse_grid", "gp_variance", "measurement",
-                 "iiwa_position", "at_target", "ik_failed", "proximal_pressure", "distal_pressure"):
+                 "iiwa_position", "at_target", "ik_failed", "blocked", "proximal_pressure", "distal_pressure"):
         assert port in dot, port

@@ -185,11 +185,14 @@ def test_the_last_resort_joint_move_is_made_lifted_then_the_finger_slides_in(sce
     ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)
     assert ok, reason
     assert len(phases) == 4
-    (q_a, q_b), _ = phases[1]
-    # the joint-space move starts and ends 15 cm over the start, the pads turned
+    q_joint, tips_joint = phases[1]
+    q_a, q_b = q_joint[0], q_joint[-1]
+    # the joint-space move starts and ends 15 cm over the start, the pads turned;
+    # its tip points are the tip's real path (the timing keeps it under tip_speed)
     for q in (q_a, q_b):
         assert np.linalg.norm(ik.fingertip_pose(q).translation() - (P_FROM + [0, 0, 0.15])) < 1e-3
     assert abs(wrap_angle(ik.pad_yaw(q_b) - math.pi / 2)) < math.radians(1.0)
+    assert len(q_joint) >= 3 and np.allclose(_tips(ik, q_joint), tips_joint)
     lower = _tips(ik, phases[2][0])
     assert np.max(np.abs(lower[:, :2] - P_FROM[:2])) < 1e-3 and lower[-1][2] == pytest.approx(TIP_Z, abs=1e-3)
     _assert_slides_in_at_sweep_height(ik, phases, math.pi / 2)
@@ -298,9 +301,15 @@ def test_an_arm_blocked_off_its_pads_stops_and_says_so():
     target = np.array([0.62, 0.20, TIP_Z])
     diagram.GetInputPort("p_WF_desired").FixValue(root, target)
     t0 = root.get_time()
+    lags = []
     while out("blocked")[0] == 0.0 and root.get_time() < t0 + 2.0:
         sim.AdvanceTo(root.get_time() + 0.01)
+        q_meas = station.diagram.GetOutputPort("iiwa_state").Eval(station.diagram.GetMyContextFromRoot(root))[:7]
+        lags.append(np.linalg.norm(ctrl.ik.fingertip_pose(q_meas).translation()
+                                   - ctrl.ik.fingertip_pose(out("iiwa_position")).translation()))
     assert out("blocked")[0] == 1.0 and out("at_target")[0] == 0.0 and out("ik_failed")[0] == 0.0
+    # flagged within a controller tick (10 ms) of the lag passing 1 cm
+    assert max(lags[:-2]) <= 0.01 < max(lags) < 0.013
     assert "blocked" in ctrl.last_reason
     q_hold = out("iiwa_position").copy()
     sim.AdvanceTo(root.get_time() + 0.5)
@@ -309,9 +318,52 @@ def test_an_arm_blocked_off_its_pads_stops_and_says_so():
     assert 0.555 < p[0] < 0.575  # stopped at the block's face (x = 0.57), well short of 0.62
     moved = station.object_body("block").EvalPoseInWorld(plant_ctx).translation() - p_block0
     assert np.linalg.norm(moved[:2]) < 2e-3
-    # a new target clears the flag, and the move back starts from where the arm is
+    # back to the free cell
     diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
     sim.AdvanceTo(root.get_time() + 0.02)
     assert out("blocked")[0] == 0.0
     sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
     assert out("at_target")[0] == 1.0
+
+
+def test_a_deflected_arm_plans_its_next_move_from_where_it_is_and_a_stop_short_is_blocked():
+    block = ObjectConfig(name="block", shape="box", size=[0.06, 0.06, 0.06], position=[0.60, 0.20], mass=40.0)
+    scenario = Scenario(objects=[block])
+    diagram, station, ctrl = _station_with_controller(scenario)
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
+    ctrl_ctx = ctrl.GetMyContextFromRoot(root)
+    st_ctx = station.diagram.GetMyContextFromRoot(root)
+    out = lambda name: ctrl.GetOutputPort(name).Eval(ctrl_ctx)  # noqa: E731
+    q_meas = lambda: station.diagram.GetOutputPort("iiwa_state").Eval(st_ctx)[:7].copy()  # noqa: E731
+    tip_of = lambda q: ctrl.ik.fingertip_pose(q).translation()  # noqa: E731
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
+    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
+    sim.Initialize()
+    sim.AdvanceTo(0.02)
+    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    # press into the block until the tip lags 5-10 mm (a contact the pads felt would
+    # send the finger back now), then command the way back
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.62, 0.20, TIP_Z])
+    while np.linalg.norm(tip_of(q_meas()) - tip_of(out("iiwa_position"))) < 0.005:
+        sim.AdvanceTo(root.get_time() + 0.01)
+    assert out("blocked")[0] == 0.0
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
+    q_cmd_before = out("iiwa_position").copy()
+    sim.AdvanceTo(root.get_time() + 0.01)
+    first = ctrl.trajectory(ctrl_ctx).rows[0, :7]
+    # the new move starts within a tick's motion of the measured arm, not at the commanded one, 5 mm on
+    assert np.linalg.norm(tip_of(first) - tip_of(q_meas())) < 2e-3
+    assert np.linalg.norm(tip_of(first) - tip_of(q_cmd_before)) > 3e-3
+    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    assert out("at_target")[0] == 1.0
+    # a target 4 mm inside the block: the lag never reaches 1 cm, but the tip
+    # stops short of the target, and settle_time after the move that is blocked too
+    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.57 - 0.014 + 0.004, 0.20, TIP_Z])
+    sim.AdvanceTo(root.get_time() + 0.02)
+    end = ctrl.trajectory(ctrl_ctx).end_time
+    sim.AdvanceTo(end + 0.4)
+    assert out("blocked")[0] == 0.0 and out("at_target")[0] == 0.0
+    sim.AdvanceTo(end + 0.6)
+    assert out("blocked")[0] == 1.0 and "blocked" in ctrl.last_reason

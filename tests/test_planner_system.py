@@ -119,11 +119,15 @@ def test_a_blocked_move_leaves_the_cell_unmeasured_and_unreachable(rig):
     assert planner.GetOutputPort("measurement").Eval(ctx)[0] == 0
     s = planner.session(ctx)
     assert s.unreachable[first] and (s.row, s.col) == (0, 0)
-    # the finger is sent back to its own cell; stopped on the way back, it
-    # re-plans from where it is, around the excluded cell
+    # the finger is sent back to its own cell (a new target: the controller
+    # clears the flag) and the planner waits for it there
     np.testing.assert_allclose(planner.GetOutputPort("p_WF_desired").Eval(ctx)[:2], SPEC.cell_center(0, 0))
+    planner.GetInputPort("blocked").FixValue(ctx, [0.0])
+    _tick(planner, ctx, 6)
+    assert _status(planner, ctx)["n_replans"] == 1
+    # stopped on the way back as well: it re-plans from where it is, around the excluded cell
     planner.GetInputPort("blocked").FixValue(ctx, [1.0])
-    _tick(planner, ctx, 4)
+    _tick(planner, ctx, 1)
     assert _status(planner, ctx)["n_replans"] == 2
     path = planner.GetOutputPort("path").Eval(ctx)
     cells = {tuple(int(v) for v in path[1 + 2 * k: 3 + 2 * k]) for k in range(int(path[0]))}

@@ -105,6 +105,7 @@ def test_camera_intrinsics():
     ("robot:\n  iiwa_q0: [0, 2.5, 0, 0, 0, 0, 0]\n", "robot.iiwa_q0[1] is outside the joint limit"),
     ("random_objects: {count: 2, hidden: 3}\n", "random_objects.hidden must be in [0, count]"),
     ("random_objects: {count: 40, footprint: [0.1, 0.12]}\n", "could not place object"),
+    ("exploration: {block_distance: 0.002}\n", "exploration.block_distance must be 0 (off) or >= 0.005 m"),
     ("table: [1, 2\n", "not valid YAML at line 2"),
     ("- 1\n", "expected a mapping"),
 ])

@@ -381,7 +381,8 @@ class ExplorationConfig:
         block_distance: the arm counts as blocked when its fingertip lags
             this far (m) behind the commanded one (an object against the
             finger's side or back, which has no pads); it stops and the cell
-            is left unmeasured. 0 = never.
+            is left unmeasured. 0 = never, else >= 5 mm (free motion lags
+            up to ~2 mm).
     """
 
     strategy: str = "stc"
@@ -715,7 +716,9 @@ def _validate(sc: Scenario) -> None:
     _need(0 <= e.reach_inner_radius < e.reach_radius,
           f"exploration.reach_inner_radius must be in [0, reach_radius), got {e.reach_inner_radius}")
     _positive(e.gp_noise_std, "exploration.gp_noise_std", allow_zero=True)
-    _need(e.block_distance >= 0, f"exploration.block_distance must be >= 0 m, got {e.block_distance}")
+    _need(e.block_distance == 0 or e.block_distance >= 0.005,
+          "exploration.block_distance must be 0 (off) or >= 0.005 m (the fingertip lags up to ~2 mm "
+          f"in free motion), got {e.block_distance}")
     _need(0 < e.joint_speed_fraction <= 1,
           f"exploration.joint_speed_fraction must be in (0, 1], got {e.joint_speed_fraction}")
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")

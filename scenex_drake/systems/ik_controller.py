@@ -21,7 +21,9 @@ q, seeded with it), so that the tip stays on the straight line in between:
 The finger never comes down onto its target: every plan ends with the
 horizontal slide into it, pads first, because that sweep *is* the haptic
 measurement of the cell. Lowered onto an unknown cell, the finger would
-land on (or beside) an object, push it, and feel nothing on its pads.
+land on (or beside) an object, push it, and feel nothing on its pads. A
+move that starts off the sweep height (the start pose, or an arm stopped in
+a lifted phase) first goes straight up or down where the tip is.
 
 Each phase is traversed with a minimum-jerk time scaling whose duration keeps
 every joint under a fraction of its velocity limit (and the tip under a peak
@@ -387,6 +389,17 @@ class FingertipIk:
             return (np.vstack([q_from, *qs]), np.vstack([self.fingertip_pose(q_from).translation(),
                                                          *[p for p, _ in poses]]))
 
+        if abs(p0[2] - p_WF[2]) > max(2.0 * self.position_tolerance, 1e-3):
+            # off the sweep height (the start pose, or stopped in a lifted phase): first
+            # straight up or down where the tip is, so the move into the target stays level
+            level = np.array([p0[0], p0[1], p_WF[2]])
+            vertical = cartesian_waypoints(p0, yaw0, level, yaw0, max_step, max_yaw_step)
+            okv, q_vertical, reason = self.solve_chain(q_now, vertical)
+            if not okv:
+                return False, [], reason
+            ok, phases, reason = self.plan_move(q_vertical[-1], p_WF, yaw, lift_height, max_step, max_yaw_step)
+            return ok, ([phase(q_now, q_vertical, vertical)] + phases if ok else []), reason
+
         # 1. turn in place (the short way, else the long way round), then slide
         reason = ""
         for long_way in (False, True):
@@ -429,8 +442,13 @@ class FingertipIk:
                 slide_qs = q_back[-2::-1] + [res.q]
                 lower = [(p, yaw) for p, _ in lift[-2::-1]] + [(p0, yaw)]
                 slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
+                # the joint-space move in steps, so that its timing sees the tip's path too
+                q_a, q_b = q_rise[-1], q_lift[-1]
+                k = min(40, max(2, math.ceil(float(np.max(np.abs(q_b - q_a))) / 0.05)))
+                q_joint = [q_a + (i / k) * (q_b - q_a) for i in range(1, k + 1)]
+                joint = [(self.fingertip_pose(q).translation(), yaw) for q in q_joint]
                 return True, [phase(q_now, q_rise, rise),
-                              phase(q_rise[-1], [q_lift[-1]], [(p0 + up, yaw)]),
+                              phase(q_a, q_joint, joint),
                               phase(q_lift[-1], q_lift[-2::-1] + [q_back[-1]], lower),
                               phase(q_back[-1], slide_qs, slide)], ""
         return False, [], reason or "no lifted re-configuration reaches the target's slide"
@@ -500,8 +518,10 @@ class FingertipIkController(LeafSystem):
             target (out of reach, or no IK solution); else 0.0.
         blocked: BasicVector(1): 1.0 when the measured fingertip fell more
             than ``block_distance`` behind the commanded one on the way to
-            the current target (something the pads do not face is in the
-            way); the arm then holds where it is, so as not to push it on.
+            the current target, or is still more than ``tolerance`` from it
+            ``settle_time`` after the move (something the pads do not face
+            is in the way); the arm then holds where it is, so as not to
+            push it on.
 
     State: discrete [target(3), yaw, status (0 ok, 1 IK failed, 2 blocked),
     initialised, plan id, trajectory (1 + max_waypoints * (n + 3))]; every
@@ -511,7 +531,8 @@ class FingertipIkController(LeafSystem):
 
     def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, yaw_tolerance: float = 1e-3, tip_speed: float = math.inf,
-                 lift_height: float = 0.15, max_waypoints: int = 160, block_distance: float = 0.01):
+                 lift_height: float = 0.15, max_waypoints: int = 160, block_distance: float = 0.01,
+                 settle_time: float = 0.5):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -527,6 +548,9 @@ class FingertipIkController(LeafSystem):
             max_waypoints: trajectory rows held in the state.
             block_distance: fingertip tracking error (m) that counts as
                 blocked; 0 = never.
+            settle_time: seconds after a move's end by which the fingertip
+                must be within ``tolerance`` of the target; later, it counts
+                as blocked (unless block_distance is 0).
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -535,8 +559,10 @@ class FingertipIkController(LeafSystem):
             raise ScenexError(f"ik period must be > 0 s, got {period}")
         if not tip_speed > 0:
             raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
-        if not block_distance >= 0:
-            raise ScenexError(f"ik block_distance must be >= 0 m, got {block_distance}")
+        if not (block_distance == 0 or block_distance > tolerance):
+            raise ScenexError(f"ik block_distance must be 0 (off) or > tolerance = {tolerance} m, got {block_distance}")
+        if not settle_time > 0:
+            raise ScenexError(f"ik settle_time must be > 0 s, got {settle_time}")
         self.set_name("fingertip_ik_controller")
         self.ik = ik
         self._speed = float(speed_fraction)
@@ -546,6 +572,7 @@ class FingertipIkController(LeafSystem):
         self._lift = float(lift_height)
         self._max_wp = int(max_waypoints)
         self._block = float(block_distance)
+        self._settle = float(settle_time)
         n = self._n = len(ik.arm_joints)
         self.last_reason = ""
         self._target_in = self.DeclareVectorInputPort("p_WF_desired", 3)
@@ -613,9 +640,16 @@ class FingertipIkController(LeafSystem):
         lag = float(np.linalg.norm(self.ik.fingertip_pose(q_meas).translation()
                                    - self.ik.fingertip_pose(q_cmd).translation()))
         if self._same_target(x, target, yaw):
-            if x[4] == STATUS_OK and 0 < self._block < lag:
-                self.last_reason = (f"blocked {lag * 1e3:.0f} mm short of the commanded fingertip "
-                                    f"on the way to {np.round(target, 3).tolist()}")
+            if x[4] != STATUS_OK or self._block <= 0:
+                return EventStatus.DidNothing()
+            short = 0.0
+            if t > self.trajectory(context).end_time + self._settle:
+                # the move is over but the tip never got there: held off by
+                # something, by less than block_distance
+                short = float(np.linalg.norm(self.ik.fingertip_pose(q_meas).translation() - target))
+            if lag > self._block or short > self._tol:
+                self.last_reason = (f"blocked: the fingertip is {max(lag, short) * 1e3:.0f} mm from where it "
+                                    f"is commanded, on the way to {np.round(target, 3).tolist()}")
                 discrete_state.set_value(self._state, self._pack(target, yaw, STATUS_BLOCKED,
                                                                  JointTrajectory.hold(q_meas, t)))
                 return EventStatus.Succeeded()
