@@ -634,19 +634,20 @@ class FingertipIkController(LeafSystem):
             return self._initialise(context, discrete_state)
         target = np.asarray(self._target_in.Eval(context), dtype=float)
         yaw = float(self._yaw_in.Eval(context)[0])
+        same = self._same_target(x, target, yaw)
+        if same and (x[4] != STATUS_OK or self._block <= 0):
+            return EventStatus.DidNothing()
         t = context.get_time()
         q_cmd = self.trajectory(context).value(t)
         q_meas = np.clip(np.asarray(self._state_in.Eval(context))[: self._n], self.ik.q_lower_ik, self.ik.q_upper_ik)
-        lag = float(np.linalg.norm(self.ik.fingertip_pose(q_meas).translation()
-                                   - self.ik.fingertip_pose(q_cmd).translation()))
-        if self._same_target(x, target, yaw):
-            if x[4] != STATUS_OK or self._block <= 0:
-                return EventStatus.DidNothing()
+        p_meas = self.ik.fingertip_pose(q_meas).translation()
+        lag = float(np.linalg.norm(p_meas - self.ik.fingertip_pose(q_cmd).translation()))
+        if same:
             short = 0.0
             if t > self.trajectory(context).end_time + self._settle:
                 # the move is over but the tip never got there: held off by
                 # something, by less than block_distance
-                short = float(np.linalg.norm(self.ik.fingertip_pose(q_meas).translation() - target))
+                short = float(np.linalg.norm(p_meas - target))
             if lag > self._block or short > self._tol:
                 self.last_reason = (f"blocked: the fingertip is {max(lag, short) * 1e3:.0f} mm from where it "
                                     f"is commanded, on the way to {np.round(target, 3).tolist()}")
