@@ -278,93 +278,109 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
     assert at_target() == 1.0
 
 
+class _BlockRig:
+    """The station and controller with a 40 kg block (x = 0.57 face) 6 mm ahead
+    of the pads, the fingertip at rest at (0.55, 0.20), pads facing +x."""
+
+    def __init__(self):
+        block = ObjectConfig(name="block", shape="box", size=[0.06, 0.06, 0.06], position=[0.60, 0.20], mass=40.0)
+        scenario = Scenario(objects=[block])
+        self.diagram, self.station, self.ctrl = _station_with_controller(scenario)
+        self.sim = Simulator(self.diagram)
+        self.root = self.sim.get_mutable_context()
+        self.diagram.GetInputPort("head_position").FixValue(
+            self.root, scenario.head.pan_tilt(scenario.head.fixations[0]))
+        self.ctrl_ctx = self.ctrl.GetMyContextFromRoot(self.root)
+        self.st_ctx = self.station.diagram.GetMyContextFromRoot(self.root)
+        self.plant_ctx = self.station.plant.GetMyContextFromRoot(self.root)
+        self.command([0.55, 0.20, TIP_Z])
+        self.diagram.GetInputPort("motion_yaw").FixValue(self.root, [0.0])
+        self.sim.Initialize()
+        self.sim.AdvanceTo(0.02)
+        self.finish_move()
+
+    def out(self, name):
+        return self.ctrl.GetOutputPort(name).Eval(self.ctrl_ctx)
+
+    def command(self, p_WF):
+        self.diagram.GetInputPort("p_WF_desired").FixValue(self.root, np.asarray(p_WF, float))
+
+    def advance(self, dt):
+        self.sim.AdvanceTo(self.root.get_time() + dt)
+
+    def finish_move(self):
+        self.sim.AdvanceTo(self.ctrl.trajectory(self.ctrl_ctx).end_time + 0.3)
+
+    def q_meas(self):
+        return self.station.diagram.GetOutputPort("iiwa_state").Eval(self.st_ctx)[:7].copy()
+
+    def tip_of(self, q):
+        return self.ctrl.ik.fingertip_pose(q).translation()
+
+    def lag(self):
+        """Measured fingertip's distance from the commanded one (m)."""
+        return float(np.linalg.norm(self.tip_of(self.q_meas()) - self.tip_of(self.out("iiwa_position"))))
+
+    def block_xyz(self):
+        return self.station.object_body("block").EvalPoseInWorld(self.plant_ctx).translation()
+
+
 def test_an_arm_blocked_off_its_pads_stops_and_says_so():
-    # a 40 kg block 6 mm ahead of the pads: the finger cannot push it, so the
-    # fingertip falls behind the commanded one, and at 1 cm the arm holds
-    block = ObjectConfig(name="block", shape="box", size=[0.06, 0.06, 0.06], position=[0.60, 0.20], mass=40.0)
-    scenario = Scenario(objects=[block])
-    diagram, station, ctrl = _station_with_controller(scenario)
-    sim = Simulator(diagram)
-    root = sim.get_mutable_context()
-    diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
-    plant_ctx = station.plant.GetMyContextFromRoot(root)
-    tip = station.plant.GetFrameByName(M.FINGERTIP_FRAME, station.hand)
-    ctrl_ctx = ctrl.GetMyContextFromRoot(root)
-    out = lambda name: ctrl.GetOutputPort(name).Eval(ctrl_ctx)  # noqa: E731
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
-    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
-    sim.Initialize()
-    sim.AdvanceTo(0.02)
-    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    # the finger cannot push the 40 kg block, so the fingertip falls behind the
+    # commanded one, and at 1 cm the arm holds
+    rig = _BlockRig()
+    out = rig.out
     assert out("at_target")[0] == 1.0 and out("blocked")[0] == 0.0  # free motion never counts as blocked
-    p_block0 = station.object_body("block").EvalPoseInWorld(plant_ctx).translation()
-    target = np.array([0.65, 0.20, TIP_Z])  # far past the face: the lag must pass 1 cm before the move ends
-    diagram.GetInputPort("p_WF_desired").FixValue(root, target)
-    t0 = root.get_time()
+    p_block0 = rig.block_xyz()
+    rig.command([0.65, 0.20, TIP_Z])  # far past the face: the lag must pass 1 cm before the move ends
+    t0 = rig.root.get_time()
     lags = []
-    while out("blocked")[0] == 0.0 and root.get_time() < t0 + 2.0:
-        sim.AdvanceTo(root.get_time() + 0.01)
-        q_meas = station.diagram.GetOutputPort("iiwa_state").Eval(station.diagram.GetMyContextFromRoot(root))[:7]
-        lags.append(np.linalg.norm(ctrl.ik.fingertip_pose(q_meas).translation()
-                                   - ctrl.ik.fingertip_pose(out("iiwa_position")).translation()))
+    while out("blocked")[0] == 0.0 and rig.root.get_time() < t0 + 2.0:
+        rig.advance(0.01)
+        lags.append(rig.lag())
     assert out("blocked")[0] == 1.0 and out("at_target")[0] == 0.0 and out("ik_failed")[0] == 0.0
     # flagged as the lag passed 1 cm: the samples (10 ms apart, not in step with the
     # controller's ticks) saw it under 1 cm before, and close to it at the end
     assert max(lags[:-2]) <= 0.01 and 0.008 < max(lags) < 0.013
-    assert "blocked" in ctrl.last_reason
+    assert "blocked" in rig.ctrl.last_reason
     q_hold = out("iiwa_position").copy()
-    sim.AdvanceTo(root.get_time() + 0.5)
+    rig.advance(0.5)
     np.testing.assert_allclose(out("iiwa_position"), q_hold)  # holds, does not push on
-    p = tip.CalcPoseInWorld(plant_ctx).translation()
+    p = rig.tip_of(rig.q_meas())
     assert 0.555 < p[0] < 0.575  # stopped at the block's face (x = 0.57), well short of 0.65
-    moved = station.object_body("block").EvalPoseInWorld(plant_ctx).translation() - p_block0
-    assert np.linalg.norm(moved[:2]) < 2e-3
+    assert np.linalg.norm((rig.block_xyz() - p_block0)[:2]) < 2e-3
     # back to the free cell
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
-    sim.AdvanceTo(root.get_time() + 0.02)
+    rig.command([0.55, 0.20, TIP_Z])
+    rig.advance(0.02)
     assert out("blocked")[0] == 0.0
-    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    rig.finish_move()
     assert out("at_target")[0] == 1.0
 
 
 def test_a_deflected_arm_plans_its_next_move_from_where_it_is_and_a_stop_short_is_blocked():
-    block = ObjectConfig(name="block", shape="box", size=[0.06, 0.06, 0.06], position=[0.60, 0.20], mass=40.0)
-    scenario = Scenario(objects=[block])
-    diagram, station, ctrl = _station_with_controller(scenario)
-    sim = Simulator(diagram)
-    root = sim.get_mutable_context()
-    diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
-    ctrl_ctx = ctrl.GetMyContextFromRoot(root)
-    st_ctx = station.diagram.GetMyContextFromRoot(root)
-    out = lambda name: ctrl.GetOutputPort(name).Eval(ctrl_ctx)  # noqa: E731
-    q_meas = lambda: station.diagram.GetOutputPort("iiwa_state").Eval(st_ctx)[:7].copy()  # noqa: E731
-    tip_of = lambda q: ctrl.ik.fingertip_pose(q).translation()  # noqa: E731
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
-    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
-    sim.Initialize()
-    sim.AdvanceTo(0.02)
-    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    rig = _BlockRig()
+    out, tip_of = rig.out, rig.tip_of
     # press into the block until the tip lags 5-10 mm (a contact the pads felt would
     # send the finger back now), then command the way back
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.62, 0.20, TIP_Z])
-    while np.linalg.norm(tip_of(q_meas()) - tip_of(out("iiwa_position"))) < 0.005:
-        sim.AdvanceTo(root.get_time() + 0.01)
+    rig.command([0.62, 0.20, TIP_Z])
+    while rig.lag() < 0.005:
+        rig.advance(0.01)
     assert out("blocked")[0] == 0.0
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.55, 0.20, TIP_Z])
+    rig.command([0.55, 0.20, TIP_Z])
     q_cmd_before = out("iiwa_position").copy()
-    sim.AdvanceTo(root.get_time() + 0.01)
-    first = ctrl.trajectory(ctrl_ctx).rows[0, :7]
+    rig.advance(0.01)
+    first = rig.ctrl.trajectory(rig.ctrl_ctx).rows[0, :7]
     # the new move starts within a tick's motion of the measured arm, not at the commanded one, 5 mm on
-    assert np.linalg.norm(tip_of(first) - tip_of(q_meas())) < 2e-3
+    assert np.linalg.norm(tip_of(first) - tip_of(rig.q_meas())) < 2e-3
     assert np.linalg.norm(tip_of(first) - tip_of(q_cmd_before)) > 3e-3
-    sim.AdvanceTo(ctrl.trajectory(ctrl_ctx).end_time + 0.3)
+    rig.finish_move()
     assert out("at_target")[0] == 1.0
     # a target 4 mm inside the block: the lag never reaches 1 cm, but the tip
     # stops short of the target, and settle_time after the move that is blocked too
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [0.57 - 0.014 + 0.004, 0.20, TIP_Z])
-    sim.AdvanceTo(root.get_time() + 0.02)
-    end = ctrl.trajectory(ctrl_ctx).end_time
-    sim.AdvanceTo(end + 0.4)
+    rig.command([0.57 - 0.014 + 0.004, 0.20, TIP_Z])
+    rig.advance(0.02)
+    end = rig.ctrl.trajectory(rig.ctrl_ctx).end_time
+    rig.sim.AdvanceTo(end + 0.4)
     assert out("blocked")[0] == 0.0 and out("at_target")[0] == 0.0
-    sim.AdvanceTo(end + 0.6)
-    assert out("blocked")[0] == 1.0 and "blocked" in ctrl.last_reason
+    rig.sim.AdvanceTo(end + 0.6)
+    assert out("blocked")[0] == 1.0 and "blocked" in rig.ctrl.last_reason
