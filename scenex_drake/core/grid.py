@@ -237,6 +237,12 @@ class TwoLevelGrid:
         self.coarse.update((np.array([row]), np.array([col])), p_z_given_occ, p_z_given_emp)
         self.fine.update(self.fine_block(row, col), p_z_given_occ, p_z_given_emp)
 
+    def add_cell_logodds(self, row: int, col: int, delta: float) -> None:
+        """Eq. 2 in log space, ``delta = log P(z|occ) - log P(z|emp)``, on one
+        coarse cell and its block of fine cells."""
+        self.coarse.add_logodds((np.array([row]), np.array([col])), float(delta))
+        self.fine.add_logodds(self.fine_block(row, col), float(delta))
+
     def coarse_from_fine(self, rule: CoarseFromFine = CoarseFromFine()) -> None:
         """Set the coarse grid from the fine grid's evidence (see CoarseFromFine)."""
         k = self.factor

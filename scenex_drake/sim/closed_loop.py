@@ -8,8 +8,9 @@
 * ``grid_estimator`` (coarse planning grid + fine stereo grid, Eq. 2),
 * ``gp_predictor`` (Eqs. 4-7 on the planning grid),
 * ``exploration_planner`` (STC / U1-U3, re-plans on contact),
-* ``fingertip_ik_controller`` (global IK + joint interpolation),
-* ``tactile_array`` -> ``contact_detector`` (Eq. 1, 3) -> ``haptic`` mux,
+* ``fingertip_controller`` (global IK, a joint trajectory with its velocity
+  and acceleration for the iiwa's inverse-dynamics controller),
+* ``tactile_array`` -> ``contact_detector`` (Eq. 1, 3) -> ``haptic`` reading,
 * with a Meshcat: ``meshcat_overlay`` (grid, GP layers, path, contacts).
 
 The planning grid is expressed in the world's xy plane (the table must be
@@ -22,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Multiplexer
 
 from scenex_drake.core.gp import GpConfig
 from scenex_drake.core.grid import GridSpec
@@ -35,7 +35,8 @@ from scenex_drake.sim.vision import VisionSystems, add_vision, object_footprints
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.gp_predictor import GpPredictor
 from scenex_drake.systems.grid_estimator import GridEstimator
-from scenex_drake.systems.ik_controller import FingertipIk, FingertipIkController
+from scenex_drake.planning.fingertip_ik import FingertipIk
+from scenex_drake.systems.fingertip_controller import FingertipController
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
 from scenex_drake.systems.tactile_array import TactileArray, finger_pads
 
@@ -53,7 +54,7 @@ class ClosedLoop:
     grid_estimator: GridEstimator
     gp_predictor: GpPredictor
     planner: ExplorationPlanner
-    ik: FingertipIkController
+    controller: FingertipController
     tactile: TactileArray
     detector: ContactDetector
     overlay: object
@@ -100,7 +101,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
         raise ScenexError(f"budget must be >= 0 measurements, got {budget}")
     spec_W = world_grid_spec(scenario)
     builder = DiagramBuilder()
-    station = build_station(scenario, meshcat)
+    station = build_station(scenario, meshcat, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
     vision = add_vision(builder, station.diagram, scenario)
 
@@ -108,7 +109,6 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))
     gp = builder.AddSystem(GpPredictor(spec_W.shape, gp_config(scenario), update_period=LOOP_PERIOD))
     builder.Connect(est.GetOutputPort("coarse_grid"), gp.GetInputPort("coarse_grid"))
-    builder.Connect(est.GetOutputPort("grid_version"), gp.GetInputPort("grid_version"))
 
     # the arm's cell: where the fingertip is at q0
     arm = station.arm_plant
@@ -124,24 +124,18 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
         spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
         fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed))
     builder.Connect(est.GetOutputPort("coarse_grid"), planner.GetInputPort("coarse_grid"))
-    builder.Connect(est.GetOutputPort("grid_version"), planner.GetInputPort("grid_version"))
-    builder.Connect(gp.GetOutputPort("gp_variance"), planner.GetInputPort("gp_variance"))
-    builder.Connect(gp.GetOutputPort("gp_version"), planner.GetInputPort("gp_version"))
-    builder.Connect(planner.GetOutputPort("measurement"),
-                    est.GetInputPort("measurement"))
+    builder.Connect(gp.GetOutputPort("prediction"), planner.GetInputPort("gp_prediction"))
+    builder.Connect(planner.GetOutputPort("measurement"), est.GetInputPort("measurement"))
 
-    joints = [arm.GetJointByName(n) for n in M.IIWA_JOINTS]
-    ik = FingertipIk(arm, frame_F, joints, plant_context=ik_ctx, reach_radius=e.reach_radius,
-                     q_nominal=np.asarray(scenario.robot.iiwa_q0, float))
-    ctrl = builder.AddSystem(FingertipIkController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
-                                                   block_distance=e.block_distance))
-    builder.Connect(planner.GetOutputPort("p_WF_desired"), ctrl.GetInputPort("p_WF_desired"))
-    builder.Connect(planner.GetOutputPort("motion_yaw"), ctrl.GetInputPort("motion_yaw"))
+    ik = make_fingertip_ik(arm, scenario, ik_ctx)
+    ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
+                                                 block_distance=e.block_distance))
+    builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
-    builder.Connect(ctrl.GetOutputPort("iiwa_position"), station.diagram.GetInputPort("iiwa_position"))
-    builder.Connect(ctrl.GetOutputPort("at_target"), planner.GetInputPort("at_target"))
-    builder.Connect(ctrl.GetOutputPort("ik_failed"), planner.GetInputPort("ik_failed"))
-    builder.Connect(ctrl.GetOutputPort("blocked"), planner.GetInputPort("blocked"))
+    builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
+    builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
+                    station.diagram.GetInputPort("iiwa_acceleration_desired"))
+    builder.Connect(ctrl.GetOutputPort("status"), planner.GetInputPort("controller_status"))
 
     period = 1.0 / t.sample_rate
     tactile = builder.AddSystem(TactileArray(station.plant, station.scene_graph.model_inspector(),
@@ -155,12 +149,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
                                                  min_consecutive=t.consecutive_frames))
     for name in sizes:
         builder.Connect(tactile.GetOutputPort(f"{name}_pressure"), detector.GetInputPort(f"{name}_pressure"))
-    mux = builder.AddSystem(Multiplexer([1, 2, 1]))
-    mux.set_name("haptic")
-    builder.Connect(detector.GetOutputPort("contact"), mux.get_input_port(0))
-    builder.Connect(detector.GetOutputPort("likelihoods"), mux.get_input_port(1))
-    builder.Connect(detector.GetOutputPort("calibrated"), mux.get_input_port(2))
-    builder.Connect(mux.get_output_port(), planner.GetInputPort("haptic"))
+    builder.Connect(detector.GetOutputPort("haptic"), planner.GetInputPort("haptic"))
 
     overlay = None
     if meshcat is not None:
@@ -168,8 +157,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
         overlay = builder.AddSystem(MeshcatOverlay(meshcat, spec_W, scenario.table.height,
                                                    variance_max=gp_config(scenario).signal_var))
         builder.Connect(est.GetOutputPort("coarse_grid"), overlay.GetInputPort("coarse_grid"))
-        builder.Connect(gp.GetOutputPort("gp_probability"), overlay.GetInputPort("gp_probability"))
-        builder.Connect(gp.GetOutputPort("gp_variance"), overlay.GetInputPort("gp_variance"))
+        builder.Connect(gp.GetOutputPort("prediction"), overlay.GetInputPort("gp_prediction"))
         builder.Connect(planner.GetOutputPort("path"), overlay.GetInputPort("path"))
         builder.Connect(planner.GetOutputPort("measurement"), overlay.GetInputPort("measurement"))
 
@@ -181,6 +169,14 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     truth_fine = _union(object_footprints(scenario, fine_T, station.object_configs), fine_T.shape)
     return ClosedLoop(diagram, station, vision, est, gp, planner, ctrl, tactile, detector, overlay,
                       spec_W, truth, truth_fine, start)
+
+
+def make_fingertip_ik(arm_plant, scenario, plant_context=None) -> FingertipIk:
+    """The fingertip IK on the station's controller plant (iiwa + welded hand)."""
+    e = scenario.exploration
+    return FingertipIk.on_plant(arm_plant, M.FINGERTIP_FRAME, M.IIWA_JOINTS, M.IIWA_BASE_FRAME,
+                              q_nominal=np.asarray(scenario.robot.iiwa_q0, float), reach_radius=e.reach_radius,
+                              plant_context=plant_context)
 
 
 def _union(masks: dict, shape) -> np.ndarray:

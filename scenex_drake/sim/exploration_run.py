@@ -27,7 +27,7 @@ from scenex_drake.plots import save_grid_png
 from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
 from scenex_drake.sim.vision import observe_scene
-from scenex_drake.systems.planner import STATUS_FIELDS
+from scenex_drake.systems.messages import PlannerStatus
 
 #: files of a run (removed from the output folder when a new run starts there)
 RESULT_FILES = ("metrics.json", "measurements.jsonl", "recording.html")
@@ -90,7 +90,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         f"{int(vis.coarse.observed.sum())}/{vis.coarse.observed.size} planning cells known")
 
     rows: list[dict] = []
-    status = {k: 0 for k in STATUS_FIELDS}
+    status = PlannerStatus()
     sim_time = 0.0
     if budget > 0:
         rows, status, sim_time = _touch(loop, diagram, context, out, budget, meshcat if record else None,
@@ -107,9 +107,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         grids.coarse = vis.coarse
     n = loop.world_spec.size
     shape = loop.world_spec.shape
-    gp_p = np.asarray(loop.gp_predictor.GetOutputPort("gp_probability").Eval(gctx)).reshape(shape)
-    gp_var = np.asarray(loop.gp_predictor.GetOutputPort("gp_variance").Eval(gctx)).reshape(shape)
-    if float(loop.gp_predictor.GetOutputPort("gp_version").Eval(gctx)[0]) < 0 and grids.coarse.observed.any():
+    pred = loop.gp_predictor.GetOutputPort("prediction").Eval(gctx)
+    gp_p, gp_var = pred.probability, pred.variance
+    if pred.version < 0 and grids.coarse.observed.any():
         # vision only: the GP predictor never ran in the simulation; predict the vision grid directly
         gp = GridGP(shape, gp_config(scenario))
         gp.fit_grid(grids.coarse.prob(), grids.coarse.observed, rng=np.random.default_rng(scenario.exploration.seed))
@@ -118,7 +118,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
     final_gp = _grid_auc(gp_p, loop.truth)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
-                  title=f"planning grid, final ({int(status['n_measurements'])} measurements, AUC {final_og:.3f})",
+                  title=f"planning grid, final ({status.n_measurements} measurements, AUC {final_og:.3f})",
                   extent=extent_T)
     save_grid_png(out / "grid_fine_final.png", grids.fine.prob(), grids.fine.observed, truth=loop.truth_fine,
                   title="fine stereo grid, final", extent=extent_T)
@@ -138,10 +138,10 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "vision_og_auc": vision_og_auc,
         "vision_fine_og_auc": vision_fine_auc,
         "measurements": rows,
-        "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": int(status["n_measurements"]),
-                  "contacts": int(status["n_contacts"]), "replans": int(status["n_replans"]),
-                  "unreachable": int(status["n_unreachable"]), "blocked": int(status["n_blocked"]),
-                  "done": bool(status["done"]),
+        "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": status.n_measurements,
+                  "contacts": status.n_contacts, "replans": status.n_replans,
+                  "unreachable": status.n_unreachable, "blocked": status.n_blocked,
+                  "done": status.done,
                   "known_cells": int(grids.coarse.observed.sum()), "cells": n},
         "wall_time_s": wall,
         "sim_time_s": sim_time,
@@ -207,18 +207,16 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
     def monitor(root_context):
         t = root_context.get_time()
         m = planner.GetOutputPort("measurement").Eval(p_ctx)
-        seq = int(m[0])
-        if seq > state["last_seq"]:
-            pending[seq] = {"index": seq, "sim_time": t, "cell": [int(m[1]), int(m[2])],
-                            "contact": bool(m[3] > 0.5)}
-            state["last_seq"] = seq
+        if m.seq > state["last_seq"]:
+            pending[m.seq] = {"index": m.seq, "sim_time": m.time, "cell": [int(m.cell[0]), int(m.cell[1])],
+                              "contact": bool(m.contact)}
+            state["last_seq"] = m.seq
         if pending:
-            v = int(gp.GetOutputPort("gp_version").Eval(g_ctx)[0])
-            ready = [s for s in pending if s <= v]
+            pred = gp.GetOutputPort("prediction").Eval(g_ctx)
+            ready = [s for s in pending if s <= pred.version]
             if ready:
                 grid = est.GetOutputPort("coarse_grid").Eval(e_ctx)
-                gp_p = gp.GetOutputPort("gp_probability").Eval(g_ctx)
-                og, gpa = _grid_auc(grid[:n], loop.truth), _grid_auc(gp_p, loop.truth)
+                og, gpa = _grid_auc(grid.prob, loop.truth), _grid_auc(pred.probability, loop.truth)
                 shift = max(_object_displacements(loop, root_context).values(), default=0.0)
                 for s in sorted(ready):
                     row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa, "max_object_shift_m": shift}
@@ -227,8 +225,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
                     log.flush()
                     bar.update(1)
                     bar.set_postfix(og_auc=f"{og:.3f}", gp_auc=f"{gpa:.3f}", contacts=sum(r["contact"] for r in rows))
-        status = planner.GetOutputPort("status").Eval(p_ctx)
-        if status[0] > 0.5 and not pending:
+        if planner.GetOutputPort("status").Eval(p_ctx).done and not pending:
             if state["t_done"] is None:
                 state["t_done"] = t
             elif t - state["t_done"] > 0.1:   # let the last update reach the grid and the GP
@@ -255,8 +252,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
         if loop.overlay is not None:
             loop.overlay.frame_camera()  # open the replay looking at the table, not from afar
         (out / "recording.html").write_text(meshcat.StaticHtml())
-    status = dict(zip(STATUS_FIELDS, planner.GetOutputPort("status").Eval(p_ctx)))
-    return rows, status, context.get_time()
+    return rows, planner.GetOutputPort("status").Eval(p_ctx), context.get_time()
 
 
 def _visualizer(loop):

@@ -5,7 +5,8 @@
 
 Subsystems (names): ``plant``, ``scene_graph``, ``iiwa_controller``
 (InverseDynamicsController on the arm-only plant of :func:`make_arm_plant`),
-``iiwa_desired_state`` (position -> state by discrete derivative),
+``iiwa_desired_state`` (position -> state by discrete derivative, when the
+arm is commanded by position alone),
 ``hand_controller`` (the held hand posture, fed to the plant's own implicit PD on
 the hand actuators), ``head_command`` (pan/tilt -> desired head state, plant PD),
 ``camera_left`` / ``camera_right`` (RgbdSensors sharing one RenderEngineVtk named
@@ -14,7 +15,10 @@ the hand actuators), ``head_command`` (pan/tilt -> desired head state, plant PD)
 
 Exported ports:
     inputs:
-        iiwa_position: (7,) commanded iiwa joint angles (rad).
+        iiwa_position: (7,) commanded iiwa joint angles (rad), or with
+            ``arm_command="state_and_acceleration"`` instead
+            iiwa_state_desired: (14,) reference [q (rad), v (rad/s)] and
+            iiwa_acceleration_desired: (7,) reference acceleration (rad/s^2).
         head_position: (2,) commanded head (pan, tilt) (rad).
     outputs:
         iiwa_state: (14,) iiwa [q (rad), v (rad/s)].
@@ -99,8 +103,13 @@ class Station:
         return self.plant.GetBodyByName(f"{name}_body", self.objects[name])
 
     def fix_default_inputs(self, context) -> None:
-        """Fixes iiwa_position = q0 and head_position = the first fixation."""
-        self.diagram.GetInputPort("iiwa_position").FixValue(context, np.asarray(self.scenario.robot.iiwa_q0))
+        """Holds the arm at q0 and points the head at the first fixation."""
+        q0 = np.asarray(self.scenario.robot.iiwa_q0, dtype=float)
+        if self.diagram.HasInputPort("iiwa_position"):
+            self.diagram.GetInputPort("iiwa_position").FixValue(context, q0)
+        else:
+            self.diagram.GetInputPort("iiwa_state_desired").FixValue(context, np.concatenate([q0, np.zeros(7)]))
+            self.diagram.GetInputPort("iiwa_acceleration_desired").FixValue(context, np.zeros(7))
         self.diagram.GetInputPort("head_position").FixValue(
             context, self.scenario.head.pan_tilt(self.scenario.head.fixations[0]))
 
@@ -224,8 +233,17 @@ def _add_cameras(builder, plant, scene_graph, head, scenario: Scenario) -> dict:
     return sensors
 
 
-def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:
-    """Builds the station Diagram for ``scenario``; adds Meshcat visualizers if given."""
+def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
+                  arm_command: str = "position") -> Station:
+    """Builds the station Diagram for ``scenario``; adds Meshcat visualizers if given.
+
+    ``arm_command`` is how the iiwa is commanded: ``"position"`` (input
+    ``iiwa_position``) or ``"state_and_acceleration"`` (inputs
+    ``iiwa_state_desired`` and ``iiwa_acceleration_desired``, for a planned
+    trajectory).
+    """
+    if arm_command not in ("position", "state_and_acceleration"):
+        raise ScenexError(f"arm_command must be 'position' or 'state_and_acceleration', got {arm_command!r}")
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(_plant_config(scenario), builder)
     parser = M.make_parser(plant, scene_graph)
@@ -280,15 +298,20 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
     # iiwa: inverse dynamics on the arm-only plant, position command -> desired state
     arm_plant = make_arm_plant(scenario)
     r = scenario.robot
+    with_reference = arm_command == "state_and_acceleration"
     controller = builder.AddSystem(InverseDynamicsController(
-        arm_plant, np.full(7, r.kp), np.full(7, r.ki), np.full(7, r.kd), False))
+        arm_plant, np.full(7, r.kp), np.full(7, r.ki), np.full(7, r.kd), with_reference))
     controller.set_name("iiwa_controller")
     builder.Connect(plant.get_state_output_port(iiwa), controller.get_input_port_estimated_state())
     builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(iiwa))
-    desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, p.time_step, True))
-    desired.set_name("iiwa_desired_state")
-    builder.Connect(desired.get_output_port(), controller.get_input_port_desired_state())
-    builder.ExportInput(desired.get_input_port(), "iiwa_position")
+    if with_reference:  # a planned trajectory: its own velocity and acceleration
+        builder.ExportInput(controller.get_input_port_desired_state(), "iiwa_state_desired")
+        builder.ExportInput(controller.get_input_port_desired_acceleration(), "iiwa_acceleration_desired")
+    else:  # positions only: the velocity by a discrete derivative
+        desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, p.time_step, True))
+        desired.set_name("iiwa_desired_state")
+        builder.Connect(desired.get_output_port(), controller.get_input_port_desired_state())
+        builder.ExportInput(desired.get_input_port(), "iiwa_position")
 
     # hand: the plant's implicit PD (drake:controller_gains) holds the posture
     n_hand = plant.num_actuated_dofs(hand)

@@ -13,6 +13,7 @@ from scenex_drake.core.haptic import (
     profile_threshold,
 )
 from scenex_drake.errors import ScenexError
+from scenex_drake.systems.messages import HapticReading, abstract_port_model
 
 
 class ContactDetector(LeafSystem):
@@ -35,6 +36,8 @@ class ContactDetector(LeafSystem):
         <name>_pressure: BasicVector(k_i), pad i's taxel frame (Pa).
 
     Output ports:
+        haptic: HapticReading, the verdict with its log-likelihoods (what
+            the planner reads; the ports below are for inspection).
         contact: BasicVector(1), z_t (1.0 contact, 0.0 no contact).
         pad_contact: BasicVector(n_pads), per pad d_i > phi_i (1.0 / 0.0).
         fired_pad: BasicVector(1), index (in ``pad_sizes`` order) of the pad
@@ -101,6 +104,8 @@ class ContactDetector(LeafSystem):
 
         deps = {self.input_port_ticket(p.get_index()) for p in self._inputs} | {self.xd_ticket()}
         n = len(self._names)
+        self.DeclareAbstractOutputPort("haptic", lambda: abstract_port_model(HapticReading()), self._calc_haptic,
+                                       prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("contact", 1, self._calc_contact, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("pad_contact", n, self._calc_pad_contact, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("fired_pad", 1, self._calc_fired_pad, prerequisites_of_calc=deps)
@@ -182,6 +187,21 @@ class ContactDetector(LeafSystem):
         """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""
         return bool(ok and self._run_length(context, ok, d, phi) >= self._m)
 
+    def _verdict(self, context):
+        """(calibrated, contact, deciding pad, log P(h|occ), log P(h|emp)) of the current frame."""
+        ok, d, phi, lo, le = self._evaluate(context)
+        if not ok:
+            return False, False, -1, 0.0, 0.0
+        i = int(np.argmax(lo - le))
+        confirmed = self._confirmed(context, ok, d, phi)
+        if np.any(d > phi) and not confirmed:
+            return True, False, -1, float(le[i]), float(le[i])  # an unconfirmed outlier: no evidence
+        return True, confirmed, (i if confirmed else -1), float(lo[i]), float(le[i])
+
+    def _calc_haptic(self, context, output):
+        ok, contact, pad, lo, le = self._verdict(context)
+        output.set_value(HapticReading(calibrated=ok, contact=contact, log_p_occ=lo, log_p_emp=le, pad=pad))
+
     def _calc_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)
         output.SetAtIndex(0, float(self._confirmed(context, ok, d, phi)))
@@ -198,15 +218,8 @@ class ContactDetector(LeafSystem):
         output.SetFromVector(self._evaluate(context)[1])
 
     def _calc_likelihoods(self, context, output):
-        ok, d, phi, lo, le = self._evaluate(context)
-        if not ok:
-            output.SetFromVector([1.0, 1.0])
-            return
-        i = int(np.argmax(lo - le))
-        if np.any(d > phi) and not self._confirmed(context, ok, d, phi):
-            output.SetFromVector([np.exp(le[i]), np.exp(le[i])])  # an unconfirmed outlier: no evidence
-            return
-        output.SetFromVector([np.exp(lo[i]), np.exp(le[i])])
+        ok, _, _, lo, le = self._verdict(context)
+        output.SetFromVector(np.exp([lo, le]) if ok else [1.0, 1.0])
 
     def _calc_thresholds(self, context, output):
         output.SetFromVector(self._thresholds(context))

@@ -2,32 +2,52 @@
 
 from __future__ import annotations
 
+import copy
+from dataclasses import dataclass
+
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.gp import GpConfig, GridGP, targets_from_probabilities
+from scenex_drake.systems.messages import GpPrediction, GridBelief, Shared, abstract_port_model
+
+
+@dataclass(frozen=True)
+class GpFit:
+    """The GP conditioned on a grid version (abstract state, in a :class:`Shared` box).
+
+    Attributes:
+        gp: the fitted GridGP (never changed in place once stored), or None.
+        version: grid version it reflects (-1: none).
+        known, targets: the known mask and GP targets it was conditioned on.
+        n_fits, n_incremental: full fits and one-cell updates so far.
+    """
+
+    gp: GridGP | None = None
+    version: int = -1
+    known: np.ndarray | None = None
+    targets: np.ndarray | None = None
+    n_fits: int = 0
+    n_incremental: int = 0
 
 
 class GpPredictor(LeafSystem):
     """GP mean, occupancy probability and variance of the planning grid.
 
-    The prediction is recomputed only when ``grid_version`` advances, never on
-    an unchanged grid. After the first fit, newly measured cells are added to
-    the GP one at a time (rank-one updates, ``GridGP.add_measurement``) instead
-    of refitting; the GP's factorisation is a cache derived from the grid, and
-    is rebuilt by a full fit whenever the cache does not match the context
-    (a new simulation, or a jump in versions it did not see).
+    The prediction is recomputed only when the grid's version advances. After
+    the first fit, newly measured cells are added to the GP one at a time
+    (rank-one updates, ``GridGP.add_measurement``) instead of refitting; the
+    fitted GP lives in the Context (abstract state), so contexts can be
+    cloned and simulated side by side.
 
     Input ports:
-        coarse_grid: BasicVector(2N): P(occ) of each planning cell, then its
-            known mask (0/1), row-major.
-        grid_version: BasicVector(1): version of that grid (-1: not ready).
+        coarse_grid: GridBelief of the planning grid.
 
     Output ports:
-        gp_mean: BasicVector(N): latent GP mean f (Eq. 4).
-        gp_variance: BasicVector(N): latent predictive variance (Eq. 5), >= 0.
-        gp_probability: BasicVector(N): P(occ) = Phi(f) (Eq. 7).
-        gp_version: BasicVector(1): the grid version the outputs reflect.
+        prediction: GpPrediction (mean, variance, P(occ), the version it reflects).
+
+    State: discrete [version | mean (N) | variance (N) | P(occ) (N)]; abstract
+    Shared(GpFit).
     """
 
     def __init__(self, shape: tuple[int, int], config: GpConfig = GpConfig(), update_period: float = 0.01):
@@ -36,56 +56,49 @@ class GpPredictor(LeafSystem):
         self._shape = (int(shape[0]), int(shape[1]))
         self._config = config
         n = self._n = self._shape[0] * self._shape[1]
-        self._state = self.DeclareDiscreteState(np.concatenate([[-1.0], np.zeros(n), np.ones(n), 0.5 * np.ones(n)]))
-        self._grid = self.DeclareVectorInputPort("coarse_grid", 2 * n)
-        self._version = self.DeclareVectorInputPort("grid_version", 1)
-        self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update)
-        deps = {self.discrete_state_ticket(self._state)}
-        self.DeclareVectorOutputPort("gp_mean", n, lambda c, o: self._slice(c, o, 1), prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("gp_variance", n, lambda c, o: self._slice(c, o, 1 + n),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("gp_probability", n, lambda c, o: self._slice(c, o, 1 + 2 * n),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("gp_version", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[0]),
-                                     prerequisites_of_calc=deps)
-        self._gp: GridGP | None = None
-        self._cache_version = None
-        self._cache_known = None
-        self._cache_targets = None
-        self.n_fits = 0
-        self.n_incremental = 0
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([[-1.0], np.zeros(n), np.full(n, config.signal_var), 0.5 * np.ones(n)]))
+        self._fit = self.DeclareAbstractState(abstract_port_model(Shared(GpFit())))
+        self._grid = self.DeclareAbstractInputPort("coarse_grid", abstract_port_model(GridBelief()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._update)
+        self.DeclareAbstractOutputPort("prediction", lambda: abstract_port_model(GpPrediction()),
+                                       self._calc_prediction,
+                                       prerequisites_of_calc={self.discrete_state_ticket(self._state)})
 
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
+    def fit(self, context) -> GpFit:
+        """The GP state held in ``context`` (counters ``n_fits``, ``n_incremental``)."""
+        return context.get_abstract_state(self._fit).get_value().value
 
-    def _slice(self, context, output: BasicVector, start: int):
-        output.SetFromVector(self._x(context)[start:start + self._n])
-
-    def _update(self, context, discrete_state):
-        version = float(self._version.Eval(context)[0])
-        used = float(self._x(context)[0])
-        if version < 0 or version <= used:
-            return
-        grid = self._grid.Eval(context)
-        prob, known = grid[: self._n].reshape(self._shape), grid[self._n:].reshape(self._shape) > 0.5
+    def _update(self, context, state):
+        grid: GridBelief = self._grid.Eval(context)
+        fit = self.fit(context)
+        if grid.version < 0 or grid.version <= fit.version:
+            return EventStatus.DidNothing()
+        prob, known = grid.prob, grid.known
         targets = targets_from_probabilities(prob, self._config)
-        if self._gp is None or self._cache_version != used or not known.any():
-            self._refit(prob, known, targets)
+        if fit.gp is None or not known.any():
+            gp = GridGP(self._shape, self._config)
+            if known.any():
+                gp.fit_grid(prob, known, rng=np.random.default_rng(self._config.seed))
+            fit = GpFit(gp, grid.version, known, targets, fit.n_fits + 1, fit.n_incremental)
         else:
-            changed = known & (~self._cache_known | (targets != self._cache_targets))
+            gp = copy.deepcopy(fit.gp)  # other contexts may share the stored one
+            changed = known & (~fit.known | (targets != fit.targets))
             for idx in np.flatnonzero(changed):
-                self._gp.add_measurement(int(idx), float(targets.flat[idx]))
-                self.n_incremental += 1
-        self._cache_version, self._cache_known, self._cache_targets = version, known, targets
+                gp.add_measurement(int(idx), float(targets.flat[idx]))
+            fit = GpFit(gp, grid.version, known, targets, fit.n_fits, fit.n_incremental + int(changed.sum()))
         if known.any():
-            mean, var = self._gp.predict()
-            p = self._gp.prob()
+            mean, var = gp.predict()
+            p = gp.prob()
         else:
             mean, var, p = np.zeros(self._n), np.full(self._n, self._config.signal_var), np.full(self._n, 0.5)
-        discrete_state.set_value(self._state, np.concatenate([[version], np.ravel(mean), np.ravel(var), np.ravel(p)]))
+        state.get_mutable_abstract_state(self._fit).set_value(Shared(fit))
+        state.get_mutable_discrete_state(self._state).set_value(
+            np.concatenate([[grid.version], np.ravel(mean), np.ravel(var), np.ravel(p)]))
+        return EventStatus.Succeeded()
 
-    def _refit(self, prob, known, targets):
-        self._gp = GridGP(self._shape, self._config)
-        if known.any():
-            self._gp.fit_grid(prob, known, rng=np.random.default_rng(self._config.seed))
-        self.n_fits += 1
+    def _calc_prediction(self, context, output):
+        x = context.get_discrete_state(self._state).get_value()
+        n, shape = self._n, self._shape
+        output.set_value(GpPrediction(mean=x[1:1 + n].reshape(shape), variance=x[1 + n:1 + 2 * n].reshape(shape),
+                                      probability=x[1 + 2 * n:].reshape(shape), version=int(x[0])))

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from scenex_drake.core.grid import CoarseFromFine, GridSpec, TwoLevelGrid, expit
-
-#: layout of the ``measurement`` input: [seq, row, col, contact, P(z|occ), P(z|emp)]
-MEASUREMENT_SIZE = 6
+from scenex_drake.systems.messages import GridBelief, HapticMeasurement, abstract_port_model
 
 
 class GridEstimator(LeafSystem):
@@ -17,20 +17,19 @@ class GridEstimator(LeafSystem):
     The fine grid is initialised once from the vision projection; the coarse
     planning grid is then derived from it (``TwoLevelGrid.coarse_from_fine``).
     Every measurement updates one coarse cell and the block of fine cells it
-    covers.
+    covers, in log space.
 
     Input ports:
         vision_grid: BasicVector(2 * N_fine + 1): fine-grid log-odds, fine-grid
             known mask (0/1), and a ready flag (1 once vision is complete).
-        measurement: BasicVector(6): [seq, row, col, contact, P(z|occ),
-            P(z|emp)] of the latest haptic measurement; a measurement is
-            applied once, when its seq is newer than the last applied one.
+        measurement: HapticMeasurement, the latest haptic measurement; applied
+            once, when its seq is newer than the last applied one.
 
     Output ports:
-        coarse_grid: BasicVector(2 * N_coarse): P(occ) then known mask (0/1).
-        fine_grid: BasicVector(2 * N_fine): P(occ) then known mask (0/1).
-        grid_version: BasicVector(1): -1 before vision, then the seq of the
-            last applied measurement (0 right after vision).
+        coarse_grid: GridBelief of the planning grid.
+        fine_grid: GridBelief of the fine stereo grid.
+
+    State: discrete [version | coarse log-odds | coarse known | fine log-odds | fine known].
     """
 
     def __init__(self, coarse_spec: GridSpec, factor: int, update_period: float = 0.01,
@@ -42,16 +41,15 @@ class GridEstimator(LeafSystem):
         self._nc = coarse_spec.size
         self._nf = self._grids.fine.spec.size
         nc, nf = self._nc, self._nf
-        # state: [version | coarse log-odds | coarse known | fine log-odds | fine known]
-        init = np.concatenate([[-1.0], np.zeros(2 * nc + 2 * nf)])
-        self._state = self.DeclareDiscreteState(init)
+        self._state = self.DeclareDiscreteState(np.concatenate([[-1.0], np.zeros(2 * nc + 2 * nf)]))
         self._vision = self.DeclareVectorInputPort("vision_grid", 2 * nf + 1)
-        self._meas = self.DeclareVectorInputPort("measurement", MEASUREMENT_SIZE)
+        self._meas = self.DeclareAbstractInputPort("measurement", abstract_port_model(HapticMeasurement()))
         self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update)
         deps = {self.discrete_state_ticket(self._state)}
-        self.DeclareVectorOutputPort("coarse_grid", 2 * nc, self._calc_coarse, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("fine_grid", 2 * nf, self._calc_fine, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("grid_version", 1, self._calc_version, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort("coarse_grid", lambda: abstract_port_model(GridBelief()),
+                                       self._calc_coarse, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort("fine_grid", lambda: abstract_port_model(GridBelief()),
+                                       self._calc_fine, prerequisites_of_calc=deps)
 
     @property
     def coarse_spec(self) -> GridSpec:
@@ -80,6 +78,10 @@ class GridEstimator(LeafSystem):
         """The two grids held in ``context`` (a copy, for read-out and tests)."""
         return self._unpack(context.get_discrete_state(self._state).get_value())
 
+    def version(self, context) -> int:
+        """-1 before vision, then the seq of the last applied measurement."""
+        return int(context.get_discrete_state(self._state).get_value()[0])
+
     # -- events -------------------------------------------------------------------
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value()
@@ -95,23 +97,24 @@ class GridEstimator(LeafSystem):
             g.coarse_from_fine(self._rule)
             discrete_state.set_value(self._state, self._pack(0.0, g))
             return
-        m = self._meas.Eval(context)
-        if m[0] <= version:
+        m: HapticMeasurement = self._meas.Eval(context)
+        if m.seq <= version:
             return
+        delta = m.log_p_occ - m.log_p_emp
+        if not math.isfinite(delta):
+            delta = 0.0  # both likelihoods underflowed the same way: no evidence either way
         g = self._unpack(x)
-        g.update_cell(int(m[1]), int(m[2]), float(m[4]), float(m[5]))
-        discrete_state.set_value(self._state, self._pack(float(m[0]), g))
+        g.add_cell_logodds(int(m.cell[0]), int(m.cell[1]), delta)
+        discrete_state.set_value(self._state, self._pack(float(m.seq), g))
 
     # -- outputs --------------------------------------------------------------------
-    def _calc_coarse(self, context, output: BasicVector):
+    def _belief(self, context, offset: int, n: int, shape) -> GridBelief:
         x = context.get_discrete_state(self._state).get_value()
-        nc = self._nc
-        output.SetFromVector(np.concatenate([expit(x[1:1 + nc]), x[1 + nc:1 + 2 * nc]]))
+        return GridBelief(prob=expit(x[offset:offset + n]).reshape(shape),
+                          known=(x[offset + n:offset + 2 * n] > 0.5).reshape(shape), version=int(x[0]))
 
-    def _calc_fine(self, context, output: BasicVector):
-        x = context.get_discrete_state(self._state).get_value()
-        nc, nf = self._nc, self._nf
-        output.SetFromVector(np.concatenate([expit(x[1 + 2 * nc:1 + 2 * nc + nf]), x[1 + 2 * nc + nf:]]))
+    def _calc_coarse(self, context, output):
+        output.set_value(self._belief(context, 1, self._nc, self.coarse_spec.shape))
 
-    def _calc_version(self, context, output: BasicVector):
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[0])
+    def _calc_fine(self, context, output):
+        output.set_value(self._belief(context, 1 + 2 * self._nc, self._nf, self.fine_spec.shape))

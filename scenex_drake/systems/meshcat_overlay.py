@@ -31,6 +31,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.errors import ScenexError
+from scenex_drake.systems.messages import GpPrediction, GridBelief, HapticMeasurement, PlannedPath, abstract_port_model
 
 #: colour of a cell no sensor has seen (Fig. 2: "blue labels are unseen cells")
 UNKNOWN_RGBA = (0.15, 0.35, 0.95, 1.0)
@@ -41,10 +42,6 @@ TARGET_RGBA = (0.0, 0.85, 0.3, 1.0)
 CONTACT_RGBA = (0.95, 0.1, 0.1, 1.0)
 
 LAYERS = ("grid", "gp_mean", "gp_variance", "path", "contacts")
-
-#: index of the contact flag in the planner's ``measurement`` vector
-#: [seq, row, col, contact, P(z|occ), P(z|emp)]
-_SEQ, _ROW, _COL, _CONTACT = 0, 1, 2, 3
 
 
 # ----------------------------------------------------------------- pure logic
@@ -96,16 +93,10 @@ def bar_steps(values, vmax: float, steps: int) -> np.ndarray:
     return 1 + quantize(values, steps, 0.0, vmax)
 
 
-def path_cells(path_vector, shape) -> np.ndarray:
-    """Flat cell indices of a planner path vector ``[length, r0, c0, r1, c1, ...]``.
-
-    Entries beyond ``length``, beyond the vector, or outside the grid end the path.
-    """
-    v = np.asarray(path_vector, dtype=float).ravel()
-    if v.size == 0 or not np.isfinite(v[0]):
-        return np.zeros(0, dtype=np.int64)
-    k = int(min(max(v[0], 0), (v.size - 1) // 2))
-    rc = v[1:1 + 2 * k].reshape(-1, 2)
+def path_cells(cells, shape) -> np.ndarray:
+    """Flat indices of the path's (row, col) cells (K x 2); the first cell
+    outside the grid (or not finite) ends the path."""
+    rc = np.asarray(cells, dtype=float).reshape(-1, 2)
     rows, cols = shape
     bad = ~np.all(np.isfinite(rc), axis=1) | (rc[:, 0] < 0) | (rc[:, 0] >= rows) | (rc[:, 1] < 0) | (rc[:, 1] >= cols)
     if bad.any():
@@ -126,10 +117,9 @@ def segment_pose(a, b) -> tuple[RigidTransform, float]:
     return RigidTransform(R, 0.5 * (a + b)), float(np.linalg.norm(d))
 
 
-def new_contacts(measurement, last_seq: float) -> bool:
-    """True if the measurement vector is newer than ``last_seq`` and a contact."""
-    m = np.asarray(measurement, dtype=float)
-    return bool(m[_SEQ] > last_seq and m[_CONTACT] > 0.5)
+def new_contact(measurement: HapticMeasurement, last_seq: float) -> bool:
+    """True if the measurement is newer than ``last_seq`` and a contact."""
+    return bool(measurement.seq > last_seq and measurement.contact)
 
 
 # --------------------------------------------------------------- the system
@@ -145,14 +135,12 @@ class MeshcatOverlay(LeafSystem):
     rows along world +y, columns along +x; ``n`` = rows * cols.
 
     Input ports (all optional; an unconnected one draws nothing):
-        coarse_grid: BasicVector(2n): P(s_i = occ), then the known mask (0/1).
-        gp_probability: BasicVector(n): GP occupancy probability Phi(f), [0, 1].
-        gp_variance: BasicVector(n): GP predictive variance (latent units),
-            bar full height at ``variance_max``.
-        path: BasicVector(1 + 2K): [length, r0, c0, r1, c1, ...], first cell =
-            next target.
-        measurement: BasicVector(6): [seq, row, col, contact, P(z|occ),
-            P(z|emp)]; each new seq with contact = 1 adds a contact marker.
+        coarse_grid: GridBelief of the planning grid (grey boxes on known cells).
+        gp_prediction: GpPrediction; bars of P(occ) = Phi(f) and of the
+            predictive variance (full height at ``variance_max``).
+        path: PlannedPath, first cell = next target.
+        measurement: HapticMeasurement; each new seq with a contact adds a
+            contact marker.
 
     State: discrete (1 + 1 + 3 * max_contacts): last seen measurement seq,
     number of contacts, their points in world (m), for the contact markers.
@@ -161,7 +149,7 @@ class MeshcatOverlay(LeafSystem):
 
     def __init__(self, meshcat: Meshcat, grid_spec: GridSpec, z_table: float, *,
                  levels: int = 4, variance_max: float = 1.0, bar_height: float = 0.06,
-                 max_path_output: int = 512, max_segments: int = 24, max_contacts: int = 64,
+                 max_segments: int = 24, max_contacts: int = 64,
                  publish_period: float = 0.25, update_period: float = 0.02, contact_z: float = 0.03,
                  prefix: str = "overlay", visible_layers=("grid", "path", "contacts"),
                  layers=LAYERS):
@@ -173,7 +161,6 @@ class MeshcatOverlay(LeafSystem):
             levels: grey levels of the grid.
             variance_max: GP variance drawn as a full-height bar.
             bar_height: full height of the GP bars (m).
-            max_path_output: K of the ``path`` input (planner's max_path_output).
             max_segments: path steps joined by bars (markers show the rest).
             max_contacts: contact markers (later contacts are not drawn).
             publish_period: seconds between publishes (low keeps recordings small).
@@ -200,7 +187,6 @@ class MeshcatOverlay(LeafSystem):
         self._variance_max = float(variance_max)
         self._bar_height = float(bar_height)
         self._bar_steps = 20
-        self._kout = int(max_path_output)
         self._max_segments = int(max_segments)
         self._max_contacts = int(max_contacts)
         self._contact_z = float(contact_z)
@@ -210,11 +196,10 @@ class MeshcatOverlay(LeafSystem):
         xy = grid_spec.cell_centers()
         self._p_WC = np.column_stack([xy, np.full(n, self._z)])
 
-        self._grid_in = self.DeclareVectorInputPort("coarse_grid", 2 * n)
-        self._mean_in = self.DeclareVectorInputPort("gp_probability", n)
-        self._var_in = self.DeclareVectorInputPort("gp_variance", n)
-        self._path_in = self.DeclareVectorInputPort("path", 1 + 2 * self._kout)
-        self._meas_in = self.DeclareVectorInputPort("measurement", 6)
+        self._grid_in = self.DeclareAbstractInputPort("coarse_grid", abstract_port_model(GridBelief()))
+        self._gp_in = self.DeclareAbstractInputPort("gp_prediction", abstract_port_model(GpPrediction()))
+        self._path_in = self.DeclareAbstractInputPort("path", abstract_port_model(PlannedPath()))
+        self._meas_in = self.DeclareAbstractInputPort("measurement", abstract_port_model(HapticMeasurement()))
         init = np.concatenate([[-np.inf, 0.0], np.full(3 * self._max_contacts, np.nan)])
         self._state = self.DeclareDiscreteState(init)
         self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update_contacts)
@@ -315,14 +300,14 @@ class MeshcatOverlay(LeafSystem):
         if not self._meas_in.HasValue(context):
             return EventStatus.DidNothing()
         x = context.get_discrete_state(self._state).get_value()
-        meas = self._meas_in.Eval(context)
-        if not meas[_SEQ] > x[0]:
+        meas: HapticMeasurement = self._meas_in.Eval(context)
+        if not meas.seq > x[0]:
             return EventStatus.DidNothing()
         x = x.copy()
-        x[0] = meas[_SEQ]
+        x[0] = meas.seq
         k = int(x[1])
-        if meas[_CONTACT] > 0.5 and k < self._max_contacts:
-            px, py = self._spec.cell_center(meas[_ROW], meas[_COL])
+        if new_contact(meas, -np.inf) and k < self._max_contacts:
+            px, py = self._spec.cell_center(*meas.cell)
             x[2 + 3 * k: 5 + 3 * k] = [float(px), float(py), self._z + self._contact_z]
             x[1] = k + 1
         discrete_state.set_value(self._state, x)
@@ -340,24 +325,24 @@ class MeshcatOverlay(LeafSystem):
         n, L = self._n, self._levels
         if "grid" in self._layers:
             if self._grid_in.HasValue(context):
-                g = self._grid_in.Eval(context)
-                vis = grid_visibility(g[:n], g[n:], L)
+                g: GridBelief = self._grid_in.Eval(context)
+                vis = grid_visibility(g.prob, g.known, L)
             else:
                 vis = np.zeros((n, L), dtype=bool)
             self._send_visibility(vis, last.get("grid"), lambda i, k: self.grid_box_path(i, k), t)
             now["grid"] = vis
-        for layer, port, vmax in (("gp_mean", self._mean_in, 1.0),
-                                  ("gp_variance", self._var_in, self._variance_max)):
+        gp = self._gp_in.Eval(context) if self._gp_in.HasValue(context) else None
+        for layer, field, vmax in (("gp_mean", "probability", 1.0), ("gp_variance", "variance", self._variance_max)):
             if layer not in self._layers:
                 continue
-            vals = port.Eval(context) if port.HasValue(context) else np.zeros(n)
+            vals = np.ravel(getattr(gp, field)) if gp is not None and gp.version >= 0 else np.zeros(n)
             steps = bar_steps(vals, vmax, self._bar_steps)
             prev = last.get(layer)
             for i in (np.flatnonzero(steps != prev) if prev is not None else range(n)):
                 self._meshcat.SetProperty(f"{self._prefix}/{layer}/{i}", "scale", [1.0, 1.0, float(steps[i])], t)
             now[layer] = steps
         if "path" in self._layers:
-            cells = (path_cells(self._path_in.Eval(context), self._spec.shape) if self._path_in.HasValue(context)
+            cells = (path_cells(self._path_in.Eval(context).cells, self._spec.shape) if self._path_in.HasValue(context)
                      else np.zeros(0, dtype=np.int64))
             on_path = np.zeros((n, 1), dtype=bool)
             on_path[cells, 0] = True

@@ -1,0 +1,94 @@
+"""Fingertip motion in plain numbers: reach, yaw, Cartesian waypoints, timing.
+
+No pydrake here: the IK and the trajectories built from these live in
+``scenex_drake.planning``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: the paper (Sec. VIII-B): every table point within 780 mm of the arm's base is reachable
+REACH_RADIUS = 0.78
+
+
+def yaw_from_direction(direction_xy, fallback: float = 0.0) -> float:
+    """Yaw (rad, about world +z) of a planar direction of motion; ``fallback``
+    when the direction is (near) zero."""
+    d = np.asarray(direction_xy, dtype=float).ravel()[:2]
+    if not np.all(np.isfinite(d)) or np.hypot(*d) < 1e-9:
+        return float(fallback)
+    return math.atan2(d[1], d[0])
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    return float(math.pi - ((math.pi - a) % (2.0 * math.pi)))
+
+
+def within_reach(p_WF, p_WB, reach_radius: float = REACH_RADIUS) -> tuple[bool, float]:
+    """Planar reach test of the paper: is the target's horizontal distance to
+    the arm's base ``p_WB`` at most ``reach_radius``? Returns (ok, distance m)."""
+    d = float(np.hypot(p_WF[0] - p_WB[0], p_WF[1] - p_WB[1]))
+    return d <= reach_radius, d
+
+
+def min_jerk(s):
+    """Quintic time scaling 10s^3 - 15s^4 + 6s^5 on s clipped to [0, 1]
+    (zero velocity and acceleration at both ends)."""
+    if isinstance(s, float):
+        s = min(max(s, 0.0), 1.0)
+    else:
+        s = np.clip(s, 0.0, 1.0)
+    return s ** 3 * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def cartesian_waypoints(p0, yaw0: float, p1, yaw1: float, max_step: float = 0.01,
+                        max_yaw_step: float = math.radians(10.0), max_count: int = 40,
+                        long_way: bool = False) -> list:
+    """Poses (p, yaw) on the straight line from (p0, yaw0) to (p1, yaw1), the
+    yaw turning the short way (or the long way round), at most ``max_step`` m
+    and ``max_yaw_step`` rad apart (fewer if that needs more than
+    ``max_count``); the start is excluded, the end included."""
+    p0 = np.asarray(p0, dtype=float)
+    p1 = np.asarray(p1, dtype=float)
+    dyaw = wrap_angle(yaw1 - yaw0)
+    if long_way and abs(dyaw) > 1e-9:
+        dyaw -= math.copysign(2.0 * math.pi, dyaw)
+    n = max(1, math.ceil(float(np.linalg.norm(p1 - p0)) / max_step - 1e-9),
+            math.ceil(abs(dyaw) / max_yaw_step - 1e-9))
+    n = min(n, max_count)
+    return [(p0 + (k / n) * (p1 - p0), wrap_angle(yaw0 + (k / n) * dyaw)) for k in range(1, n + 1)]
+
+
+def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_speed: float = math.inf,
+                 min_duration: float = 0.05) -> tuple[float, np.ndarray]:
+    """Duration (s) and knots ``u`` in [0, 1] of a minimum-jerk traversal of
+    the joint waypoints ``qs`` (m x n).
+
+    Segment k gets the share of the phase its slowest joint needs at
+    ``speed_fraction * v_max`` (or its tip distance at ``tip_speed``), so with
+    the quintic's 1.875x peak of the mean rate no joint exceeds that speed.
+    """
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    if len(qs) < 2:
+        return min_duration, np.zeros(len(qs))
+    need = np.max(np.abs(np.diff(qs, axis=0)) / (speed_fraction * np.asarray(v_max, dtype=float)), axis=1)
+    if tip_points is not None and math.isfinite(tip_speed):
+        need = np.maximum(need, np.linalg.norm(np.diff(np.asarray(tip_points, dtype=float), axis=0), axis=1)
+                          / tip_speed)
+    total = float(need.sum())
+    if total <= 0:
+        return min_duration, np.linspace(0.0, 1.0, len(qs))
+    u = np.concatenate([[0.0], np.cumsum(need) / total])
+    return max(min_duration, 1.875 * total), u
+
+
+def knot_times(u, duration: float, samples: int = 2001) -> np.ndarray:
+    """Times (s, from the phase start) at which a minimum-jerk traversal of
+    ``duration`` reaches the path parameters ``u`` (increasing, in [0, 1]):
+    the inverse of :func:`min_jerk` at each knot."""
+    s = np.linspace(0.0, 1.0, samples)
+    return duration * np.interp(np.asarray(u, dtype=float), min_jerk(s), s)

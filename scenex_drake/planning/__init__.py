@@ -1,0 +1,1 @@
+"""Fingertip motion planning on a Drake plant: IK and joint trajectories (no LeafSystems)."""

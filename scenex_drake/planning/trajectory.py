@@ -1,0 +1,114 @@
+"""Joint references for the arm: planned phases as Drake trajectories.
+
+Each phase of a move (``FingertipIk.plan_move``) is a chain of joint
+waypoints that starts and ends at rest. It is timed by a minimum-jerk time
+scaling (``core.motion.phase_timing``: no joint over its share of the
+velocity limit) and interpolated by a cubic spline with continuous second
+derivatives through the waypoints at those times, zero velocity at both
+ends, so the inverse-dynamics controller gets a consistent desired position,
+velocity and acceleration (no velocity kinks at the waypoints).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from scenex_drake.core.motion import knot_times, phase_timing
+
+
+class JointReference:
+    """q(t), v(t), a(t) of a planned move; at rest before its start and after its end.
+
+    Immutable once built (it is shared between cloned contexts).
+
+    Args:
+        q_start: joint positions (rad) held until ``t_start``.
+        t_start: time (s) the move starts.
+        trajectory: the move, a PiecewisePolynomial starting at ``t_start``,
+            or None for "hold ``q_start``".
+    """
+
+    def __init__(self, q_start, t_start: float, trajectory: PiecewisePolynomial | None = None):
+        self.q_start = np.asarray(q_start, dtype=float).copy()
+        self.t_start = float(t_start)
+        self._traj = trajectory
+        self._qdot = trajectory.derivative(1) if trajectory is not None else None
+        self._qddot = trajectory.derivative(2) if trajectory is not None else None
+        self.end_time = float(trajectory.end_time()) if trajectory is not None else self.t_start
+        self.q_end = (np.asarray(trajectory.value(self.end_time)).ravel() if trajectory is not None
+                      else self.q_start.copy())
+
+    @classmethod
+    def hold(cls, q, t: float) -> "JointReference":
+        return cls(q, t, None)
+
+    @property
+    def trajectory(self) -> PiecewisePolynomial | None:
+        return self._traj
+
+    def _inside(self, t: float) -> bool:
+        return self._traj is not None and self.t_start < t < self.end_time
+
+    def value(self, t: float) -> np.ndarray:
+        if self._traj is None or t <= self.t_start:
+            return self.q_start.copy()
+        if t >= self.end_time:
+            return self.q_end.copy()
+        return np.asarray(self._traj.value(t)).ravel()
+
+    def velocity(self, t: float) -> np.ndarray:
+        return np.asarray(self._qdot.value(t)).ravel() if self._inside(t) else np.zeros_like(self.q_start)
+
+    def acceleration(self, t: float) -> np.ndarray:
+        return np.asarray(self._qddot.value(t)).ravel() if self._inside(t) else np.zeros_like(self.q_start)
+
+
+def phase_spline(qs, t_a: float, duration: float, u) -> PiecewisePolynomial | None:
+    """The cubic spline of one phase: waypoints ``qs`` (m x n) reached at the
+    minimum-jerk times of their path parameters ``u``, at rest at both ends.
+    None when the phase does not move."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    times = t_a + knot_times(u, duration)
+    keep = np.concatenate([[True], np.diff(times) > 1e-6])  # repeated knots (a joint-free segment)
+    times, qs = times[keep], qs[keep]
+    if len(times) < 2:
+        return None
+    times[-1] = t_a + duration
+    zero = np.zeros(qs.shape[1])
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(times, qs.T, zero, zero)
+
+
+def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction: float,
+                          tip_speed: float = math.inf) -> JointReference:
+    """A JointReference through the phases [(qs, tip points), ...] of a move,
+    one after the other from ``t_start``, each timed by ``phase_timing``."""
+    traj, t_a = None, float(t_start)
+    for qs, tips in phases:
+        T, u = phase_timing(qs, v_max, speed_fraction, tips, tip_speed)
+        piece = phase_spline(qs, t_a, T, u)
+        t_a += T
+        if piece is None:
+            continue
+        if traj is None:
+            if piece.start_time() > t_start:  # keep the reference continuous in time
+                piece = _prepend_rest(piece, q_start, t_start)
+            traj = piece
+        else:
+            if piece.start_time() > traj.end_time() + 1e-9:
+                traj.ConcatenateInTime(_rest(traj.value(traj.end_time()).ravel(), traj.end_time(),
+                                             piece.start_time()))
+            traj.ConcatenateInTime(piece)
+    return JointReference(q_start, t_start, traj)
+
+
+def _rest(q, t_a: float, t_b: float) -> PiecewisePolynomial:
+    return PiecewisePolynomial.ZeroOrderHold([t_a, t_b], np.column_stack([q, q]))
+
+
+def _prepend_rest(piece: PiecewisePolynomial, q, t_a: float) -> PiecewisePolynomial:
+    rest = _rest(np.asarray(q, dtype=float), t_a, piece.start_time())
+    rest.ConcatenateInTime(piece)
+    return rest

@@ -1,0 +1,185 @@
+"""FingertipController: moves the exploring fingertip to the planner's targets.
+
+A thin LeafSystem over ``planning.fingertip_ik`` (IK and the three plans of a
+move) and ``planning.trajectory`` (the joint reference): a new target is
+planned once, when it arrives; the reference is sampled as desired state and
+acceleration for the station's inverse-dynamics controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from scenex_drake.errors import ScenexError
+from scenex_drake.planning.fingertip_ik import FingertipIk
+from scenex_drake.planning.trajectory import JointReference, reference_from_phases
+from scenex_drake.systems.messages import (
+    ControllerStatus,
+    FingertipTarget,
+    MotionStatus,
+    Shared,
+    abstract_port_model,
+)
+
+
+@dataclass(frozen=True)
+class _State:
+    """The controller's state: the target it planned for, what became of it,
+    and the joint reference (in a Shared box: it is never changed in place)."""
+
+    initialised: bool = False
+    report: ControllerStatus = ControllerStatus()
+    reference: Shared = Shared(None)
+
+
+class FingertipController(LeafSystem):
+    """Drives the arm so that the fingertip reaches the commanded target.
+
+    Input ports:
+        fingertip_target: FingertipTarget, the fingertip position in world (m)
+            and the direction of travel (rad about world +z) the pads face.
+        iiwa_state: BasicVector(2 * n_arm): measured arm [q (rad), v (rad/s)].
+
+    Output ports:
+        iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
+        iiwa_acceleration_desired: BasicVector(n_arm): reference acceleration (rad/s^2).
+        iiwa_position: BasicVector(n_arm): the reference q alone (rad).
+        status: ControllerStatus about the last target received: MOVING,
+            AT_TARGET (the move is over and the measured tip is within
+            ``tolerance``), IK_FAILED (no plan reaches it: out of reach or no
+            IK solution, with the reason), or BLOCKED (the measured tip fell
+            more than ``block_distance`` behind the reference, or is still
+            more than ``tolerance`` from the target ``settle_time`` after the
+            move: something the pads do not face is in the way; the arm then
+            holds where it is, so as not to push it on).
+
+    State: abstract (target, status, reason, reference), updated every
+    ``period`` s. A move starts from the reference, or from the measured
+    position when the two are apart (the arm was stopped or deflected).
+    """
+
+    def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
+                 tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
+                 block_distance: float = 0.01, settle_time: float = 0.5):
+        """
+        Args:
+            ik: the IK problem (plant, fingertip frame, limits).
+            period: seconds between target checks.
+            speed_fraction: share of each joint's velocity limit a move may use.
+            tolerance: fingertip distance (m) under which the tip is at its target.
+            tip_speed: peak fingertip speed (m/s) of a move; inf = joint limits only.
+            lift_height: how far the finger rises (m) to re-configure the wrist.
+            block_distance: fingertip tracking error (m) that counts as blocked; 0 = never.
+            settle_time: seconds after a move's end by which the tip must be
+                within ``tolerance`` of the target, else it is blocked.
+        """
+        super().__init__()
+        if not 0 < speed_fraction <= 1:
+            raise ScenexError(f"ik speed_fraction must be in (0, 1], got {speed_fraction}")
+        if not period > 0:
+            raise ScenexError(f"ik period must be > 0 s, got {period}")
+        if not tip_speed > 0:
+            raise ScenexError(f"ik tip_speed must be > 0 m/s, got {tip_speed}")
+        if not (block_distance == 0 or block_distance > tolerance):
+            raise ScenexError(f"ik block_distance must be 0 (off) or > tolerance = {tolerance} m, got {block_distance}")
+        if not settle_time > 0:
+            raise ScenexError(f"ik settle_time must be > 0 s, got {settle_time}")
+        self.set_name("fingertip_controller")
+        self.ik = ik
+        self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
+        self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
+        n = self._n = len(ik.arm_joints)
+        self._target_in = self.DeclareAbstractInputPort("fingertip_target", abstract_port_model(FingertipTarget()))
+        self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
+        self._state = self.DeclareAbstractState(abstract_port_model(_State()))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        deps = {self.abstract_state_ticket(self._state), self.time_ticket()}
+        self.DeclareVectorOutputPort("iiwa_state_desired", 2 * n, self._calc_desired_state, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("iiwa_acceleration_desired", n, self._calc_acceleration,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("iiwa_position", n, self._calc_position, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort("status", lambda: abstract_port_model(ControllerStatus()), self._calc_status,
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+
+    # -- read-out
+    def _x(self, context) -> _State:
+        return context.get_abstract_state(self._state).get_value()
+
+    def reference(self, context) -> JointReference:
+        """The joint reference held in ``context``."""
+        ref = self._x(context).reference.value
+        if ref is None:  # before initialisation: hold the measured posture
+            return JointReference.hold(np.asarray(self._state_in.Eval(context))[: self._n], 0.0)
+        return ref
+
+    def _set(self, state, x: _State):
+        state.get_mutable_abstract_state(self._state).set_value(x)
+        return EventStatus.Succeeded()
+
+    # -- events
+    def _initialise(self, context, state):
+        q = np.asarray(self._state_in.Eval(context))[: self._n]
+        return self._set(state, _State(True, ControllerStatus(), Shared(JointReference.hold(q, context.get_time()))))
+
+    def _update(self, context, state):
+        x = self._x(context)
+        if not x.initialised:
+            return self._initialise(context, state)
+        target: FingertipTarget = self._target_in.Eval(context)
+        if not target.is_set():
+            return EventStatus.DidNothing()
+        report = x.report
+        same = report.about(target)
+        if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED):
+            return EventStatus.DidNothing()
+        t = context.get_time()
+        ref = x.reference.value
+        q_cmd = ref.value(t)
+        q_meas = np.clip(np.asarray(self._state_in.Eval(context))[: self._n], self.ik.q_lower_ik, self.ik.q_upper_ik)
+        p_meas = self.ik.fingertip_pose(q_meas).translation()
+        lag = float(np.linalg.norm(p_meas - self.ik.fingertip_pose(q_cmd).translation()))
+        if same:
+            miss = float(np.linalg.norm(p_meas - np.asarray(target.p_WF)))
+            # the move is over but the tip never got there: held off by something
+            short = miss if t > ref.end_time + self._settle else 0.0
+            if self._block > 0 and (lag > self._block or short > self._tol):
+                reason = (f"blocked: the fingertip is {max(lag, short) * 1e3:.0f} mm from where it is "
+                          f"commanded, on the way to {np.round(target.p_WF, 3).tolist()}")
+                return self._set(state, _State(True, ControllerStatus(MotionStatus.BLOCKED, target, reason),
+                                               Shared(JointReference.hold(q_meas, t))))
+            status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
+            if status == report.status:
+                return EventStatus.DidNothing()
+            return self._set(state, replace(x, report=ControllerStatus(status, target)))
+        # a stopped or deflected arm starts its next move from where it is
+        q_now = q_meas if lag > self._tol else q_cmd
+        try:
+            ok, phases, reason = self.ik.plan_move(q_now, np.asarray(target.p_WF), target.yaw, self._lift)
+        except Exception as exc:  # nothing may escape into the simulator
+            ok, phases, reason = False, [], f"IK planning error: {exc}"
+        if ok:
+            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed)
+            report = ControllerStatus(MotionStatus.MOVING, target)
+        else:  # hold still where we are; the planner moves on
+            new_ref = JointReference.hold(q_now, t)
+            report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
+        return self._set(state, _State(True, report, Shared(new_ref)))
+
+    # -- outputs
+    def _calc_desired_state(self, context, output):
+        ref, t = self.reference(context), context.get_time()
+        output.SetFromVector(np.concatenate([ref.value(t), ref.velocity(t)]))
+
+    def _calc_acceleration(self, context, output):
+        output.SetFromVector(self.reference(context).acceleration(context.get_time()))
+
+    def _calc_position(self, context, output):
+        output.SetFromVector(self.reference(context).value(context.get_time()))
+
+    def _calc_status(self, context, output):
+        output.set_value(self._x(context).report)

@@ -1,0 +1,210 @@
+"""The typed values the exploration systems exchange on abstract ports.
+
+Each message is a small frozen dataclass, documented here once; a port that
+carries one is declared with :func:`abstract_port_model` (``Value[object]``),
+so the reader gets the object, never an index table. Drake copies abstract
+values with ``copy.deepcopy``: messages stay small (grids of a few thousand
+cells at most), and the state objects that are big and never changed in
+place travel in a :class:`Shared` box.
+
+Units are SI (metres, seconds, radians); cells are (row, col) of the
+planning grid, rows along world +y and columns along world +x.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import Value
+
+
+def abstract_port_model(message) -> Value:
+    """The model value of an abstract port carrying ``message``'s type."""
+    return Value[object](message)
+
+
+class Shared:
+    """A box whose deep copy shares its payload.
+
+    Drake deep-copies abstract state on every unrestricted update and on
+    ``Context.Clone``; a payload that is never mutated in place (a fitted
+    GP, a trajectory) can then be shared by all copies safely. Whoever
+    changes it builds a new payload and a new box.
+    """
+
+    __slots__ = ("value",)
+
+    def __init__(self, value=None):
+        self.value = value
+
+    def __deepcopy__(self, memo):
+        return Shared(self.value)
+
+
+@dataclass(frozen=True)
+class HapticReading:
+    """The contact detector's verdict on the current tactile frame (Sec. IV-B).
+
+    Attributes:
+        calibrated: the noise profiles are fitted; before, nothing is evidence.
+        contact: z_t, some pad's Mahalanobis distance exceeded phi (Eq. 1) in
+            enough consecutive frames.
+        log_p_occ: log P(h | occ) of the deciding pad (Eq. 3).
+        log_p_emp: log P(h | emp) of the deciding pad (Eq. 3). Kept in log
+            space: for a hard press P(h | emp) underflows to 0 in linear space.
+        frame: sample index of the tactile frame judged (-1 before any).
+        pad: index of the deciding pad (-1 when there is no contact).
+        p_WC: contact point in world (m): the pressure-weighted taxel centroid
+            of the deciding pad when ``contact``; NaN otherwise.
+    """
+
+    calibrated: bool = False
+    contact: bool = False
+    log_p_occ: float = 0.0
+    log_p_emp: float = 0.0
+    frame: int = -1
+    pad: int = -1
+    p_WC: tuple = (math.nan, math.nan, math.nan)
+
+
+@dataclass(frozen=True)
+class HapticMeasurement:
+    """One haptic measurement z_t of one planning cell, for Eq. 2.
+
+    Attributes:
+        seq: 1, 2, ... in the order taken; 0 means "none yet".
+        cell: (row, col) of the planning cell measured.
+        contact: z_t = occ.
+        log_p_occ: log P(z_t | occ).
+        log_p_emp: log P(z_t | emp).
+        time: simulated time of the measurement (s).
+    """
+
+    seq: int = 0
+    cell: tuple = (0, 0)
+    contact: bool = False
+    log_p_occ: float = 0.0
+    log_p_emp: float = 0.0
+    time: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """The cells the finger still has to sweep, in order (K x 2 int array)."""
+
+    cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+
+    def __len__(self) -> int:
+        return len(self.cells)
+
+
+@dataclass(frozen=True)
+class PlannerStatus:
+    """Counters of the exploration (Algorithm 1).
+
+    Attributes:
+        done: no reachable unknown cell is left, or the budget is spent.
+        seq: sequence number of the last measurement.
+        n_measurements, n_contacts, n_replans, n_unreachable, n_blocked:
+            measurements taken, of them contacts; plans made; cells found out
+            of the arm's reach; moves stopped by contact off the pads.
+    """
+
+    done: bool = False
+    seq: int = 0
+    n_measurements: int = 0
+    n_contacts: int = 0
+    n_replans: int = 0
+    n_unreachable: int = 0
+    n_blocked: int = 0
+
+
+@dataclass(frozen=True)
+class FingertipTarget:
+    """Where the exploring fingertip must go.
+
+    Attributes:
+        p_WF: fingertip position in world (m), NaN while there is none.
+        yaw: direction of travel about world +z (rad); the pads face it.
+    """
+
+    p_WF: tuple = (math.nan, math.nan, math.nan)
+    yaw: float = 0.0
+
+    def is_set(self) -> bool:
+        return all(math.isfinite(v) for v in self.p_WF)
+
+    def same_as(self, other: "FingertipTarget", tol: float = 1e-6, yaw_tol: float = 1e-3) -> bool:
+        if not (self.is_set() and other.is_set()):
+            return False
+        d = float(np.max(np.abs(np.subtract(self.p_WF, other.p_WF))))
+        dyaw = math.remainder(self.yaw - other.yaw, 2.0 * math.pi)
+        return d < tol and abs(dyaw) < yaw_tol
+
+
+class MotionStatus(enum.Enum):
+    """What the fingertip controller is doing with the current target."""
+
+    IDLE = "idle"              # no target yet
+    MOVING = "moving"          # planned, on the way
+    AT_TARGET = "at_target"    # the move is over and the tip is within tolerance
+    IK_FAILED = "ik_failed"    # no plan reaches the target
+    BLOCKED = "blocked"        # stopped on the way: something the pads do not face
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """The fingertip controller's report on the target it was given.
+
+    Attributes:
+        status: see :class:`MotionStatus`.
+        target: the target this report is about.
+        reason: one line saying why, for IK_FAILED and BLOCKED; else empty.
+    """
+
+    status: MotionStatus = MotionStatus.IDLE
+    target: FingertipTarget = FingertipTarget()
+    reason: str = ""
+
+    def about(self, target: FingertipTarget) -> bool:
+        """Is this report about ``target``?"""
+        return self.target.same_as(target)
+
+
+@dataclass(frozen=True)
+class GridBelief:
+    """An occupancy grid's belief, P(s_i = occ | z_1..t) (Eq. 2).
+
+    Attributes:
+        prob: P(occ) per cell (rows x cols).
+        known: cells observed at least once (bool, rows x cols).
+        version: -1 before vision; then the seq of the last measurement in it.
+    """
+
+    prob: np.ndarray = field(default_factory=lambda: np.full((1, 1), 0.5))
+    known: np.ndarray = field(default_factory=lambda: np.zeros((1, 1), dtype=bool))
+    version: int = -1
+
+    @property
+    def ready(self) -> bool:
+        return self.version >= 0
+
+
+@dataclass(frozen=True)
+class GpPrediction:
+    """The GP's prediction of the planning grid (Eqs. 4-7).
+
+    Attributes:
+        mean: latent mean f (Eq. 4), rows x cols.
+        variance: latent predictive variance (Eq. 5), >= 0.
+        probability: P(occ) = Phi(f) (Eq. 7).
+        version: the grid version it reflects (-1: none yet).
+    """
+
+    mean: np.ndarray = field(default_factory=lambda: np.zeros((1, 1)))
+    variance: np.ndarray = field(default_factory=lambda: np.ones((1, 1)))
+    probability: np.ndarray = field(default_factory=lambda: np.full((1, 1), 0.5))
+    version: int = -1
