@@ -9,6 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.errors import ScenexError
+from scenex_drake.systems.messages import GridBelief, HapticMeasurement, PlannedPath
 from scenex_drake.systems.meshcat_overlay import (MeshcatOverlay, bar_steps, grey_rgba, grid_visibility,
                                                   path_cells, quantize, segment_pose)
 
@@ -42,14 +43,11 @@ def test_bar_steps_never_zero():
     assert bar_steps([0.0, 0.5, 1.0, 2.0], 1.0, 20).tolist() == [1, 11, 20, 20]
 
 
-def test_path_cells_reads_length_and_stops_at_bad_cells():
+def test_path_cells_stops_at_bad_cells():
     shape = (3, 4)
-    v = [3, 0, 1, 1, 1, 2, 3, -1, -1]
-    assert path_cells(v, shape).tolist() == [1, 5, 11]
-    assert path_cells([2, 0, 1, 1, 1, 2, 3, -1, -1], shape).tolist() == [1, 5]
-    assert path_cells([3, 0, 1, 5, 0, 2, 3, -1, -1], shape).tolist() == [1]  # row 5 is off the grid
-    assert path_cells([9, 0, 0, 0, 1], shape).tolist() == [0, 1]  # length beyond the vector
-    assert path_cells([0, -1, -1], shape).size == 0
+    assert path_cells([[0, 1], [1, 1], [2, 3]], shape).tolist() == [1, 5, 11]
+    assert path_cells([[0, 1], [5, 0], [2, 3]], shape).tolist() == [1]  # row 5 is off the grid
+    assert path_cells(np.zeros((0, 2)), shape).size == 0
 
 
 def test_segment_pose_midpoint_length_axis():
@@ -67,7 +65,7 @@ def meshcat():
 
 
 def _overlay_sim(meshcat, spec):
-    overlay = MeshcatOverlay(meshcat, spec, z_table=0.7, max_path_output=8, max_contacts=4,
+    overlay = MeshcatOverlay(meshcat, spec, z_table=0.7, max_contacts=4,
                              publish_period=0.1, prefix="ov")
     builder = DiagramBuilder()
     builder.AddSystem(overlay)
@@ -82,7 +80,7 @@ def test_overlay_creates_every_layer_up_front(meshcat):
     overlay, sim, ctx = _overlay_sim(meshcat, spec)
     assert overlay.get_name() == "meshcat_overlay"
     names = [overlay.get_input_port(i).get_name() for i in range(overlay.num_input_ports())]
-    assert names == ["coarse_grid", "gp_probability", "gp_variance", "path", "measurement"]
+    assert names == ["coarse_grid", "gp_prediction", "path", "measurement"]
     for layer in ("grid", "gp_mean", "gp_variance", "path", "contacts"):
         assert meshcat.HasPath(overlay.layer_path(layer))
     for cell in range(12):
@@ -100,15 +98,15 @@ def test_overlay_records_contacts_and_sends_only_changes(meshcat):
     overlay, sim, ctx = _overlay_sim(meshcat, spec)
     p = np.full(12, 0.5)
     known = np.zeros(12)
-    overlay.GetInputPort("coarse_grid").FixValue(ctx, np.concatenate([p, known]))
-    overlay.GetInputPort("path").FixValue(ctx, [2, 0, 0, 0, 1] + [-1] * 12)
-    overlay.GetInputPort("measurement").FixValue(ctx, [1, 2, 3, 1.0, 0.9, 0.1])
+    overlay.GetInputPort("coarse_grid").FixValue(ctx, GridBelief(p.reshape(3, 4), known.reshape(3, 4) > 0.5, 0))
+    overlay.GetInputPort("path").FixValue(ctx, PlannedPath(np.array([[0, 0], [0, 1]])))
+    overlay.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(1, (2, 3), True, np.log(0.9), np.log(0.1)))
     meshcat.StartRecording(frames_per_second=10, set_visualizations_while_recording=False)
     sim.AdvanceTo(0.35)
     # contact in cell (2, 3): centre x = 0.2 + 3.5 * 0.05, y = -0.1 + 2.5 * 0.05
     assert overlay.contact_points(ctx) == pytest.approx(np.array([[0.375, 0.025, 0.73]]))
     # a measurement without contact adds no marker; the same seq is not counted twice
-    overlay.GetInputPort("measurement").FixValue(ctx, [2, 0, 0, 0.0, 0.2, 0.8])
+    overlay.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(2, (0, 0), False, np.log(0.2), np.log(0.8)))
     sim.AdvanceTo(0.55)
     assert overlay.contact_points(ctx).shape == (1, 3)
 
@@ -119,7 +117,7 @@ def test_overlay_records_contacts_and_sends_only_changes(meshcat):
     size_b = len(meshcat.StaticHtml())
     known[5] = 1.0
     p[5] = 0.95
-    overlay.GetInputPort("coarse_grid").FixValue(ctx, np.concatenate([p, known]))
+    overlay.GetInputPort("coarse_grid").FixValue(ctx, GridBelief(p.reshape(3, 4), known.reshape(3, 4) > 0.5, 1))
     sim.AdvanceTo(1.25)  # one cell changes: one box shown
     meshcat.PublishRecording()
     size_c = len(meshcat.StaticHtml())

@@ -3,89 +3,120 @@ import pytest
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.planners import PlannerConfig, make_planner
-from scenex_drake.systems.planner import STATUS_FIELDS, ExplorationPlanner, reachable_cells
+from scenex_drake.systems.messages import (
+    ControllerStatus,
+    GpPrediction,
+    GridBelief,
+    HapticReading,
+    MotionStatus,
+)
+from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
+from ticks import Ticker
 
 SPEC = GridSpec((3, 4), 0.03, origin=(0.4, -0.06))
+QUIET = HapticReading(calibrated=True, contact=False, log_p_occ=np.log(0.01), log_p_emp=np.log(0.9), frame=0)
+PRESS = HapticReading(calibrated=True, contact=True, log_p_occ=np.log(0.95), log_p_emp=np.log(0.002), frame=0, pad=0)
+
+
+class Rig:
+    """The planner with its inputs fixed; the controller's report follows
+    the planner's current target with the status in ``self.motion``."""
+
+    def __init__(self):
+        self.planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0),
+                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, budget=50, settle_ticks=2)
+        self.ctx = self.planner.CreateDefaultContext()
+        self.motion = MotionStatus.AT_TARGET
+        self.grid(0)
+        self.planner.GetInputPort("gp_prediction").FixValue(
+            self.ctx, GpPrediction(np.zeros(SPEC.shape), np.ones(SPEC.shape), np.full(SPEC.shape, 0.5), 0))
+        self.haptic(QUIET)
+        self.ticker = Ticker(self.planner, self.ctx, 0.02, before_each=self._report)
+
+    def grid(self, version):
+        self.planner.GetInputPort("coarse_grid").FixValue(
+            self.ctx, GridBelief(np.full(SPEC.shape, 0.5), np.zeros(SPEC.shape, bool), version))
+
+    def haptic(self, reading):
+        self.planner.GetInputPort("haptic").FixValue(self.ctx, reading)
+
+    def _report(self, ctx):
+        target = self.planner.GetOutputPort("fingertip_target").Eval(ctx)
+        self.planner.GetInputPort("controller_status").FixValue(ctx, ControllerStatus(self.motion, target))
+
+    def tick(self, k=1):
+        self.ticker.tick(k)
+
+    def out(self, name):
+        return self.planner.GetOutputPort(name).Eval(self.ctx)
 
 
 @pytest.fixture
 def rig():
-    planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0), np.ones(SPEC.shape, bool),
-                                 fingertip_z=0.77, budget=50, settle_ticks=2)
-    ctx = planner.CreateDefaultContext()
-    n = SPEC.size
-    fix = {
-        "coarse_grid": np.concatenate([np.full(n, 0.5), np.zeros(n)]),
-        "grid_version": [0.0], "gp_variance": np.ones(n), "gp_version": [0.0],
-        "haptic": [0.0, 0.01, 0.9, 1.0], "at_target": [1.0], "ik_failed": [0.0],
-        "blocked": [0.0],
-    }
-    for name, value in fix.items():
-        planner.GetInputPort(name).FixValue(ctx, np.asarray(value, float))
-    return planner, ctx
-
-
-def _tick(planner, ctx, k=1):
-    for _ in range(k):
-        ctx.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(ctx))
-
-
-def _status(planner, ctx):
-    return dict(zip(STATUS_FIELDS, planner.GetOutputPort("status").Eval(ctx)))
+    return Rig()
 
 
 def test_plans_then_measures_cell_by_cell(rig):
-    planner, ctx = rig
-    np.testing.assert_allclose(planner.GetOutputPort("p_WF_desired").Eval(ctx), [0.415, -0.045, 0.77])
-    _tick(planner, ctx, 3)                    # settle, then plan
-    st = _status(planner, ctx)
-    assert st["n_replans"] == 1 and st["n_measurements"] == 0
-    path = planner.GetOutputPort("path").Eval(ctx)
-    assert path[0] == 12 and tuple(path[1:3]) in {(0, 1), (1, 0)}
-    first = tuple(int(v) for v in path[1:3])
+    np.testing.assert_allclose(rig.out("fingertip_target").p_WF, [0.415, -0.045, 0.77])
+    rig.tick(3)                    # settle, then plan
+    st = rig.out("status")
+    assert st.n_replans == 1 and st.n_measurements == 0
+    path = rig.out("path").cells
+    assert len(path) == 12 and tuple(path[0]) in {(0, 1), (1, 0)}
+    first = tuple(int(v) for v in path[0])
     x, y = SPEC.cell_center(*first)
-    np.testing.assert_allclose(planner.GetOutputPort("p_WF_desired").Eval(ctx), [x, y, 0.77])
-    yaw = planner.GetOutputPort("motion_yaw").Eval(ctx)[0]
-    assert yaw == pytest.approx(0.0 if first == (0, 1) else np.pi / 2)
-    _tick(planner, ctx, 2)                    # the new target must settle before it counts
-    assert planner.GetOutputPort("measurement").Eval(ctx)[0] == 0
-    _tick(planner, ctx, 1)
-    m = planner.GetOutputPort("measurement").Eval(ctx)
-    np.testing.assert_allclose(m, [1, first[0], first[1], 0, 0.01, 0.9])
+    target = rig.out("fingertip_target")
+    np.testing.assert_allclose(target.p_WF, [x, y, 0.77])
+    assert target.yaw == pytest.approx(0.0 if first == (0, 1) else np.pi / 2)
+    rig.tick(2)                    # the new target must settle before it counts
+    assert rig.out("measurement").seq == 0
+    rig.tick(1)
+    m = rig.out("measurement")
+    assert (m.seq, m.cell, m.contact) == (1, first, False)
+    assert (m.log_p_occ, m.log_p_emp) == pytest.approx((np.log(0.01), np.log(0.9)))
+
+
+def test_a_report_about_another_target_is_not_taken(rig):
+    rig.tick(3)
+    # the controller still reports "at target" about the start cell, not the new target
+    start = rig.out("fingertip_target")
+    rig.ticker.before_each = None
+    rig.planner.GetInputPort("controller_status").FixValue(
+        rig.ctx, ControllerStatus(MotionStatus.AT_TARGET, type(start)((0.415, -0.045, 0.77), 0.0)))
+    rig.tick(6)
+    assert rig.out("status").n_measurements == 0
 
 
 def test_contact_and_ik_failure(rig):
-    planner, ctx = rig
-    _tick(planner, ctx, 3)
-    planner.GetInputPort("haptic").FixValue(ctx, np.array([1.0, 0.95, 0.002, 1.0]))
-    _tick(planner, ctx, 3)
-    m = planner.GetOutputPort("measurement").Eval(ctx)
-    assert m[0] == 1 and m[3] == 1 and m[4] == pytest.approx(0.95)
-    st = _status(planner, ctx)
-    assert st["n_contacts"] == 1
+    rig.tick(3)
+    rig.motion = MotionStatus.MOVING
+    rig.haptic(PRESS)
+    rig.tick(3)
+    m = rig.out("measurement")
+    assert m.seq == 1 and m.contact and m.log_p_occ == pytest.approx(np.log(0.95))
+    assert rig.out("status").n_contacts == 1
     # while the pads still feel the contact it does not re-plan
-    _tick(planner, ctx, 5)
-    assert _status(planner, ctx)["n_replans"] == 1
+    rig.motion = MotionStatus.AT_TARGET
+    rig.tick(5)
+    assert rig.out("status").n_replans == 1
     # contact gone; the grid now has the measurement (version 1): re-plan
-    planner.GetInputPort("haptic").FixValue(ctx, np.array([0.0, 0.01, 0.9, 1.0]))
-    planner.GetInputPort("grid_version").FixValue(ctx, [1.0])
-    _tick(planner, ctx, 4)
-    assert _status(planner, ctx)["n_replans"] == 2
-    planner.GetInputPort("ik_failed").FixValue(ctx, [1.0])
-    planner.GetInputPort("at_target").FixValue(ctx, [0.0])
-    _tick(planner, ctx, 3)
-    assert _status(planner, ctx)["n_unreachable"] >= 1
+    rig.haptic(QUIET)
+    rig.grid(1)
+    rig.tick(4)
+    assert rig.out("status").n_replans == 2
+    rig.motion = MotionStatus.IK_FAILED
+    rig.tick(3)
+    assert rig.out("status").n_unreachable >= 1
 
 
 def test_waits_for_vision_and_calibration(rig):
-    planner, ctx = rig
-    planner.GetInputPort("grid_version").FixValue(ctx, [-1.0])
-    _tick(planner, ctx, 5)
-    assert _status(planner, ctx)["n_replans"] == 0
-    planner.GetInputPort("grid_version").FixValue(ctx, [0.0])
-    planner.GetInputPort("haptic").FixValue(ctx, np.array([0.0, 1.0, 1.0, 0.0]))
-    _tick(planner, ctx, 5)
-    assert _status(planner, ctx)["n_replans"] == 0
+    rig.grid(-1)
+    rig.tick(5)
+    assert rig.out("status").n_replans == 0
+    rig.grid(0)
+    rig.haptic(HapticReading(calibrated=False))
+    rig.tick(5)
+    assert rig.out("status").n_replans == 0
 
 
 def test_reachable_cells_radius():
@@ -96,40 +127,35 @@ def test_reachable_cells_radius():
 
 
 def test_replans_after_contact_timeout_when_the_pads_stay_pressed(rig):
-    planner, ctx = rig                         # period 0.02 s, contact_timeout 1 s = 50 ticks
-    _tick(planner, ctx, 3)
-    planner.GetInputPort("haptic").FixValue(ctx, np.array([1.0, 0.95, 0.002, 1.0]))
-    _tick(planner, ctx, 3)
-    planner.GetInputPort("grid_version").FixValue(ctx, [1.0])
-    _tick(planner, ctx, 45)
-    assert _status(planner, ctx)["n_replans"] == 1
-    _tick(planner, ctx, 10)
-    assert _status(planner, ctx)["n_replans"] == 2
+    rig.tick(3)                     # period 0.02 s, contact_timeout 1 s = 50 ticks
+    rig.haptic(PRESS)
+    rig.tick(3)
+    rig.grid(1)
+    rig.tick(45)
+    assert rig.out("status").n_replans == 1
+    rig.tick(10)
+    assert rig.out("status").n_replans == 2
 
 
 def test_a_blocked_move_leaves_the_cell_unmeasured_and_unreachable(rig):
-    planner, ctx = rig
-    _tick(planner, ctx, 3)                     # planned; the finger sets off for the first cell
-    first = tuple(int(v) for v in planner.GetOutputPort("path").Eval(ctx)[1:3])
-    planner.GetInputPort("at_target").FixValue(ctx, [0.0])
-    planner.GetInputPort("blocked").FixValue(ctx, [1.0])
-    _tick(planner, ctx, 3)
-    st = _status(planner, ctx)
-    assert st["n_blocked"] == 1 and st["n_measurements"] == 0 and st["n_unreachable"] == 0
-    assert planner.GetOutputPort("measurement").Eval(ctx)[0] == 0
-    s = planner.session(ctx)
+    rig.tick(3)                     # planned; the finger sets off for the first cell
+    first = tuple(int(v) for v in rig.out("path").cells[0])
+    rig.motion = MotionStatus.BLOCKED
+    rig.tick(3)
+    st = rig.out("status")
+    assert st.n_blocked == 1 and st.n_measurements == 0 and st.n_unreachable == 0
+    assert rig.out("measurement").seq == 0
+    s = rig.planner.session(rig.ctx)
     assert s.unreachable[first] and (s.row, s.col) == (0, 0)
-    # the finger is sent back to its own cell (a new target: the controller
-    # clears the flag) and the planner waits for it there
-    np.testing.assert_allclose(planner.GetOutputPort("p_WF_desired").Eval(ctx)[:2], SPEC.cell_center(0, 0))
-    planner.GetInputPort("blocked").FixValue(ctx, [0.0])
-    _tick(planner, ctx, 6)
-    assert _status(planner, ctx)["n_replans"] == 1
+    # the finger is sent back to its own cell and the planner waits for it there
+    np.testing.assert_allclose(rig.out("fingertip_target").p_WF[:2], SPEC.cell_center(0, 0))
+    rig.motion = MotionStatus.MOVING
+    rig.tick(6)
+    assert rig.out("status").n_replans == 1
     # stopped on the way back as well: it re-plans from where it is, around the excluded cell
-    planner.GetInputPort("blocked").FixValue(ctx, [1.0])
-    _tick(planner, ctx, 1)
-    assert _status(planner, ctx)["n_replans"] == 2
-    path = planner.GetOutputPort("path").Eval(ctx)
-    cells = {tuple(int(v) for v in path[1 + 2 * k: 3 + 2 * k]) for k in range(int(path[0]))}
+    rig.motion = MotionStatus.BLOCKED
+    rig.tick(1)
+    assert rig.out("status").n_replans == 2
+    cells = {tuple(int(v) for v in c) for c in rig.out("path").cells}
     everything = {(r, c) for r in range(SPEC.shape[0]) for c in range(SPEC.shape[1])}
     assert cells == everything - {first}  # STC covers the rest, passing its start again

@@ -1,5 +1,6 @@
-"""FingertipIkController: pure timing/orientation logic, global IK on the
-station's controller plant, and the LeafSystem driving the station's arm."""
+"""Fingertip motion: pure timing/orientation logic (core.motion), global IK on
+the station's controller plant (planning.fingertip_ik), joint references
+(planning.trajectory), and the FingertipController driving the station's arm."""
 
 import math
 
@@ -8,14 +9,17 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from scenex_drake.core.motion import (cartesian_waypoints, min_jerk, phase_timing, within_reach, wrap_angle,
+                                      yaw_from_direction)
+from scenex_drake.planning.fingertip_ik import (FingertipIk, finger_down_rotation, pointing_error,
+                                                solve_fingertip_ik)
+from scenex_drake.planning.trajectory import reference_from_phases
 from scenex_drake.sim import models as M
+from scenex_drake.sim.closed_loop import make_fingertip_ik
 from scenex_drake.sim.scenario import ObjectConfig, Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
-from scenex_drake.systems.ik_controller import (FingertipIk, FingertipIkController, JointTrajectory,
-                                                cartesian_waypoints, finger_down_rotation, phase_timing,
-                                                min_jerk, pointing_error,
-                                                solve_fingertip_ik, within_reach, wrap_angle,
-                                                yaw_from_direction)
+from scenex_drake.systems.fingertip_controller import FingertipController
+from scenex_drake.systems.messages import FingertipTarget, MotionStatus
 
 # the default scenario: table top at z = 0.75, the arm's base on it at the origin;
 # the fingertip sweeps 2 cm over the table (ExplorationConfig.fingertip_height)
@@ -66,23 +70,37 @@ def test_cartesian_waypoints_spacing_and_turn_direction():
     assert len(cartesian_waypoints([0, 0, 0], 0.0, [1.0, 0, 0], 0.0, max_count=40)) == 40
 
 
+def ts_at(u):
+    """Minimum-jerk time fraction at which the path parameter reaches u."""
+    s = np.linspace(0, 1, 200001)
+    return float(s[np.searchsorted(min_jerk(s), u)])
+
+
 def test_phase_timing_keeps_joints_under_their_speed_share():
     v_max = np.array([1.0, 2.0])
     qs = np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.8]])
     T, u = phase_timing(qs, v_max, 0.5)
     # segment needs: 0.2 / 0.5 = 0.4 s, 0.8 / 1.0 = 0.8 s -> T = 1.875 * 1.2 s
     assert T == pytest.approx(2.25) and u == pytest.approx([0.0, 1 / 3, 1.0])
-    traj = JointTrajectory.hold(qs[0], 1.0)
-    traj.add_phase(qs, u, 1.0, T)
+    ref = reference_from_phases(qs[0], 1.0, [(qs, None)], v_max, 0.5)
+    assert ref.end_time == pytest.approx(1.0 + T)
     ts = np.linspace(1.0, 1.0 + T, 4001)
-    q = np.array([traj.value(t) for t in ts])
-    v = np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]
-    assert np.all(v.max(axis=0) <= 0.5 * v_max * 1.01)
-    assert traj.value(0.0) == pytest.approx(qs[0]) and traj.value(9.0) == pytest.approx(qs[-1])
-    # min-jerk: u = 0.5 at T/2, a quarter into the second segment (u 1/3 .. 1)
-    assert traj.value(1.0 + T / 2) == pytest.approx([0.2, 0.2])
-    back = JointTrajectory.from_vector(traj.to_vector(8), 2)
-    assert back.rows == pytest.approx(traj.rows) and back.end_time == pytest.approx(1.0 + T)
+    q = np.array([ref.value(t) for t in ts])
+    v = np.array([ref.velocity(t) for t in ts])
+    a = np.array([ref.acceleration(t) for t in ts])
+    # the spline passes each waypoint at its minimum-jerk time, within 10 % of the joint's share
+    assert np.all(np.abs(v).max(axis=0) <= 0.5 * v_max * 1.1)
+    assert ref.value(0.0) == pytest.approx(qs[0]) and ref.value(9.0) == pytest.approx(qs[-1])
+    # it passes the middle waypoint when the minimum-jerk scaling reaches u = 1/3
+    t_knot = 1.0 + T * ts_at(1 / 3)
+    assert ref.value(t_knot) == pytest.approx([0.2, 0.0], abs=2e-5)
+    # velocity and acceleration are the derivatives of the position (what the controller feeds forward)
+    dt = np.diff(ts)[:, None]
+    np.testing.assert_allclose(np.diff(q, axis=0) / dt, 0.5 * (v[1:] + v[:-1]), atol=2e-3)
+    np.testing.assert_allclose((np.diff(v, axis=0) / dt)[1:-1], (0.5 * (a[1:] + a[:-1]))[1:-1], atol=5e-2)
+    # at rest at both ends and outside the move: no velocity kink into the hold
+    assert ref.velocity(1.0) == pytest.approx([0, 0], abs=1e-9) and ref.velocity(1.0 + T) == pytest.approx([0, 0])
+    assert ref.velocity(0.5) == pytest.approx([0, 0]) and ref.acceleration(9.0) == pytest.approx([0, 0])
     # the tip-speed cap: 3 cm at 0.1 m/s
     T2, _ = phase_timing(np.zeros((2, 2)), v_max, 0.5, tip_points=[[0, 0, 0], [0.03, 0, 0]], tip_speed=0.1)
     assert T2 == pytest.approx(1.875 * 0.3)
@@ -96,7 +114,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def ik(scenario):
-    return FingertipIk.for_arm_plant(make_arm_plant(scenario), q_nominal=scenario.robot.iiwa_q0)
+    return make_fingertip_ik(make_arm_plant(scenario), scenario)
 
 
 # ---------------------------------------------------------------------- IK
@@ -144,7 +162,8 @@ class _RefusesTurns(FingertipIk):
 
 
 def _refusing_ik(scenario, max_turn_z):
-    ik = _RefusesTurns.for_arm_plant(make_arm_plant(scenario), q_nominal=scenario.robot.iiwa_q0)
+    ik = _RefusesTurns.on_plant(make_arm_plant(scenario), M.FINGERTIP_FRAME, M.IIWA_JOINTS, M.IIWA_BASE_FRAME,
+                                q_nominal=scenario.robot.iiwa_q0)
     ik.max_turn_z = max_turn_z
     res = ik.solve(P_FROM, math.pi, Q_NOMINAL)
     assert res.ok, res.reason
@@ -204,16 +223,22 @@ def test_the_last_resort_joint_move_is_made_lifted_then_the_finger_slides_in(sce
 # ------------------------------------------------------ the system, simulated
 def _station_with_controller(scenario):
     builder = DiagramBuilder()
-    station = build_station(scenario)
+    station = build_station(scenario, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
-    ik = FingertipIk.for_arm_plant(make_arm_plant(scenario), q_nominal=scenario.robot.iiwa_q0)
-    ctrl = builder.AddSystem(FingertipIkController(ik, tip_speed=0.2))
-    builder.Connect(ctrl.GetOutputPort("iiwa_position"), station.diagram.GetInputPort("iiwa_position"))
+    ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(make_arm_plant(scenario), scenario), tip_speed=0.2))
+    builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
+    builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
+                    station.diagram.GetInputPort("iiwa_acceleration_desired"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
-    builder.ExportInput(ctrl.GetInputPort("p_WF_desired"), "p_WF_desired")
-    builder.ExportInput(ctrl.GetInputPort("motion_yaw"), "motion_yaw")
+    builder.ExportInput(ctrl.GetInputPort("fingertip_target"), "fingertip_target")
     builder.ExportInput(station.diagram.GetInputPort("head_position"), "head_position")
     return builder.Build(), station, ctrl
+
+
+def _is(ctrl, ctx, status) -> bool:
+    """The controller reports ``status`` about the target on its input now."""
+    report = ctrl.GetOutputPort("status").Eval(ctx)
+    return report.about(ctrl.GetInputPort("fingertip_target").Eval(ctx)) and report.status == status
 
 
 def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
@@ -224,45 +249,49 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
     plant, plant_ctx = station.plant, station.plant.GetMyContextFromRoot(root)
     tip = plant.GetFrameByName(M.FINGERTIP_FRAME, station.hand)
     ctrl_ctx = ctrl.GetMyContextFromRoot(root)
-    at_target = lambda: ctrl.GetOutputPort("at_target").Eval(ctrl_ctx)[0]  # noqa: E731
-    ik_failed = lambda: ctrl.GetOutputPort("ik_failed").Eval(ctrl_ctx)[0]  # noqa: E731
+    def at_target():
+        return _is(ctrl, ctrl_ctx, MotionStatus.AT_TARGET)
+
+    def ik_failed():
+        return _is(ctrl, ctrl_ctx, MotionStatus.IK_FAILED)
+
+    def command(p, yaw):
+        diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget(tuple(p), yaw))
 
     target = np.array([0.55, 0.2, TIP_Z])
-    diagram.GetInputPort("p_WF_desired").FixValue(root, target)
     # pads to face -y: from q0 (pads +x, joint 7 at -2.03 rad) a +pi/2 turn would
     # need joint 7 past its -3.05 limit and take the long way round
-    diagram.GetInputPort("motion_yaw").FixValue(root, [-math.pi / 2])
+    command(target, -math.pi / 2)
     sim.Initialize()
-    assert at_target() == 0.0
+    assert not at_target()
     sim.AdvanceTo(0.02)
-    end = ctrl.trajectory(ctrl_ctx).end_time
+    end = ctrl.reference(ctrl_ctx).end_time
     assert 2.0 < end < 8.0  # a 90 deg turn, then 0.27 m at a 0.2 m/s peak
     sim.AdvanceTo(end - 0.2)
-    assert at_target() == 0.0
+    assert not at_target()
     sim.AdvanceTo(end + 0.3)
     X = tip.CalcPoseInWorld(plant_ctx)
     assert np.linalg.norm(X.translation() - target) < 5e-3
     assert math.degrees(pointing_error(X.rotation())) < 1.0
-    assert at_target() == 1.0 and ik_failed() == 0.0
+    assert at_target() and not ik_failed()
     q_cmd = ctrl.GetOutputPort("iiwa_position").Eval(ctrl_ctx)
     assert np.all(q_cmd >= ctrl.ik.q_lower) and np.all(q_cmd <= ctrl.ik.q_upper)
 
     # an unreachable target: flagged, no exception, the arm holds its pose
-    diagram.GetInputPort("p_WF_desired").FixValue(root, [1.2, 0.0, TIP_Z])
+    command([1.2, 0.0, TIP_Z], -math.pi / 2)
     t = root.get_time()
     sim.AdvanceTo(t + 0.2)
-    assert ik_failed() == 1.0 and at_target() == 0.0
-    assert "out of reach" in ctrl.last_reason
+    assert ik_failed() and not at_target()
+    assert "out of reach" in ctrl.GetOutputPort("status").Eval(ctrl_ctx).reason
     assert np.linalg.norm(tip.CalcPoseInWorld(plant_ctx).translation() - target) < 5e-3
 
     # the next cell, 3 cm on along +x: the flag clears at once; the pads turn
     # to face +x in place, then the tip slides on the line at the sweep height
     target2 = target + [0.03, 0.0, 0.0]
-    diagram.GetInputPort("p_WF_desired").FixValue(root, target2)
-    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
-    assert ik_failed() == 0.0
+    command(target2, 0.0)
+    assert not ik_failed()
     sim.AdvanceTo(root.get_time() + 0.02)
-    end = ctrl.trajectory(ctrl_ctx).end_time
+    end = ctrl.reference(ctrl_ctx).end_time
     p = []
     while root.get_time() < end + 0.3:
         sim.AdvanceTo(root.get_time() + 0.05)
@@ -275,7 +304,7 @@ def test_controller_on_the_station_reaches_targets_and_flags_failures(scenario):
     assert np.linalg.norm(X.translation() - target2) < 5e-3
     pad = X.rotation().matrix()[:, 0]
     assert abs(math.degrees(math.atan2(pad[1], pad[0]))) < 1.0
-    assert at_target() == 1.0
+    assert at_target()
 
 
 class _BlockRig:
@@ -294,7 +323,6 @@ class _BlockRig:
         self.st_ctx = self.station.diagram.GetMyContextFromRoot(self.root)
         self.plant_ctx = self.station.plant.GetMyContextFromRoot(self.root)
         self.command([0.55, 0.20, TIP_Z])
-        self.diagram.GetInputPort("motion_yaw").FixValue(self.root, [0.0])
         self.sim.Initialize()
         self.sim.AdvanceTo(0.02)
         self.finish_move()
@@ -302,14 +330,20 @@ class _BlockRig:
     def out(self, name):
         return self.ctrl.GetOutputPort(name).Eval(self.ctrl_ctx)
 
+    def is_(self, status) -> bool:
+        return _is(self.ctrl, self.ctrl_ctx, status)
+
+    def reason(self) -> str:
+        return self.out("status").reason
+
     def command(self, p_WF):
-        self.diagram.GetInputPort("p_WF_desired").FixValue(self.root, np.asarray(p_WF, float))
+        self.diagram.GetInputPort("fingertip_target").FixValue(self.root, FingertipTarget(tuple(p_WF), 0.0))
 
     def advance(self, dt):
         self.sim.AdvanceTo(self.root.get_time() + dt)
 
     def finish_move(self):
-        self.sim.AdvanceTo(self.ctrl.trajectory(self.ctrl_ctx).end_time + 0.3)
+        self.sim.AdvanceTo(self.ctrl.reference(self.ctrl_ctx).end_time + 0.3)
 
     def q_meas(self):
         return self.station.diagram.GetOutputPort("iiwa_state").Eval(self.st_ctx)[:7].copy()
@@ -330,19 +364,19 @@ def test_an_arm_blocked_off_its_pads_stops_and_says_so():
     # commanded one, and at 1 cm the arm holds
     rig = _BlockRig()
     out = rig.out
-    assert out("at_target")[0] == 1.0 and out("blocked")[0] == 0.0  # free motion never counts as blocked
+    assert rig.is_(MotionStatus.AT_TARGET)  # free motion never counts as blocked
     p_block0 = rig.block_xyz()
     rig.command([0.65, 0.20, TIP_Z])  # far past the face: the lag must pass 1 cm before the move ends
     t0 = rig.root.get_time()
     lags = []
-    while out("blocked")[0] == 0.0 and rig.root.get_time() < t0 + 2.0:
+    while not rig.is_(MotionStatus.BLOCKED) and rig.root.get_time() < t0 + 2.0:
         rig.advance(0.01)
         lags.append(rig.lag())
-    assert out("blocked")[0] == 1.0 and out("at_target")[0] == 0.0 and out("ik_failed")[0] == 0.0
+    assert rig.is_(MotionStatus.BLOCKED)
     # flagged as the lag passed 1 cm: the samples (10 ms apart, not in step with the
     # controller's ticks) saw it under 1 cm before, and close to it at the end
     assert max(lags[:-2]) <= 0.01 and 0.008 < max(lags) < 0.013
-    assert "blocked" in rig.ctrl.last_reason
+    assert "blocked" in rig.reason()
     q_hold = out("iiwa_position").copy()
     rig.advance(0.5)
     np.testing.assert_allclose(out("iiwa_position"), q_hold)  # holds, does not push on
@@ -352,9 +386,9 @@ def test_an_arm_blocked_off_its_pads_stops_and_says_so():
     # back to the free cell
     rig.command([0.55, 0.20, TIP_Z])
     rig.advance(0.02)
-    assert out("blocked")[0] == 0.0
+    assert rig.is_(MotionStatus.MOVING)
     rig.finish_move()
-    assert out("at_target")[0] == 1.0
+    assert rig.is_(MotionStatus.AT_TARGET)
 
 
 def test_a_deflected_arm_plans_its_next_move_from_where_it_is_and_a_stop_short_is_blocked():
@@ -365,22 +399,22 @@ def test_a_deflected_arm_plans_its_next_move_from_where_it_is_and_a_stop_short_i
     rig.command([0.62, 0.20, TIP_Z])
     while rig.lag() < 0.005:
         rig.advance(0.01)
-    assert out("blocked")[0] == 0.0
+    assert not rig.is_(MotionStatus.BLOCKED)
     rig.command([0.55, 0.20, TIP_Z])
     q_cmd_before = out("iiwa_position").copy()
     rig.advance(0.01)
-    first = rig.ctrl.trajectory(rig.ctrl_ctx).rows[0, :7]
+    first = rig.ctrl.reference(rig.ctrl_ctx).q_start
     # the new move starts within a tick's motion of the measured arm, not at the commanded one, 5 mm on
     assert np.linalg.norm(tip_of(first) - tip_of(rig.q_meas())) < 2e-3
     assert np.linalg.norm(tip_of(first) - tip_of(q_cmd_before)) > 3e-3
     rig.finish_move()
-    assert out("at_target")[0] == 1.0
+    assert rig.is_(MotionStatus.AT_TARGET)
     # a target 4 mm inside the block: the lag never reaches 1 cm, but the tip
     # stops short of the target, and settle_time after the move that is blocked too
     rig.command([0.57 - 0.014 + 0.004, 0.20, TIP_Z])
     rig.advance(0.02)
-    end = rig.ctrl.trajectory(rig.ctrl_ctx).end_time
+    end = rig.ctrl.reference(rig.ctrl_ctx).end_time
     rig.sim.AdvanceTo(end + 0.4)
-    assert out("blocked")[0] == 0.0 and out("at_target")[0] == 0.0
+    assert rig.is_(MotionStatus.MOVING)
     rig.sim.AdvanceTo(end + 0.6)
-    assert out("blocked")[0] == 1.0 and "blocked" in rig.ctrl.last_reason
+    assert rig.is_(MotionStatus.BLOCKED) and "blocked" in rig.reason()
