@@ -79,14 +79,69 @@ def test_recording_shows_robot_and_grid_in_a_browser(run, tmp_path):
     assert m["spread"] > 0.1
 
 
-def test_closed_loop_diagram_names_every_system_and_wire():
+def test_the_final_grids_are_vision_plus_every_logged_measurement(run):
+    """Replays Eq. 2 from the log over the saved vision grids: a dropped
+    no-contact update, a measurement charged to another cell or a fine grid
+    left behind fails here."""
+    out, m = run
+    from scenex_drake.core.grid import TwoLevelGrid
+    from scenex_drake.sim.closed_loop import world_grid_spec
+
+    sc = load_scenario(SCENE)
+    saved = np.load(out / "grids.npz")
+    grids = TwoLevelGrid(world_grid_spec(sc), sc.grid.fine_factor)
+    grids.coarse.logodds, grids.coarse.observed = saved["vision_coarse_logodds"].copy(), saved["vision_coarse_known"]
+    grids.fine.logodds, grids.fine.observed = saved["vision_fine_logodds"].copy(), saved["vision_fine_known"]
+    for r in m["measurements"]:
+        grids.add_cell_logodds(*r["cell"], r["log_p_occ"] - r["log_p_emp"])
+    assert sum(not r["contact"] for r in m["measurements"]) >= 8
+    np.testing.assert_allclose(saved["final_coarse_logodds"], grids.coarse.logodds, atol=1e-9)
+    np.testing.assert_array_equal(saved["final_coarse_known"], grids.coarse.observed)
+    np.testing.assert_allclose(saved["final_fine_logodds"], grids.fine.logodds, atol=1e-9)
+    np.testing.assert_array_equal(saved["final_fine_known"], grids.fine.observed)
+    # every measured cell moved the way its reading says
+    for r in m["measurements"]:
+        assert (r["log_p_occ"] > r["log_p_emp"]) == r["contact"]
+
+
+def test_closed_loop_wiring():
+    """Where every input of the touch systems comes from, by system and port
+    name: a swapped or missing wire fails."""
+    from scenex_drake.sim.closed_loop import build_closed_loop
+
+    loop = build_closed_loop(load_scenario(SCENE), None, strategy="stc", budget=1)
+    source = {}
+    for (dst, dst_port), (src, src_port) in loop.diagram.connection_map().items():
+        source[(dst.get_name(), dst.get_input_port(dst_port).get_name())] = (
+            src.get_name(), src.get_output_port(src_port).get_name())
+    expected = {
+        ("grid_estimator", "vision_grid"): ("grid_projection", "vision_grid"),
+        ("grid_estimator", "measurement"): ("exploration_planner", "measurement"),
+        ("gp_predictor", "coarse_grid"): ("grid_estimator", "coarse_grid"),
+        ("exploration_planner", "coarse_grid"): ("grid_estimator", "coarse_grid"),
+        ("exploration_planner", "gp_prediction"): ("gp_predictor", "prediction"),
+        ("exploration_planner", "haptic"): ("contact_detector", "haptic"),
+        ("exploration_planner", "controller_status"): ("fingertip_controller", "status"),
+        ("fingertip_controller", "fingertip_target"): ("exploration_planner", "fingertip_target"),
+        ("fingertip_controller", "iiwa_state"): ("station", "iiwa_state"),
+        ("station", "iiwa_state_desired"): ("fingertip_controller", "iiwa_state_desired"),
+        ("station", "iiwa_acceleration_desired"): ("fingertip_controller", "iiwa_acceleration_desired"),
+        ("tactile_array", "contact_results"): ("station", "contact_results"),
+        ("tactile_array", "body_poses"): ("station", "body_poses"),
+        ("contact_detector", "proximal_pressure"): ("tactile_array", "proximal_pressure"),
+        ("contact_detector", "distal_pressure"): ("tactile_array", "distal_pressure"),
+    }
+    touch = ("grid_estimator", "gp_predictor", "exploration_planner", "fingertip_controller", "tactile_array",
+             "contact_detector")
+    got = {k: v for k, v in source.items() if k[0] in touch or k in expected}
+    assert got == expected
+
+
+def test_closed_loop_diagram_draws_every_system():
     from scenex_drake.sim.diagram_cli import closed_loop_dot
 
     dot = closed_loop_dot(load_scenario(SCENE))
     for name in ("station", "stereo_depth", "segmentation", "cloud_aggregator", "grid_projection",
-                 "grid_estimator", "gp_predictor", "exploration_planner", "fingertip_ik_controller",
-                 "tactile_array", "contact_detector", "haptic"):
+                 "grid_estimator", "gp_predictor", "exploration_planner", "fingertip_controller",
+                 "tactile_array", "contact_detector"):
         assert name in dot, name
-    for port in ("p_WF_desired", "motion_yaw", "vision_grid", "coarse_grid", "gp_variance", "measurement",
-                 "iiwa_position", "at_target", "ik_failed", "blocked", "proximal_pressure", "distal_pressure"):
-        assert port in dot, port

@@ -88,8 +88,8 @@ def test_false_contact_rate_over_1000_no_contact_frames():
     calibrated = cal_log.FindLog(ctx).data()[0] > 0
     frames = flags[:, calibrated]
     assert frames.shape[1] >= n_frames
-    rate = frames.any(axis=0).mean()
-    assert rate <= 0.01
+    # phi is the (1 - 1e-6) quantile of the profile's distances: over 1000 frames not one may fire
+    assert int(frames.any(axis=0).sum()) == 0
     assert ta.GetOutputPort("distal_pressure").Eval(ta.GetMyContextFromRoot(ctx)).std() == pytest.approx(200, rel=0.2)
 
 
@@ -204,12 +204,20 @@ def test_min_consecutive_frames_rejects_a_lone_outlier():
     assert _out(det, ctx, "fired_pad")[0] == -1.0
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_occ == pytest.approx(p_emp)                    # and it is no evidence either way
+    h = _out(det, ctx, "haptic")
+    assert h.calibrated and not h.contact and h.log_p_occ == h.log_p_emp
     event(0.1)                                              # the detector ticks: the frame is counted once
     assert _out(det, ctx, "contact")[0] == 0.0
     det.GetInputPort("a_pressure").FixValue(ctx, outlier + [0.5, -0.3])
     assert _out(det, ctx, "contact")[0] == 1.0              # a second exceeding frame: contact
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_occ > p_emp
+    h = _out(det, ctx, "haptic")
+    assert h.contact and h.pad == 0 and h.log_p_occ > h.log_p_emp
+    # a press thousands of sigmas out: linear likelihoods underflow, the log ones stay finite
+    det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0) + [1e4 * frames[:, 0].std(ddof=1), 0.0])
+    h = _out(det, ctx, "haptic")
+    assert h.contact and np.isfinite(h.log_p_occ) and np.isfinite(h.log_p_emp) and h.log_p_emp < -1e3
     det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0))
     event(0.11)
     det.GetInputPort("a_pressure").FixValue(ctx, outlier)

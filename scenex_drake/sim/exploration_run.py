@@ -5,6 +5,8 @@ Files written to the output folder:
 * ``measurements.jsonl``: one JSON object per haptic measurement, appended
   as soon as the GP reflects it (an interrupted run keeps them);
 * ``metrics.json``: the summary (see :func:`run_exploration`);
+* ``grids.npz``: the planning and fine grids (log-odds, known masks) after
+  vision (``vision_*``) and at the end (``final_*``);
 * ``grid_vision.png``, ``grid_final.png``, ``grid_gp_mean.png``,
   ``grid_gp_variance.png`` (and ``grid_fine_*.png``);
 * ``recording.html``: a self-contained Meshcat replay (when recording).
@@ -30,7 +32,7 @@ from scenex_drake.sim.vision import observe_scene
 from scenex_drake.systems.messages import PlannerStatus
 
 #: files of a run (removed from the output folder when a new run starts there)
-RESULT_FILES = ("metrics.json", "measurements.jsonl", "recording.html")
+RESULT_FILES = ("metrics.json", "measurements.jsonl", "recording.html", "grids.npz")
 
 #: simulated seconds allowed per measurement of the budget, and for start-up
 SECONDS_PER_MEASUREMENT = 6.0
@@ -59,8 +61,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     Returns:
         The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
-        ``measurements`` [{index, sim_time, cell, contact, og_auc, gp_auc,
-        max_object_shift_m}],
+        ``measurements`` [{index, sim_time, cell, contact, log_p_occ,
+        log_p_emp (the sensor model of Eq. 2), og_auc, gp_auc, max_object_shift_m}],
         ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
         ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
     """
@@ -115,6 +117,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         gp.fit_grid(grids.coarse.prob(), grids.coarse.observed, rng=np.random.default_rng(scenario.exploration.seed))
         gp_var = np.reshape(gp.predict()[1], shape)
         gp_p = np.reshape(gp.prob(), shape)
+    np.savez_compressed(out / "grids.npz", **_grid_arrays("vision", vis), **_grid_arrays("final", grids))
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
     final_gp = _grid_auc(gp_p, loop.truth)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
@@ -151,6 +154,11 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     }
     (out / "metrics.json").write_text(jsonio.dumps(metrics, indent=1))
     return metrics
+
+
+def _grid_arrays(prefix: str, grids) -> dict:
+    return {f"{prefix}_coarse_logodds": grids.coarse.logodds, f"{prefix}_coarse_known": grids.coarse.observed,
+            f"{prefix}_fine_logodds": grids.fine.logodds, f"{prefix}_fine_known": grids.fine.observed}
 
 
 def prepare_out_dir(out_dir) -> Path:
@@ -209,7 +217,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
         m = planner.GetOutputPort("measurement").Eval(p_ctx)
         if m.seq > state["last_seq"]:
             pending[m.seq] = {"index": m.seq, "sim_time": m.time, "cell": [int(m.cell[0]), int(m.cell[1])],
-                              "contact": bool(m.contact)}
+                              "contact": bool(m.contact), "log_p_occ": m.log_p_occ, "log_p_emp": m.log_p_emp}
             state["last_seq"] = m.seq
         if pending:
             pred = gp.GetOutputPort("prediction").Eval(g_ctx)

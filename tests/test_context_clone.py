@@ -1,0 +1,59 @@
+"""Every mutable thing lives in the Context: a closed-loop context cloned in
+the middle of a run and advanced beside the original gives the same run."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import InitializeParams, Simulator
+
+from scenex_drake.sim.closed_loop import build_closed_loop
+from scenex_drake.sim.scenario import load_scenario
+from scenex_drake.sim.vision import observe_scene
+
+SCENE = Path(__file__).parent / "data" / "small_closed_loop.yaml"
+
+
+def _snapshot(loop, context):
+    est = loop.grid_estimator
+    grids = est.grids_from_context(est.GetMyContextFromRoot(context))
+    p_ctx = loop.planner.GetMyContextFromRoot(context)
+    station = loop.station.diagram
+    return {
+        "coarse": grids.coarse.logodds.copy(),
+        "fine": grids.fine.logodds.copy(),
+        "measurement": loop.planner.GetOutputPort("measurement").Eval(p_ctx),
+        "status": loop.planner.GetOutputPort("status").Eval(p_ctx),
+        "gp": loop.gp_predictor.GetOutputPort("prediction").Eval(loop.gp_predictor.GetMyContextFromRoot(context)),
+        "iiwa": station.GetOutputPort("iiwa_state").Eval(station.GetMyContextFromRoot(context)).copy(),
+    }
+
+
+@pytest.mark.slow
+def test_a_cloned_context_runs_the_same_exploration():
+    scenario = load_scenario(SCENE)
+    loop = build_closed_loop(scenario, None, strategy="stc", budget=12)
+    diagram = loop.diagram
+    context = diagram.CreateDefaultContext()
+    station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
+    loop.station.diagram.GetInputPort("head_position").FixValue(
+        station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
+    observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=False, keep_images=False)
+    original = Simulator(diagram, context)
+    original.Initialize()
+    original.AdvanceTo(6.0)
+    mid = _snapshot(loop, context)
+    assert mid["status"].n_measurements >= 2   # the clone is taken in the middle of the touch phase
+    clone_ctx = context.Clone()
+    clone = Simulator(diagram, clone_ctx)
+    clone.Initialize(InitializeParams(suppress_initialization_events=True))  # it is mid-run, not a new start
+    original.AdvanceTo(9.0)
+    clone.AdvanceTo(9.0)
+    a, b = _snapshot(loop, context), _snapshot(loop, clone_ctx)
+    assert a["status"].n_measurements > mid["status"].n_measurements   # both went on measuring ...
+    assert a["measurement"] == b["measurement"] and a["status"] == b["status"]   # ... identically
+    np.testing.assert_array_equal(a["coarse"], b["coarse"])
+    np.testing.assert_array_equal(a["fine"], b["fine"])
+    np.testing.assert_allclose(a["gp"].probability, b["gp"].probability, atol=1e-12)
+    np.testing.assert_allclose(a["iiwa"], b["iiwa"], atol=1e-9)
+    assert a["gp"].version == b["gp"].version
