@@ -26,11 +26,11 @@ from tqdm import tqdm
 
 def _ik_bench(n_moves: int, seed: int):
     from scenex_drake.sim.scenario import Scenario
+    from scenex_drake.sim.closed_loop import make_fingertip_ik
     from scenex_drake.sim.station import make_arm_plant
-    from scenex_drake.systems.ik_controller import FingertipIk
 
     sc = Scenario()
-    ik = FingertipIk.for_arm_plant(make_arm_plant(sc), q_nominal=sc.robot.iiwa_q0)
+    ik = make_fingertip_ik(make_arm_plant(sc), sc)
     rng = np.random.default_rng(seed)
     z = sc.table.height + sc.exploration.fingertip_height
     q = ik.solve([0.55, 0.0, z], 0.0, ik.q_nominal).q
@@ -69,8 +69,10 @@ def _sim_bench(n_moves: int):
     from pydrake.systems.primitives import ConstantVectorSource
 
     from scenex_drake.sim.scenario import Scenario
+    from scenex_drake.sim.closed_loop import make_fingertip_ik
     from scenex_drake.sim.station import build_station, make_arm_plant
-    from scenex_drake.systems.ik_controller import FingertipIk, FingertipIkController
+    from scenex_drake.systems.fingertip_controller import FingertipController
+    from scenex_drake.systems.messages import FingertipTarget, MotionStatus
 
     sc = Scenario()
     z = sc.table.height + sc.exploration.fingertip_height
@@ -78,20 +80,20 @@ def _sim_bench(n_moves: int):
 
     def build(with_ik: bool):
         builder = DiagramBuilder()
-        station = build_station(sc)
+        station = build_station(sc, arm_command="state_and_acceleration" if with_ik else "position")
         builder.AddSystem(station.diagram)
         head = builder.AddSystem(ConstantVectorSource(sc.head.pan_tilt(sc.head.fixations[0])))
         builder.Connect(head.get_output_port(), station.diagram.GetInputPort("head_position"))
         ctrl = None
         if with_ik:
-            ik = FingertipIk.for_arm_plant(station.arm_plant, q_nominal=sc.robot.iiwa_q0)
-            ctrl = builder.AddSystem(FingertipIkController(ik, tip_speed=sc.exploration.speed))
-            builder.Connect(ctrl.GetOutputPort("iiwa_position"), station.diagram.GetInputPort("iiwa_position"))
+            ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(station.arm_plant, sc),
+                                                         tip_speed=sc.exploration.speed))
+            for name in ("iiwa_state_desired", "iiwa_acceleration_desired"):
+                builder.Connect(ctrl.GetOutputPort(name), station.diagram.GetInputPort(name))
             builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
-            builder.ExportInput(ctrl.GetInputPort("p_WF_desired"), "p_WF_desired")
-            builder.ExportInput(ctrl.GetInputPort("motion_yaw"), "motion_yaw")
+            builder.ExportInput(ctrl.GetInputPort("fingertip_target"), "fingertip_target")
         else:  # hold the arm where the sweep starts: the same contact queries near the table
-            ik = FingertipIk.for_arm_plant(station.arm_plant, q_nominal=sc.robot.iiwa_q0)
+            ik = make_fingertip_ik(station.arm_plant, sc)
             q_start = ik.solve(cells[0], 0.0, ik.q_nominal).q
             q0 = builder.AddSystem(ConstantVectorSource(q_start))
             builder.Connect(q0.get_output_port(), station.diagram.GetInputPort("iiwa_position"))
@@ -101,18 +103,18 @@ def _sim_bench(n_moves: int):
     sim = Simulator(diagram)
     root = sim.get_mutable_context()
     ctx = ctrl.GetMyContextFromRoot(root)
-    diagram.GetInputPort("motion_yaw").FixValue(root, [0.0])
-    diagram.GetInputPort("p_WF_desired").FixValue(root, cells[0])
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget(tuple(cells[0]), 0.0))
     t0 = time.perf_counter()
     sim.AdvanceTo(0.02)
-    sim.AdvanceTo(ctrl.trajectory(ctx).end_time + 0.1)
+    sim.AdvanceTo(ctrl.reference(ctx).end_time + 0.1)
     for p in tqdm(cells[1:], desc="sim moves"):
-        diagram.GetInputPort("p_WF_desired").FixValue(root, p)
+        diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget(tuple(p), 0.0))
         sim.AdvanceTo(root.get_time() + 0.02)
-        t_give_up = ctrl.trajectory(ctx).end_time + 2.0
-        while ctrl.GetOutputPort("at_target").Eval(ctx)[0] < 0.5 and root.get_time() < t_give_up:
-            if ctrl.GetOutputPort("ik_failed").Eval(ctx)[0] > 0.5 or ctrl.GetOutputPort("blocked").Eval(ctx)[0] > 0.5:
-                print(f"bench_ik_overlay: move to {np.round(p, 3).tolist()} not made: {ctrl.last_reason}", file=sys.stderr)
+        t_give_up = ctrl.reference(ctx).end_time + 2.0
+        while ctrl.GetOutputPort("status").Eval(ctx).status != MotionStatus.AT_TARGET and root.get_time() < t_give_up:
+            report = ctrl.GetOutputPort("status").Eval(ctx)
+            if report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED):
+                print(f"bench_ik_overlay: move to {np.round(p, 3).tolist()} not made: {report.reason}", file=sys.stderr)
                 break
             sim.AdvanceTo(root.get_time() + 0.05)
     wall_ik, sim_t = time.perf_counter() - t0, root.get_time()
@@ -121,7 +123,7 @@ def _sim_bench(n_moves: int):
     sim2 = Simulator(diagram2)
     station2 = diagram2.GetSubsystemByName("station")
     plant2 = station2.GetSubsystemByName("plant")
-    ik2 = FingertipIk.for_arm_plant(make_arm_plant(sc), q_nominal=sc.robot.iiwa_q0)
+    ik2 = make_fingertip_ik(make_arm_plant(sc), sc)
     plant2.SetPositions(plant2.GetMyMutableContextFromRoot(sim2.get_mutable_context()),
                         plant2.GetModelInstanceByName("iiwa14"), ik2.solve(cells[0], 0.0, ik2.q_nominal).q)
     t0 = time.perf_counter()
@@ -141,6 +143,7 @@ def _overlay_bench(n_publishes: int, seed: int):
     from scenex_drake.core.grid import GridSpec
     from scenex_drake.sim.scenario import Scenario
     from scenex_drake.systems.meshcat_overlay import MeshcatOverlay
+    from scenex_drake.systems.messages import GpPrediction, GridBelief, HapticMeasurement, PlannedPath
 
     sc = Scenario()
     s = sc.grid.coarse_spec()
@@ -155,7 +158,7 @@ def _overlay_bench(n_publishes: int, seed: int):
             sizes["none"] = base
             continue
         t0 = time.perf_counter()
-        overlay = MeshcatOverlay(meshcat, spec, sc.table.height, max_path_output=64)
+        overlay = MeshcatOverlay(meshcat, spec, sc.table.height)
         t_create = time.perf_counter() - t0
         builder = DiagramBuilder()
         builder.AddSystem(overlay)
@@ -166,12 +169,14 @@ def _overlay_bench(n_publishes: int, seed: int):
         for k in tqdm(range(n_publishes), desc="overlay publishes"):
             cell = rng.integers(n)  # one measurement per publish, as in the closed loop
             known[cell], p[cell] = 1.0, rng.choice([0.05, 0.95])
-            overlay.GetInputPort("coarse_grid").FixValue(ctx, np.concatenate([p, known]))
-            overlay.GetInputPort("gp_probability").FixValue(ctx, rng.random(n))
-            overlay.GetInputPort("gp_variance").FixValue(ctx, rng.random(n))
+            overlay.GetInputPort("coarse_grid").FixValue(
+                ctx, GridBelief(p.reshape(spec.shape), known.reshape(spec.shape) > 0.5, k))
+            overlay.GetInputPort("gp_prediction").FixValue(ctx, GpPrediction(
+                rng.random(spec.shape), rng.random(spec.shape), rng.random(spec.shape), k))
             rc = np.column_stack([rng.integers(spec.rows, size=40), rng.integers(spec.cols, size=40)])
-            overlay.GetInputPort("path").FixValue(ctx, np.concatenate([[40], rc.ravel(), -np.ones(48)]))
-            overlay.GetInputPort("measurement").FixValue(ctx, [k + 1, *rc[0], k % 5 == 0, 0.9, 0.1])
+            overlay.GetInputPort("path").FixValue(ctx, PlannedPath(rc))
+            overlay.GetInputPort("measurement").FixValue(
+                ctx, HapticMeasurement(k + 1, tuple(rc[0]), k % 5 == 0, math.log(0.9), math.log(0.1)))
             sim.get_mutable_context().SetTime(0.25 * k)
             t0 = time.perf_counter()
             overlay.ForcedPublish(ctx)

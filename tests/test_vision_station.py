@@ -8,6 +8,7 @@ from scenex_drake.core.grid import expit
 from scenex_drake.sim.scenario import load_scenario
 from scenex_drake.sim.vision import fixations_on_objects, object_footprints, run_vision, save_run, summarize
 from scenex_drake.systems.grid_estimator import GridEstimator
+from scenex_drake.systems.messages import HapticMeasurement
 from scenex_drake.vision.projection import pack_grid
 from scenex_drake.vision.report import UNKNOWN_RGB
 
@@ -66,14 +67,13 @@ def test_grid_outputs_feed_the_grid_estimator(demo):
     est = GridEstimator(scenario.grid.coarse_spec(), scenario.grid.fine_factor)
     ectx = est.CreateDefaultContext()
     est.GetInputPort("vision_grid").FixValue(ectx, vg)
-    est.GetInputPort("measurement").FixValue(ectx, np.zeros(6))
+    est.GetInputPort("measurement").FixValue(ectx, HapticMeasurement())
     force_discrete_update_periodic(est, ectx)
     fine = est.GetOutputPort("fine_grid").Eval(ectx)
-    n = run.fine.spec.size
-    assert np.allclose(fine[:n], expit(run.fine.logodds.ravel()))
-    assert np.array_equal(fine[n:] > 0.5, run.fine.observed.ravel())
+    assert np.allclose(fine.prob, expit(run.fine.logodds))
+    assert np.array_equal(fine.known, run.fine.observed)
     coarse = est.GetOutputPort("coarse_grid").Eval(ectx)
-    assert np.allclose(coarse[: run.coarse.spec.size], run.coarse.prob().ravel())
+    assert np.allclose(coarse.prob, run.coarse.prob())
 
 
 def force_discrete_update_periodic(system, context):
