@@ -130,6 +130,8 @@ def test_closed_loop_wiring():
         ("tactile_array", "body_poses"): ("station", "body_poses"),
         ("contact_detector", "proximal_pressure"): ("tactile_array", "proximal_pressure"),
         ("contact_detector", "distal_pressure"): ("tactile_array", "distal_pressure"),
+        ("contact_detector", "sample_index"): ("tactile_array", "sample_index"),
+        ("contact_detector", "body_poses"): ("station", "body_poses"),
     }
     touch = ("grid_estimator", "gp_predictor", "exploration_planner", "fingertip_controller", "tactile_array",
              "contact_detector")

@@ -44,6 +44,7 @@ def test_calibrates_then_reports_distances_and_likelihoods():
     # a frame at the mean of a, and 12 sigma off on b's first taxel
     ha = fa.mean(axis=0)
     hb = fb.mean(axis=0) + np.array([12.0 * fb[:, 0].std(ddof=1), 0.0])
+    ctx.SetTime(0.11)  # the next sample
     det.GetInputPort("a_pressure").FixValue(ctx, ha)
     det.GetInputPort("b_pressure").FixValue(ctx, hb)
     d = _out(det, ctx, "distances")
@@ -59,11 +60,12 @@ def test_calibrates_then_reports_distances_and_likelihoods():
     assert _out(det, ctx, "contact")[0] == 0.0 and _out(det, ctx, "fired_pad")[0] == -1.0
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_emp == pytest.approx(1.0, abs=1e-9) and p_occ < p_emp
-    # a further calibration event changes nothing
-    before = [ctx.get_discrete_state(i).CopyToVector() for i in range(3)]
+    # a further event changes no profile (it only counts the frame)
+    before = [p.mean.copy() for p in det.profiles(ctx)], _out(det, ctx, "thresholds").copy()
     ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
-    for i in range(3):
-        np.testing.assert_array_equal(ctx.get_discrete_state(i).CopyToVector(), before[i])
+    for p, mean in zip(det.profiles(ctx), before[0]):
+        np.testing.assert_array_equal(p.mean, mean)
+    np.testing.assert_array_equal(_out(det, ctx, "thresholds"), before[1])
 
 
 def test_bad_arguments():
@@ -208,19 +210,31 @@ def test_min_consecutive_frames_rejects_a_lone_outlier():
     assert h.calibrated and not h.contact and h.log_p_occ == h.log_p_emp
     event(0.1)                                              # the detector ticks: the frame is counted once
     assert _out(det, ctx, "contact")[0] == 0.0
-    det.GetInputPort("a_pressure").FixValue(ctx, outlier + [0.5, -0.3])
+    event(0.1)                                              # an identical tick on the same frame counts nothing
+    assert _out(det, ctx, "contact")[0] == 0.0
+    ctx.SetTime(0.11)                                       # the next frame (sample index 11) ...
+    det.GetInputPort("a_pressure").FixValue(ctx, outlier)   # ... identical to the last: still a second frame
     assert _out(det, ctx, "contact")[0] == 1.0              # a second exceeding frame: contact
     p_occ, p_emp = _out(det, ctx, "likelihoods")
     assert p_occ > p_emp
     h = _out(det, ctx, "haptic")
     assert h.contact and h.pad == 0 and h.log_p_occ > h.log_p_emp
+    event(0.11)
+    touch = _out(det, ctx, "haptic").last_touch             # latched when the detector ticks on it
+    assert touch.count == 1 and touch.frame == 11 and touch.time == pytest.approx(0.11) and touch.pad == 0
+    det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0))
+    ctx.SetTime(0.12)
+    event(0.12)
+    kept = _out(det, ctx, "haptic").last_touch                # kept after the contact is over
+    assert (kept.count, kept.frame, kept.log_p_occ) == (touch.count, touch.frame, touch.log_p_occ)
+    ctx.SetTime(0.13)
+    det.GetInputPort("a_pressure").FixValue(ctx, outlier)
+    assert _out(det, ctx, "contact")[0] == 0.0              # the run starts again
     # a press thousands of sigmas out: linear likelihoods underflow, the log ones stay finite
+    event(0.13)
+    ctx.SetTime(0.14)
     det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0) + [1e4 * frames[:, 0].std(ddof=1), 0.0])
     h = _out(det, ctx, "haptic")
     assert h.contact and np.isfinite(h.log_p_occ) and np.isfinite(h.log_p_emp) and h.log_p_emp < -1e3
-    det.GetInputPort("a_pressure").FixValue(ctx, frames.mean(axis=0))
-    event(0.11)
-    det.GetInputPort("a_pressure").FixValue(ctx, outlier)
-    assert _out(det, ctx, "contact")[0] == 0.0              # the run starts again
     with pytest.raises(ScenexError, match="min_consecutive"):
         ContactDetector({"a": 2}, min_consecutive=0)

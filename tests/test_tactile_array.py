@@ -28,7 +28,7 @@ def test_ports_and_names():
     _, _, ta, _, _ = build_rig(detector=False)
     assert ta.get_name() == "tactile_array"
     assert [ta.get_output_port(i).get_name() for i in range(ta.num_output_ports())] == [
-        "proximal_pressure", "distal_pressure"]
+        "proximal_pressure", "distal_pressure", "sample_index"]
     assert ta.GetOutputPort("proximal_pressure").size() == 84
     assert ta.GetOutputPort("distal_pressure").size() == 78
     assert [(p.geometry, p.rows, p.cols) for p in finger_pads("f3")] == [

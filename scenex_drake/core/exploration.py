@@ -193,9 +193,15 @@ def start_cell(truth: np.ndarray, start="top_left") -> tuple[int, int]:
 
 def gp_map_probability(gp_prob: np.ndarray, grid: OccupancyGrid, mode: str) -> np.ndarray:
     """The GP-predicted map scored against the ground truth (see ExplorationConfig.gp_map)."""
+    return gp_map_from(gp_prob, grid.prob(), grid.observed, mode)
+
+
+def gp_map_from(gp_prob, og_prob, known, mode: str = "fill_unknown") -> np.ndarray:
+    """The GP-predicted map from the GP's P(occ) and the OG's P(occ) and known
+    mask: the one definition both the benchmark and the Drake run score."""
     if mode == "gp":
-        return gp_prob
-    return np.where(grid.observed, grid.prob(), gp_prob)
+        return np.asarray(gp_prob)
+    return np.where(np.asarray(known, bool), og_prob, gp_prob)
 
 
 class GpTracker:

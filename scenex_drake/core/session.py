@@ -134,11 +134,20 @@ class ExplorationSession:
     def moving(self) -> bool:
         return not (self.done or self.needs_plan or self.path_idx >= self.path_len)
 
-    def on_measured(self, contact: bool, p_z_given_occ: float, p_z_given_emp: float) -> Measurement:
-        """The finger swept into the target cell and the detector gave z_t."""
+    def on_measured(self, contact: bool, p_z_given_occ: float, p_z_given_emp: float, cell=None) -> Measurement:
+        """The finger swept into the target cell and the detector gave z_t.
+
+        ``cell`` is where a contact was located (the cell holding the contact
+        point), when that is known and is not the arm's own cell; default the
+        target cell.
+        """
         if not self.moving():
             raise RuntimeError("on_measured called with no target cell")
         r, c = self.target_cell()
+        if contact and cell is not None:
+            cr, cc = int(cell[0]), int(cell[1])
+            if 0 <= cr < self.shape[0] and 0 <= cc < self.shape[1] and (cr, cc) != (self.row, self.col):
+                r, c = cr, cc
         self.seq += 1
         self.n_measurements += 1
         m = Measurement(self.seq, r, c, bool(contact), float(p_z_given_occ), float(p_z_given_emp))

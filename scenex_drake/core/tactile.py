@@ -200,3 +200,23 @@ def pressure_image(triangles, corner_pressures, grid: TaxelGrid, max_edge: float
     h = 0.25 * grid.pitch if max_edge is None else float(max_edge)
     c, a, p = subdivide_triangles(triangles, corner_pressures, h)
     return bin_faces(c, a, p, grid)
+
+
+def fired_centroid(frame, mean, std, grid: TaxelGrid, z: float = 3.0):
+    """Pressure-weighted centroid (x, y) in the pad frame P (m) of the taxels
+    that fired: those more than ``z`` noise standard deviations above their
+    no-contact mean, weighted by their excess pressure. None when none fired.
+
+    Args:
+        frame, mean, std: (rows * cols,) pressures (Pa), row-major.
+        grid: the pad's taxel layout.
+    """
+    excess = np.asarray(frame, dtype=float).ravel() - np.asarray(mean, dtype=float).ravel()
+    fired = excess > z * np.maximum(np.asarray(std, dtype=float).ravel(), 1e-12)
+    if not fired.any():
+        return None
+    idx = np.flatnonzero(fired)
+    rows, cols = np.divmod(idx, grid.cols)
+    centres = np.array([grid.taxel_center(r, c) for r, c in zip(rows, cols)])
+    w = excess[idx]
+    return (centres * w[:, None]).sum(axis=0) / w.sum()

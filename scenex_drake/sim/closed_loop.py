@@ -146,9 +146,13 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     sizes = {p.name: p.rows * p.cols for p in tactile.pads}
     detector = builder.AddSystem(ContactDetector(sizes, period=period, n_calibration=t.calibration_frames,
                                                  config=HapticConfig(quantile=t.phi_quantile),
-                                                 min_consecutive=t.consecutive_frames))
+                                                 min_consecutive=t.consecutive_frames,
+                                                 pad_frames=tactile.pad_frames(),
+                                                 pad_grids=[p.grid for p in tactile.pads]))
     for name in sizes:
         builder.Connect(tactile.GetOutputPort(f"{name}_pressure"), detector.GetInputPort(f"{name}_pressure"))
+    builder.Connect(tactile.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
+    builder.Connect(station.diagram.GetOutputPort("body_poses"), detector.GetInputPort("body_poses"))
     builder.Connect(detector.GetOutputPort("haptic"), planner.GetInputPort("haptic"))
 
     overlay = None

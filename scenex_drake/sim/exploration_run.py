@@ -23,6 +23,7 @@ from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
 
 from scenex_drake import jsonio
+from scenex_drake.core.exploration import ExplorationConfig, gp_map_from, gp_map_probability
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
@@ -33,6 +34,10 @@ from scenex_drake.systems.messages import PlannerStatus
 
 #: files of a run (removed from the output folder when a new run starts there)
 RESULT_FILES = ("metrics.json", "measurements.jsonl", "recording.html", "grids.npz")
+
+#: the GP map scored as ``gp_auc``: the same definition as the synthetic benchmark's
+#: (``core.exploration.gp_map_probability``: the OG on known cells, the GP's P(occ) on the unknown ones)
+GP_MAP = ExplorationConfig().gp_map
 
 #: simulated seconds allowed per measurement of the budget, and for start-up
 SECONDS_PER_MEASUREMENT = 6.0
@@ -119,7 +124,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         gp_p = np.reshape(gp.prob(), shape)
     np.savez_compressed(out / "grids.npz", **_grid_arrays("vision", vis), **_grid_arrays("final", grids))
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
-    final_gp = _grid_auc(gp_p, loop.truth)
+    final_gp = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), loop.truth)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
                   title=f"planning grid, final ({status.n_measurements} measurements, AUC {final_og:.3f})",
                   extent=extent_T)
@@ -224,7 +229,8 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
             ready = [s for s in pending if s <= pred.version]
             if ready:
                 grid = est.GetOutputPort("coarse_grid").Eval(e_ctx)
-                og, gpa = _grid_auc(grid.prob, loop.truth), _grid_auc(pred.probability, loop.truth)
+                og = _grid_auc(grid.prob, loop.truth)
+                gpa = _grid_auc(gp_map_from(pred.probability, grid.prob, grid.known, GP_MAP), loop.truth)
                 shift = max(_object_displacements(loop, root_context).values(), default=0.0)
                 for s in sorted(ready):
                     row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa, "max_object_shift_m": shift}

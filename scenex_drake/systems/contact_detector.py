@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from scenex_drake.core.haptic import (
@@ -12,8 +14,9 @@ from scenex_drake.core.haptic import (
     mahalanobis_cholesky,
     profile_threshold,
 )
+from scenex_drake.core.tactile import fired_centroid
 from scenex_drake.errors import ScenexError
-from scenex_drake.systems.messages import HapticReading, abstract_port_model
+from scenex_drake.systems.messages import HapticReading, TouchEvent, abstract_port_model
 
 
 class ContactDetector(LeafSystem):
@@ -34,6 +37,10 @@ class ContactDetector(LeafSystem):
 
     Input ports:
         <name>_pressure: BasicVector(k_i), pad i's taxel frame (Pa).
+        sample_index: BasicVector(1), the frames' sample index (the
+            TactileArray's); unconnected: the time in periods.
+        body_poses: list of RigidTransform X_WB per BodyIndex (optional), to
+            locate a contact in world.
 
     Output ports:
         haptic: HapticReading, the verdict with its log-likelihoods (what
@@ -57,6 +64,8 @@ class ContactDetector(LeafSystem):
         calibration_start: float | None = None,
         config: HapticConfig | None = None,
         min_consecutive: int = 1,
+        pad_frames=None,
+        pad_grids=None,
     ):
         """
         Args:
@@ -72,6 +81,10 @@ class ContactDetector(LeafSystem):
                 this many consecutive frames (1 = every frame on its own); a
                 lone outlier frame then reads as no contact with equal
                 likelihoods, i.e. no evidence either way.
+            pad_frames: (BodyIndex, X_BP) of each pad's frame P
+                (``TactileArray.pad_frames``) and pad_grids: their TaxelGrids;
+                with both (and ``body_poses`` connected) a confirmed contact
+                is located at the fired taxels' centroid, in world.
         """
         super().__init__()
         self.set_name("contact_detector")
@@ -92,17 +105,23 @@ class ContactDetector(LeafSystem):
         if start < 0:
             raise ScenexError(f"contact detector calibration_start must be >= 0 s, got {calibration_start!r}")
 
+        self._period = float(period)
+        self._pad_frames = list(pad_frames) if pad_frames is not None else None
+        self._pad_grids = list(pad_grids) if pad_grids is not None else None
         self._inputs = [self.DeclareVectorInputPort(f"{n}_pressure", k) for n, k in zip(self._names, self._sizes)]
-        # [frames collected, calibrated flag, consecutive exceeding frames up to the last counted one]
-        self._meta = self.DeclareDiscreteState(3)
-        # distances of the last counted frame: tells whether the current input was counted already
-        # (the tactile sampler and this system may tick at the same instant or one after the other)
-        self._last_d = self.DeclareDiscreteState(len(pad_sizes))
+        self._index_in = self.DeclareVectorInputPort("sample_index", 1)
+        self._poses_in = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        # [frames collected, calibrated flag, consecutive exceeding frames up to the last counted
+        #  frame, sample index of that frame, contacts confirmed]
+        self._meta = self.DeclareDiscreteState([0.0, 0.0, 0.0, -1.0, 0.0])
+        # the latest confirmed contact: [frame, time, pad, log P(h|occ), log P(h|emp), p_WC (3)]
+        self._latch = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, -1.0, 0.0, 0.0], np.full(3, np.nan)]))
         # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
         self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
 
-        deps = {self.input_port_ticket(p.get_index()) for p in self._inputs} | {self.xd_ticket()}
+        deps = ({self.input_port_ticket(p.get_index()) for p in self._inputs}
+                | {self.input_port_ticket(self._index_in.get_index()), self.time_ticket(), self.xd_ticket()})
         n = len(self._names)
         self.DeclareAbstractOutputPort("haptic", lambda: abstract_port_model(HapticReading()), self._calc_haptic,
                                        prerequisites_of_calc=deps)
@@ -124,10 +143,17 @@ class ContactDetector(LeafSystem):
         count, done = int(meta[0]), meta[1] > 0
         if done:
             # the input now is the frame the outputs have been reporting since the last event
-            ok, d, phi, _, _ = self._evaluate(context)
+            ok, d, phi, lo, le = self._evaluate(context)
             run = self._run_length(context, ok, d, phi)
-            discrete_state.set_value(self._meta, [count, 1.0, run])
-            discrete_state.set_value(self._last_d, d)
+            n_contacts = meta[4]
+            if run >= self._m > meta[2]:
+                # a contact is confirmed by this frame: latch it until the next one
+                i = int(np.argmax(lo - le))
+                n_contacts += 1
+                discrete_state.set_value(self._latch, np.concatenate(
+                    [[self._sample_index(context), self._sample_index(context) * self._period, i, lo[i], le[i]],
+                     self._contact_point(context, i)]))
+            discrete_state.set_value(self._meta, [count, 1.0, run, self._sample_index(context), n_contacts])
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
             s = discrete_state.get_mutable_value(idx)
@@ -143,7 +169,8 @@ class ContactDetector(LeafSystem):
                 s[o + k : o + k + k * k] = prof.chol.ravel()
                 s[-2] = profile_threshold(prof, self._cfg)
                 s[-1] = prof.shrinkage
-        discrete_state.set_value(self._meta, [count, 1.0 if count == self._n_cal else 0.0, 0.0])
+        discrete_state.set_value(self._meta, [count, 1.0 if count == self._n_cal else 0.0, 0.0,
+                                              self._sample_index(context), 0.0])
 
     def profiles(self, context) -> list[NoiseProfile] | None:
         """The fitted noise profiles, or None before calibration completes."""
@@ -175,13 +202,42 @@ class ContactDetector(LeafSystem):
         lo, le = log_likelihoods(d, phi, self._cfg)
         return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
 
+    def _sample_index(self, context) -> float:
+        """Sample index of the frame on the inputs: the sampler's when
+        ``sample_index`` is connected, else the time in periods."""
+        if self._index_in.HasValue(context):
+            return float(self._index_in.Eval(context)[0])
+        return float(round(context.get_time() / self._period))
+
     def _run_length(self, context, ok, d, phi) -> float:
-        """Consecutive exceeding frames ending with the current input frame."""
+        """Consecutive exceeding frames ending with the current input frame
+        (frames told apart by their sample index: the sampler and this
+        system may tick at the same instant or one after the other)."""
         if not (ok and np.any(d > phi)):
             return 0.0
-        run = context.get_discrete_state(self._meta).get_value()[2]
-        counted = np.array_equal(d, context.get_discrete_state(self._last_d).get_value())
-        return float(run if counted else run + 1.0)
+        meta = context.get_discrete_state(self._meta).get_value()
+        counted = self._sample_index(context) == meta[3]
+        return float(meta[2] if counted else meta[2] + 1.0)
+
+    def _contact_point(self, context, pad: int) -> np.ndarray:
+        """World point (m) of the fired taxels' centroid on ``pad``; NaN if unknown."""
+        if self._pad_frames is None or self._pad_grids is None or not self._poses_in.HasValue(context):
+            return np.full(3, np.nan)
+        profile = self.profiles(context)[pad]
+        std = np.sqrt(np.sum(profile.chol ** 2, axis=1))
+        xy = fired_centroid(self._inputs[pad].Eval(context), profile.mean, std, self._pad_grids[pad])
+        if xy is None:
+            return np.full(3, np.nan)
+        body_index, X_BP = self._pad_frames[pad]
+        X_WP = self._poses_in.Eval(context)[int(body_index)] @ X_BP
+        return np.asarray(X_WP @ np.array([xy[0], xy[1], 0.0]))
+
+    def last_touch(self, context) -> TouchEvent:
+        """The latest confirmed contact held in ``context``."""
+        meta = context.get_discrete_state(self._meta).get_value()
+        x = context.get_discrete_state(self._latch).get_value()
+        return TouchEvent(int(meta[4]), int(x[0]), float(x[1]), int(x[2]), float(x[3]), float(x[4]),
+                          tuple(float(v) for v in x[5:8]))
 
     def _confirmed(self, context, ok, d, phi) -> bool:
         """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""
@@ -200,7 +256,9 @@ class ContactDetector(LeafSystem):
 
     def _calc_haptic(self, context, output):
         ok, contact, pad, lo, le = self._verdict(context)
-        output.set_value(HapticReading(calibrated=ok, contact=contact, log_p_occ=lo, log_p_emp=le, pad=pad))
+        output.set_value(HapticReading(calibrated=ok, contact=contact, log_p_occ=lo, log_p_emp=le,
+                                       frame=int(self._sample_index(context)), pad=pad,
+                                       last_touch=self.last_touch(context)))
 
     def _calc_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)

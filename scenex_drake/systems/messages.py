@@ -45,6 +45,29 @@ class Shared:
 
 
 @dataclass(frozen=True)
+class TouchEvent:
+    """A confirmed contact, latched by the detector until the next one.
+
+    Attributes:
+        count: contacts confirmed so far (1, 2, ...); 0: none yet.
+        frame: sample index of the frame that confirmed it.
+        time: its sample time (s).
+        pad: index of the deciding pad.
+        log_p_occ, log_p_emp: the sensor model of that frame (Eq. 3).
+        p_WC: contact point in world (m): the pressure-weighted centroid of
+            the fired taxels, NaN when the pad's pose was not available.
+    """
+
+    count: int = 0
+    frame: int = -1
+    time: float = math.nan
+    pad: int = -1
+    log_p_occ: float = 0.0
+    log_p_emp: float = 0.0
+    p_WC: tuple = (math.nan, math.nan, math.nan)
+
+
+@dataclass(frozen=True)
 class HapticReading:
     """The contact detector's verdict on the current tactile frame (Sec. IV-B).
 
@@ -57,8 +80,8 @@ class HapticReading:
             space: for a hard press P(h | emp) underflows to 0 in linear space.
         frame: sample index of the tactile frame judged (-1 before any).
         pad: index of the deciding pad (-1 when there is no contact).
-        p_WC: contact point in world (m): the pressure-weighted taxel centroid
-            of the deciding pad when ``contact``; NaN otherwise.
+        last_touch: the latest confirmed contact, kept until the next one,
+            so that a reader polling slower than the sensor loses none.
     """
 
     calibrated: bool = False
@@ -67,7 +90,7 @@ class HapticReading:
     log_p_emp: float = 0.0
     frame: int = -1
     pad: int = -1
-    p_WC: tuple = (math.nan, math.nan, math.nan)
+    last_touch: TouchEvent = TouchEvent()
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,7 @@ class _State:
     yaw: float = 0.0
     age: int = 0
     last: HapticMeasurement = HapticMeasurement()
+    touches_seen: int = 0
 
 
 class ExplorationPlanner(LeafSystem):
@@ -125,6 +126,8 @@ class ExplorationPlanner(LeafSystem):
         s = copy.deepcopy(s)
         last = x.last
         h: HapticReading = self._haptic.Eval(context)
+        touch = h.last_touch
+        new_touch = touch.count > x.touches_seen  # latched: none is lost between two of our ticks
         ctrl: ControllerStatus = self._ctrl.Eval(context)
         about = ctrl.about(self._target(x))
         at_target = about and ctrl.status == MotionStatus.AT_TARGET
@@ -145,7 +148,10 @@ class ExplorationPlanner(LeafSystem):
                 rng = np.random.default_rng([self._seed, s.n_replans])
                 s.plan(self._planner, grid.prob, grid.known, var, rng)
         elif s.moving() and settled:
-            if h.contact:
+            if new_touch:
+                m = s.on_measured(True, 1.0, 1.0, cell=self._cell_of(touch.p_WC))
+                last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
+            elif h.contact:
                 last = self._measurement(s.on_measured(True, 1.0, 1.0), h, context)
             elif ik_failed:
                 s.on_unreachable()
@@ -158,11 +164,18 @@ class ExplorationPlanner(LeafSystem):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            new = _State(s, cell, yaw, 0, last)
+            new = _State(s, cell, yaw, 0, last, touch.count)
         else:
-            new = replace(x, session=s, age=x.age + 1, last=last)
+            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=touch.count)
         state.get_mutable_abstract_state(self._state).set_value(new)
         return EventStatus.Succeeded()
+
+    def _cell_of(self, p_W):
+        """The planning cell holding a world point, or None (unknown or off the grid)."""
+        if not all(math.isfinite(v) for v in p_W):
+            return None
+        r, c, inside = self._spec.cell_of(np.array([[p_W[0], p_W[1]]]))
+        return (int(r[0]), int(c[0])) if bool(inside[0]) else None
 
     @staticmethod
     def _measurement(m, h: HapticReading, context) -> HapticMeasurement:

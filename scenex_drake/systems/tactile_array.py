@@ -105,6 +105,7 @@ class TactileArray(LeafSystem):
     Output ports:
         <pad.name>_pressure: BasicVector(rows*cols), the pad's image in Pa,
             flattened row-major (row along the pad, column across).
+        sample_index: BasicVector(1), k of the frame held (sample time k * period).
     """
 
     def __init__(
@@ -161,6 +162,8 @@ class TactileArray(LeafSystem):
             idx = self.DeclareDiscreteState(pad.rows * pad.cols)
             self._state.append(idx)
             self.DeclareStateOutputPort(f"{pad.name}_pressure", idx)
+        self._index = self.DeclareDiscreteState([-1.0])
+        self.DeclareStateOutputPort("sample_index", self._index)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._sample)
         # the state is a valid sample (with noise) from t = 0 on
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
@@ -168,6 +171,13 @@ class TactileArray(LeafSystem):
     @property
     def pads(self):
         return self._pads
+
+    def pad_frames(self) -> list:
+        """(BodyIndex, X_BP) of each pad's frame P on its body, in ``pads`` order."""
+        out = [None] * len(self._pads)
+        for i, body_index, X_BP in self._by_geometry.values():
+            out[i] = (body_index, X_BP)
+        return out
 
     def images(self, contact_results: ContactResults, body_poses) -> list[np.ndarray]:
         """Noise-free pressure images (rows, cols) of every pad, in Pa.
@@ -215,8 +225,9 @@ class TactileArray(LeafSystem):
     def _sample(self, context, discrete_state):
         cr = self._contact_port.Eval(context)
         images = self.images(cr, lambda: self._poses_port.Eval(context))
+        k = int(round(context.get_time() / self._period))
+        discrete_state.set_value(self._index, [float(k)])
         if self._noise_std > 0:
-            k = int(round(context.get_time() / self._period))
             rng = np.random.default_rng((self._seed, k))
         for idx, img in zip(self._state, images):
             h = img.ravel()
