@@ -131,10 +131,17 @@ def test_closed_loop_wiring():
         ("contact_detector", "proximal_pressure"): ("tactile_array", "proximal_pressure"),
         ("contact_detector", "distal_pressure"): ("tactile_array", "distal_pressure"),
         ("contact_detector", "sample_index"): ("tactile_array", "sample_index"),
+        ("fingertip_controller", "haptic"): ("contact_detector", "haptic"),
+        ("fingertip_controller", "collision"): ("collision_detector", "haptic"),
+        ("fingertip_controller", "torque_external"): ("joint_torque_sensor", "torque_external"),
+        ("exploration_planner", "collision"): ("collision_detector", "haptic"),
+        ("joint_torque_sensor", "generalized_contact_forces"): ("station", "iiwa_generalized_contact_forces"),
+        ("collision_detector", "torque_external"): ("joint_torque_sensor", "torque_external"),
+        ("collision_detector", "sample_index"): ("joint_torque_sensor", "sample_index"),
         ("contact_detector", "body_poses"): ("station", "body_poses"),
     }
     touch = ("grid_estimator", "gp_predictor", "exploration_planner", "fingertip_controller", "tactile_array",
-             "contact_detector")
+             "contact_detector", "joint_torque_sensor", "collision_detector")
     got = {k: v for k, v in source.items() if k[0] in touch or k in expected}
     assert got == expected
 

@@ -55,7 +55,7 @@ def test_exported_ports_and_subsystems(held):
     assert outputs == {"iiwa_state", "head_state", "left_color_image", "right_color_image",
                        "left_depth_image", "right_depth_image", "left_label_image", "right_label_image",
                        "X_WC_left", "X_WC_right", "contact_results", "body_poses", "query_object",
-                       "plant_state"}
+                       "plant_state", "iiwa_generalized_contact_forces"}
     assert d.GetOutputPort("iiwa_state").size() == 14
     assert d.GetOutputPort("head_state").size() == 4
     for name in ("plant", "scene_graph", "iiwa_controller", "hand_controller", "camera_left", "camera_right"):

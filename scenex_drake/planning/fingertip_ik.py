@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, within_reach, wrap_angle
@@ -186,6 +187,20 @@ class FingertipIk:
                         seed = base.copy()
                         seed[-1] = q7
                         yield seed
+
+    def tip_force_from_torques(self, q_arm, tau) -> tuple[np.ndarray, float]:
+        """The force on the fingertip (world, N) that best explains the arm's
+        external joint torques ``tau`` (N m), tau = J_v(q)^T f, with J_v the
+        fingertip's translational Jacobian; and the share of |tau| it leaves
+        unexplained (near 0: the contact is at the fingertip; near 1: elsewhere)."""
+        self.plant.SetPositions(self.context, self._full_q(q_arm))
+        W = self.plant.world_frame()
+        J = self.plant.CalcJacobianTranslationalVelocity(self.context, JacobianWrtVariable.kV, self.frame_F,
+                                                         np.zeros(3), W, W)[:, self.arm_index]
+        tau = np.asarray(tau, dtype=float)
+        f, *_ = np.linalg.lstsq(J.T, tau, rcond=None)
+        norm = float(np.linalg.norm(tau))
+        return f, (float(np.linalg.norm(tau - J.T @ f)) / norm if norm > 0 else 1.0)
 
     def pad_yaw(self, q_arm) -> float:
         """Yaw (rad) the pads (fingertip +x) face at ``q_arm``."""

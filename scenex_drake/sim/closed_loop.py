@@ -31,6 +31,7 @@ from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim import models as M
 from scenex_drake.sim.station import Station, build_station
+from scenex_drake.sim.touch import add_collision_sensing, add_touch
 from scenex_drake.sim.vision import VisionSystems, add_vision, object_footprints
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.gp_predictor import GpPredictor
@@ -38,7 +39,7 @@ from scenex_drake.systems.grid_estimator import GridEstimator
 from scenex_drake.planning.fingertip_ik import FingertipIk
 from scenex_drake.systems.fingertip_controller import FingertipController
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
-from scenex_drake.systems.tactile_array import TactileArray, finger_pads
+from scenex_drake.systems.tactile_array import TactileArray
 
 #: period of the planner, grid estimator and GP predictor (s)
 LOOP_PERIOD = 0.02
@@ -137,23 +138,13 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
                     station.diagram.GetInputPort("iiwa_acceleration_desired"))
     builder.Connect(ctrl.GetOutputPort("status"), planner.GetInputPort("controller_status"))
 
-    period = 1.0 / t.sample_rate
-    tactile = builder.AddSystem(TactileArray(station.plant, station.scene_graph.model_inspector(),
-                                             finger_pads(M.EXPLORING_FINGER), period=period,
-                                             noise_std=t.noise_std, seed=t.seed))
-    builder.Connect(station.diagram.GetOutputPort("contact_results"), tactile.GetInputPort("contact_results"))
-    builder.Connect(station.diagram.GetOutputPort("body_poses"), tactile.GetInputPort("body_poses"))
-    sizes = {p.name: p.rows * p.cols for p in tactile.pads}
-    detector = builder.AddSystem(ContactDetector(sizes, period=period, n_calibration=t.calibration_frames,
-                                                 config=HapticConfig(quantile=t.phi_quantile),
-                                                 min_consecutive=t.consecutive_frames,
-                                                 pad_frames=tactile.pad_frames(),
-                                                 pad_grids=[p.grid for p in tactile.pads]))
-    for name in sizes:
-        builder.Connect(tactile.GetOutputPort(f"{name}_pressure"), detector.GetInputPort(f"{name}_pressure"))
-    builder.Connect(tactile.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
-    builder.Connect(station.diagram.GetOutputPort("body_poses"), detector.GetInputPort("body_poses"))
+    tactile, detector = add_touch(builder, station, t)
     builder.Connect(detector.GetOutputPort("haptic"), planner.GetInputPort("haptic"))
+    builder.Connect(detector.GetOutputPort("haptic"), ctrl.GetInputPort("haptic"))
+    torque, collision = add_collision_sensing(builder, station, t)
+    builder.Connect(collision.GetOutputPort("haptic"), ctrl.GetInputPort("collision"))
+    builder.Connect(collision.GetOutputPort("haptic"), planner.GetInputPort("collision"))
+    builder.Connect(torque.GetOutputPort("torque_external"), ctrl.GetInputPort("torque_external"))
 
     overlay = None
     if meshcat is not None:

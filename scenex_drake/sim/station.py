@@ -22,6 +22,8 @@ Exported ports:
         head_position: (2,) commanded head (pan, tilt) (rad).
     outputs:
         iiwa_state: (14,) iiwa [q (rad), v (rad/s)].
+        iiwa_generalized_contact_forces: (7,) contact forces at the iiwa's
+            joints (N m), from contact anywhere on the arm or the hand.
         head_state: (4,) head [pan, tilt, pan rate, tilt rate].
         left_color_image / right_color_image: ImageRgba8U (height x width x 4).
         left_depth_image / right_depth_image: ImageDepth32F (m; inf out of range).
@@ -329,6 +331,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     _add_cameras(builder, plant, scene_graph, head, scenario)
 
     builder.ExportOutput(plant.get_state_output_port(iiwa), "iiwa_state")
+    builder.ExportOutput(plant.get_generalized_contact_forces_output_port(iiwa), "iiwa_generalized_contact_forces")
     builder.ExportOutput(plant.get_state_output_port(head), "head_state")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")

@@ -1,4 +1,6 @@
-"""Wires the touch systems (TactileArray -> ContactDetector) onto a station."""
+"""Wires the touch systems onto a station: the pads (TactileArray -> ContactDetector)
+and collision sensing for the whole arm (JointTorqueSensor -> ContactDetector
+on the external joint torques)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,13 @@ from scenex_drake.sim import models as M
 from scenex_drake.sim.scenario import TouchConfig
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.tactile_array import TactileArray, finger_pads
+from scenex_drake.systems.torque_sensor import JointTorqueSensor
+
+#: the joint-torque sensor: sampling period (s) and noise per joint (N m); the
+#: LBR iiwa reports its external torques at 1 kHz, with an error of the order
+#: of 0.1-0.5 N m when its load model is right
+TORQUE_PERIOD = 0.005
+TORQUE_NOISE_STD = 0.05
 
 
 def haptic_config(touch: TouchConfig) -> HapticConfig:
@@ -42,10 +51,34 @@ def add_touch(builder: DiagramBuilder, station, touch: TouchConfig | None = None
     builder.Connect(station.diagram.GetOutputPort("body_poses"), tactile.GetInputPort("body_poses"))
     detector = builder.AddSystem(ContactDetector(
         {p.name: p.rows * p.cols for p in pads}, period=period, n_calibration=touch.calibration_frames,
-        config=haptic or haptic_config(touch)))
+        config=haptic or haptic_config(touch), min_consecutive=touch.consecutive_frames,
+        pad_frames=tactile.pad_frames(), pad_grids=[p.grid for p in pads]))
     for p in pads:
         builder.Connect(tactile.GetOutputPort(f"{p.name}_pressure"), detector.GetInputPort(f"{p.name}_pressure"))
+    builder.Connect(tactile.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
+    builder.Connect(station.diagram.GetOutputPort("body_poses"), detector.GetInputPort("body_poses"))
     return tactile, detector
+
+
+def add_collision_sensing(builder: DiagramBuilder, station, touch: TouchConfig | None = None,
+                          period: float = TORQUE_PERIOD, noise_std: float = TORQUE_NOISE_STD):
+    """Adds the arm's joint-torque sensor and a collision detector on it
+    (a noise profile calibrated at start-up, the same outlier test as the pads).
+
+    Returns:
+        (joint_torque_sensor, collision_detector), both added to ``builder``.
+    """
+    touch = touch or TouchConfig()
+    sensor = builder.AddSystem(JointTorqueSensor(7, period=period, noise_std=noise_std, seed=touch.seed))
+    builder.Connect(station.diagram.GetOutputPort("iiwa_generalized_contact_forces"),
+                    sensor.GetInputPort("generalized_contact_forces"))
+    detector = builder.AddSystem(ContactDetector(
+        {"torque_external": 7}, period=period, n_calibration=touch.calibration_frames,
+        config=haptic_config(touch), min_consecutive=touch.consecutive_frames,
+        name="collision_detector", port_suffix=""))
+    builder.Connect(sensor.GetOutputPort("torque_external"), detector.GetInputPort("torque_external"))
+    builder.Connect(sensor.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
+    return sensor, detector
 
 
 def sweep_trajectory(arm_plant, q_guess, p_start, p_end, t_start: float, speed: float,

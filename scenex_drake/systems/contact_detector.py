@@ -66,6 +66,8 @@ class ContactDetector(LeafSystem):
         min_consecutive: int = 1,
         pad_frames=None,
         pad_grids=None,
+        name: str = "contact_detector",
+        port_suffix: str = "_pressure",
     ):
         """
         Args:
@@ -85,9 +87,13 @@ class ContactDetector(LeafSystem):
                 (``TactileArray.pad_frames``) and pad_grids: their TaxelGrids;
                 with both (and ``body_poses`` connected) a confirmed contact
                 is located at the fired taxels' centroid, in world.
+            name: the system's name.
+            port_suffix: input port ``<pad><suffix>``; the same test serves
+                other signals, e.g. the arm's external joint torques
+                (``{"torque_external": 7}``, suffix ``""``) as a collision detector.
         """
         super().__init__()
-        self.set_name("contact_detector")
+        self.set_name(name)
         if not pad_sizes:
             raise ScenexError("contact detector needs at least one pad")
         if not period > 0:
@@ -108,7 +114,7 @@ class ContactDetector(LeafSystem):
         self._period = float(period)
         self._pad_frames = list(pad_frames) if pad_frames is not None else None
         self._pad_grids = list(pad_grids) if pad_grids is not None else None
-        self._inputs = [self.DeclareVectorInputPort(f"{n}_pressure", k) for n, k in zip(self._names, self._sizes)]
+        self._inputs = [self.DeclareVectorInputPort(f"{n}{port_suffix}", k) for n, k in zip(self._names, self._sizes)]
         self._index_in = self.DeclareVectorInputPort("sample_index", 1)
         self._poses_in = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         # [frames collected, calibrated flag, consecutive exceeding frames up to the last counted

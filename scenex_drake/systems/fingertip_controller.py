@@ -20,6 +20,7 @@ from scenex_drake.planning.trajectory import JointReference, reference_from_phas
 from scenex_drake.systems.messages import (
     ControllerStatus,
     FingertipTarget,
+    HapticReading,
     MotionStatus,
     Shared,
     abstract_port_model,
@@ -34,6 +35,9 @@ class _State:
     initialised: bool = False
     report: ControllerStatus = ControllerStatus()
     reference: Shared = Shared(None)
+    contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
+    stopped_at: float = 0.0
+    tau_at_stop: tuple = ()
 
 
 class FingertipController(LeafSystem):
@@ -43,6 +47,19 @@ class FingertipController(LeafSystem):
         fingertip_target: FingertipTarget, the fingertip position in world (m)
             and the direction of travel (rad about world +z) the pads face.
         iiwa_state: BasicVector(2 * n_arm): measured arm [q (rad), v (rad/s)].
+        haptic: HapticReading of the pads (optional).
+        collision: HapticReading of the arm's collision detector on the
+            external joint torques (optional).
+        torque_external: BasicVector(n_arm), the external joint torques (N m;
+            optional), to tell where a contact the pads missed was.
+
+    The reflex: a contact that starts during a move (a new confirmed pad
+    contact, or a new collision on the joint torques) stops the arm where it
+    is at the next tick (``period``): STOPPED. A stop with no pad contact
+    within ``grace`` s is located by the external torques at the stop: a
+    force at the fingertip against the motion (``tau = J^T f`` explains the
+    torques) is an obstacle ahead that missed the taxels: CONTACT_AHEAD;
+    anything else (the finger's side, the arm) is BLOCKED.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
@@ -62,9 +79,9 @@ class FingertipController(LeafSystem):
     position when the two are apart (the arm was stopped or deflected).
     """
 
-    def __init__(self, ik: FingertipIk, period: float = 0.01, speed_fraction: float = 0.5,
+    def __init__(self, ik: FingertipIk, period: float = 0.005, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
-                 block_distance: float = 0.01, settle_time: float = 0.5):
+                 block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -76,6 +93,8 @@ class FingertipController(LeafSystem):
             block_distance: fingertip tracking error (m) that counts as blocked; 0 = never.
             settle_time: seconds after a move's end by which the tip must be
                 within ``tolerance`` of the target, else it is blocked.
+            grace: seconds a reflex stop waits for a pad contact before it
+                counts as blocked.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -92,9 +111,13 @@ class FingertipController(LeafSystem):
         self.ik = ik
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
+        self._grace = float(grace)
         n = self._n = len(ik.arm_joints)
         self._target_in = self.DeclareAbstractInputPort("fingertip_target", abstract_port_model(FingertipTarget()))
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
+        self._haptic_in = self.DeclareAbstractInputPort("haptic", abstract_port_model(HapticReading()))
+        self._collision_in = self.DeclareAbstractInputPort("collision", abstract_port_model(HapticReading()))
+        self._tau_in = self.DeclareVectorInputPort("torque_external", n)
         self._state = self.DeclareAbstractState(abstract_port_model(_State()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
@@ -135,12 +158,26 @@ class FingertipController(LeafSystem):
             return EventStatus.DidNothing()
         report = x.report
         same = report.about(target)
-        if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED):
+        if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.CONTACT_AHEAD):
             return EventStatus.DidNothing()
         t = context.get_time()
+        contacts = self._contacts(context)
+        q_raw = np.asarray(self._state_in.Eval(context))[: self._n]
+        if same and report.status == MotionStatus.STOPPED:
+            if contacts[0] > x.contacts_at_plan[0] or contacts[1]:
+                return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
+            if t - x.stopped_at <= self._grace:
+                return EventStatus.DidNothing()
+            return self._set(state, replace(x, report=self._locate_stop(x, target, q_raw)))
+        if same and self._new_contact(x.contacts_at_plan, contacts):
+            # the reflex: stop where the arm is, now
+            tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
+            return self._set(state, replace(x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact"),
+                                            reference=Shared(JointReference.hold(q_raw, t)), stopped_at=t,
+                                            tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
-        q_meas = np.clip(np.asarray(self._state_in.Eval(context))[: self._n], self.ik.q_lower_ik, self.ik.q_upper_ik)
+        q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
         p_meas = self.ik.fingertip_pose(q_meas).translation()
         lag = float(np.linalg.norm(p_meas - self.ik.fingertip_pose(q_cmd).translation()))
         if same:
@@ -150,8 +187,8 @@ class FingertipController(LeafSystem):
             if self._block > 0 and (lag > self._block or short > self._tol):
                 reason = (f"blocked: the fingertip is {max(lag, short) * 1e3:.0f} mm from where it is "
                           f"commanded, on the way to {np.round(target.p_WF, 3).tolist()}")
-                return self._set(state, _State(True, ControllerStatus(MotionStatus.BLOCKED, target, reason),
-                                               Shared(JointReference.hold(q_meas, t))))
+                return self._set(state, replace(x, report=ControllerStatus(MotionStatus.BLOCKED, target, reason),
+                                                reference=Shared(JointReference.hold(q_meas, t))))
             status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
             if status == report.status:
                 return EventStatus.DidNothing()
@@ -168,7 +205,34 @@ class FingertipController(LeafSystem):
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
-        return self._set(state, _State(True, report, Shared(new_ref)))
+        return self._set(state, _State(True, report, Shared(new_ref), contacts))
+
+    def _locate_stop(self, x: _State, target: FingertipTarget, q) -> ControllerStatus:
+        """What a reflex stop the pads did not feel ran into, from the torques at the stop."""
+        where = np.round(target.p_WF, 3).tolist()
+        if len(x.tau_at_stop) == self._n:
+            f, unexplained = self.ik.tip_force_from_torques(q, x.tau_at_stop)
+            ahead = np.array([math.cos(target.yaw), math.sin(target.yaw), 0.0])
+            f_h = float(np.linalg.norm(f[:2]))
+            if unexplained < 0.5 and -float(f @ ahead) >= 0.7 * max(f_h, 1e-9):
+                return ControllerStatus(MotionStatus.CONTACT_AHEAD, target,
+                                        f"contact ahead of the pads ({f_h:.1f} N at the fingertip, from the joint "
+                                        f"torques), on the way to {where}")
+        return ControllerStatus(MotionStatus.BLOCKED, target,
+                                f"blocked: contact off the pads (external joint torques), on the way to {where}")
+
+    def _contacts(self, context) -> tuple:
+        """(pad contacts confirmed so far, pad contact now, arm collisions so far, collision now)."""
+        out = []
+        for port in (self._haptic_in, self._collision_in):
+            h = port.Eval(context) if port.HasValue(context) else HapticReading()
+            out += [h.last_touch.count, bool(h.contact)]
+        return tuple(out)
+
+    @staticmethod
+    def _new_contact(at_plan: tuple, now: tuple) -> bool:
+        """A pad contact or an arm collision that began after the move was planned."""
+        return any(now[i] > at_plan[i] or (now[i + 1] and not at_plan[i + 1]) for i in (0, 2))
 
     # -- outputs
     def _calc_desired_state(self, context, output):

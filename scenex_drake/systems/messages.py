@@ -175,6 +175,9 @@ class MotionStatus(enum.Enum):
     MOVING = "moving"          # planned, on the way
     AT_TARGET = "at_target"    # the move is over and the tip is within tolerance
     IK_FAILED = "ik_failed"    # no plan reaches the target
+    STOPPED = "stopped"        # the reflex stopped the arm at a new contact (pads or arm)
+    CONTACT_AHEAD = "contact_ahead"  # stopped by a contact the pads missed but the joint torques place
+                                     # at the fingertip, against the motion: an obstacle in the target cell
     BLOCKED = "blocked"        # stopped on the way: something the pads do not face
 
 

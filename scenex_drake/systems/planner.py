@@ -68,6 +68,8 @@ class ExplorationPlanner(LeafSystem):
         haptic: HapticReading of the current tactile frame; nothing is
             measured before the detector is calibrated.
         controller_status: ControllerStatus of the fingertip controller.
+        collision: HapticReading of the collision detector on the joint
+            torques: the sensor model of a contact the controller placed ahead.
 
     Output ports:
         fingertip_target: FingertipTarget, the target cell's centre at the
@@ -93,6 +95,7 @@ class ExplorationPlanner(LeafSystem):
         self._gp = self.DeclareAbstractInputPort("gp_prediction", abstract_port_model(GpPrediction()))
         self._haptic = self.DeclareAbstractInputPort("haptic", abstract_port_model(HapticReading()))
         self._ctrl = self.DeclareAbstractInputPort("controller_status", abstract_port_model(ControllerStatus()))
+        self._collision = self.DeclareAbstractInputPort("collision", abstract_port_model(HapticReading()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         deps = {self.abstract_state_ticket(self._state)}
         self.DeclareAbstractOutputPort("fingertip_target", lambda: abstract_port_model(FingertipTarget()),
@@ -133,7 +136,9 @@ class ExplorationPlanner(LeafSystem):
         at_target = about and ctrl.status == MotionStatus.AT_TARGET
         ik_failed = about and ctrl.status == MotionStatus.IK_FAILED
         blocked = about and ctrl.status == MotionStatus.BLOCKED
+        felt_ahead = about and ctrl.status == MotionStatus.CONTACT_AHEAD
         settled = x.age >= self._settle and h.calibrated
+        moving_before = s.moving()
         if s.needs_plan and settled and ik_failed:
             s.on_unreachable()  # the arm cannot even reach its own cell
         elif s.needs_plan:
@@ -142,7 +147,7 @@ class ExplorationPlanner(LeafSystem):
                 ready = ready and self._gp.Eval(context).version >= s.seq
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
-            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked)
+            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt_ahead)
             if ready and quiet:
                 var = self._gp.Eval(context).variance if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
@@ -153,20 +158,30 @@ class ExplorationPlanner(LeafSystem):
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
                 last = self._measurement(s.on_measured(True, 1.0, 1.0), h, context)
+            elif felt_ahead:
+                # the joint torques placed it ahead of the pads: the target cell, with
+                # the collision detector's sensor model
+                c: HapticReading = self._collision.Eval(context)
+                m = s.on_measured(True, 1.0, 1.0)
+                last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
+                                         c.last_touch.log_p_emp, context.get_time())
             elif ik_failed:
                 s.on_unreachable()
             elif blocked:
                 s.on_blocked()
             elif at_target:
                 last = self._measurement(s.on_measured(False, 1.0, 1.0), h, context)
+        # a latched contact stays unread while a move is under way and not yet settled;
+        # one that comes while no cell is being measured is no measurement
+        seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
         cell = s.target_cell()
         if cell != tuple(x.target_cell):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            new = _State(s, cell, yaw, 0, last, touch.count)
+            new = _State(s, cell, yaw, 0, last, seen)
         else:
-            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=touch.count)
+            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=seen)
         state.get_mutable_abstract_state(self._state).set_value(new)
         return EventStatus.Succeeded()
 

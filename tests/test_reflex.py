@@ -1,0 +1,86 @@
+"""The reflex and collision sensing: contact anywhere on the arm or hand stops it.
+
+The fingertip rests at (0.55, 0.20), pads facing +x; a light box stands beside
+the finger on +y. The finger then moves along +y with its pads still facing
++x, so the rigid phalanx's side meets the box, which no pad can feel. The
+external joint torques must stop the arm within 20 ms of the first contact,
+push the box at most 5 mm, and report the move blocked.
+"""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from scenex_drake.sim.closed_loop import make_fingertip_ik
+from scenex_drake.sim.scenario import ObjectConfig, Scenario
+from scenex_drake.sim.station import build_station, make_arm_plant
+from scenex_drake.sim.touch import add_collision_sensing, add_touch
+from scenex_drake.systems.fingertip_controller import FingertipController
+from scenex_drake.systems.messages import FingertipTarget, MotionStatus
+
+TIP_Z = 0.77
+
+
+def _rig(box_y: float, mass: float):
+    box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, 0.06], position=[0.55, box_y], mass=mass)
+    scenario = Scenario(objects=[box])
+    builder = DiagramBuilder()
+    station = build_station(scenario, arm_command="state_and_acceleration")
+    builder.AddSystem(station.diagram)
+    ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(make_arm_plant(scenario), scenario),
+                                                 tip_speed=0.15))
+    builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
+    builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
+                    station.diagram.GetInputPort("iiwa_acceleration_desired"))
+    builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
+    _, pads = add_touch(builder, station, scenario.touch)
+    builder.Connect(pads.GetOutputPort("haptic"), ctrl.GetInputPort("haptic"))
+    _, collision = add_collision_sensing(builder, station, scenario.touch)
+    builder.Connect(collision.GetOutputPort("haptic"), ctrl.GetInputPort("collision"))
+    builder.ExportInput(ctrl.GetInputPort("fingertip_target"), "fingertip_target")
+    builder.ExportInput(station.diagram.GetInputPort("head_position"), "head_position")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
+    return diagram, station, ctrl, sim, root
+
+
+def _box_contact(station, root) -> bool:
+    cr = station.diagram.GetOutputPort("contact_results").Eval(station.diagram.GetMyContextFromRoot(root))
+    return cr.num_hydroelastic_contacts() + cr.num_point_pair_contacts() > 0
+
+
+@pytest.mark.slow
+def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
+    # the phalanx is 30 mm wide across the pads: its side is 15 mm from the fingertip's
+    # axis; the box's near face 12 mm beyond that
+    diagram, station, ctrl, sim, root = _rig(box_y=0.20 + 0.015 + 0.012 + 0.03, mass=0.3)
+    ctx = ctrl.GetMyContextFromRoot(root)
+    plant_ctx = station.plant.GetMyContextFromRoot(root)
+
+    def status():
+        return ctrl.GetOutputPort("status").Eval(ctx).status
+
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.20, TIP_Z), 0.0))
+    sim.Initialize()
+    sim.AdvanceTo(0.02)
+    sim.AdvanceTo(max(ctrl.reference(ctx).end_time + 0.3, 1.0))  # at rest; both detectors calibrated
+    assert status() == MotionStatus.AT_TARGET and not _box_contact(station, root)
+    p_box0 = station.object_body("box").EvalPoseInWorld(plant_ctx).translation().copy()
+    # sideways along +y, pads still facing +x: the phalanx's side leads
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.26, TIP_Z), 0.0))
+    t_contact = None
+    while root.get_time() < 3.0 and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED):
+        sim.AdvanceTo(root.get_time() + 0.001)
+        if t_contact is None and _box_contact(station, root):
+            t_contact = root.get_time()
+    t_stop = root.get_time()
+    assert t_contact is not None, "the finger never met the box"
+    assert t_stop - t_contact <= 0.020 + 1e-9, f"stopped {1e3 * (t_stop - t_contact):.0f} ms after the contact"
+    sim.AdvanceTo(root.get_time() + 0.3)
+    assert status() == MotionStatus.BLOCKED   # no pad felt it
+    assert "off the pads" in ctrl.GetOutputPort("status").Eval(ctx).reason
+    moved = np.linalg.norm((station.object_body("box").EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
+    assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"
