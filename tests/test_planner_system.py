@@ -159,3 +159,37 @@ def test_a_blocked_move_leaves_the_cell_unmeasured_and_unreachable(rig):
     cells = {tuple(int(v) for v in c) for c in rig.out("path").cells}
     everything = {(r, c) for r in range(SPEC.shape[0]) for c in range(SPEC.shape[1])}
     assert cells == everything - {first}  # STC covers the rest, passing its start again
+
+
+def test_a_contact_shorter_than_one_planner_period_is_still_recorded(rig):
+    from scenex_drake.systems.messages import TouchEvent
+
+    rig.tick(3)
+    rig.motion = MotionStatus.MOVING
+    # the pads felt something between two planner ticks; by the next tick it is over
+    touch = TouchEvent(count=1, frame=7, time=0.07, pad=1, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
+                       p_WC=(0.4 + 1.5 * 0.03, -0.06 + 0.5 * 0.03, 0.78))   # in cell (0, 1)
+    rig.haptic(HapticReading(calibrated=True, contact=False, log_p_occ=np.log(0.01), log_p_emp=np.log(0.9),
+                             frame=8, last_touch=touch))
+    rig.tick(3)                      # the new target settles first: the contact waits, latched
+    m = rig.out("measurement")
+    assert m.seq == 1 and m.contact and m.cell == (0, 1) and m.time == pytest.approx(0.07)
+    assert m.log_p_occ == pytest.approx(np.log(0.9))
+    rig.tick(5)                      # the same latched contact is not counted twice
+    assert rig.out("status").n_contacts == 1
+
+
+def test_a_contact_is_charged_to_the_cell_holding_the_contact_point(rig):
+    from scenex_drake.systems.messages import TouchEvent
+
+    rig.tick(3)
+    target = tuple(int(v) for v in rig.out("path").cells[0])
+    rig.motion = MotionStatus.MOVING
+    # the contact point lies in cell (1, 1), beside the target: that cell is the occupied one
+    touch = TouchEvent(count=1, frame=7, time=0.07, pad=0, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
+                       p_WC=(0.4 + 1.5 * 0.03, -0.06 + 1.5 * 0.03, 0.78))
+    rig.haptic(HapticReading(calibrated=True, contact=True, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
+                             frame=7, pad=0, last_touch=touch))
+    rig.tick(3)
+    m = rig.out("measurement")
+    assert m.contact and m.cell == (1, 1) and m.cell != target or target == (1, 1)

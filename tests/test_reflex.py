@@ -9,6 +9,8 @@ push the box at most 5 mm, and report the move blocked.
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -22,8 +24,9 @@ from scenex_drake.systems.messages import FingertipTarget, MotionStatus
 TIP_Z = 0.77
 
 
-def _rig(box_y: float, mass: float):
-    box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, 0.06], position=[0.55, box_y], mass=mass)
+def _rig(mass: float):
+    # the box starts out of the way; the test puts it in place once the finger is at rest
+    box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, 0.06], position=[0.75, -0.30], mass=mass)
     scenario = Scenario(objects=[box])
     builder = DiagramBuilder()
     station = build_station(scenario, arm_command="state_and_acceleration")
@@ -47,16 +50,28 @@ def _rig(box_y: float, mass: float):
     return diagram, station, ctrl, sim, root
 
 
-def _box_contact(station, root) -> bool:
+def _box_contact_with_hand(station, root) -> bool:
+    """Does the box touch anything but the table (the test's ground truth, not the robot's)?"""
     cr = station.diagram.GetOutputPort("contact_results").Eval(station.diagram.GetMyContextFromRoot(root))
-    return cr.num_hydroelastic_contacts() + cr.num_point_pair_contacts() > 0
+    inspector = station.scene_graph.model_inspector()
+    for k in range(cr.num_hydroelastic_contacts()):
+        s = cr.hydroelastic_contact_info(k).contact_surface()
+        names = {inspector.GetName(s.id_M()), inspector.GetName(s.id_N())}
+        if any("box" in n for n in names) and not any("table" in n for n in names):
+            return True
+    for k in range(cr.num_point_pair_contacts()):
+        info = cr.point_pair_contact_info(k)
+        names = {station.plant.get_body(info.bodyA_index()).name(), station.plant.get_body(info.bodyB_index()).name()}
+        if any("box" in n for n in names) and not any("table" in n for n in names):
+            return True
+    return False
 
 
 @pytest.mark.slow
 def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     # the phalanx is 30 mm wide across the pads: its side is 15 mm from the fingertip's
     # axis; the box's near face 12 mm beyond that
-    diagram, station, ctrl, sim, root = _rig(box_y=0.20 + 0.015 + 0.012 + 0.03, mass=0.3)
+    diagram, station, ctrl, sim, root = _rig(mass=0.3)
     ctx = ctrl.GetMyContextFromRoot(root)
     plant_ctx = station.plant.GetMyContextFromRoot(root)
 
@@ -67,17 +82,23 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     sim.Initialize()
     sim.AdvanceTo(0.02)
     sim.AdvanceTo(max(ctrl.reference(ctx).end_time + 0.3, 1.0))  # at rest; both detectors calibrated
-    assert status() == MotionStatus.AT_TARGET and not _box_contact(station, root)
+    assert status() == MotionStatus.AT_TARGET
+    box = station.object_body("box")
+    station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform([0.55, 0.20 + 0.015 + 0.012 + 0.03, 0.75 + 0.03]))
+    station.plant.SetFreeBodySpatialVelocity(plant_ctx, box, SpatialVelocity(np.zeros(6)))
+    sim.AdvanceTo(root.get_time() + 0.2)  # settled on the table
+    assert not _box_contact_with_hand(station, root) and status() == MotionStatus.AT_TARGET
     p_box0 = station.object_body("box").EvalPoseInWorld(plant_ctx).translation().copy()
     # sideways along +y, pads still facing +x: the phalanx's side leads
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.26, TIP_Z), 0.0))
     t_contact = None
-    while root.get_time() < 3.0 and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED):
+    t_give_up = root.get_time() + 2.0
+    while root.get_time() < t_give_up and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED):
         sim.AdvanceTo(root.get_time() + 0.001)
-        if t_contact is None and _box_contact(station, root):
+        if t_contact is None and _box_contact_with_hand(station, root):
             t_contact = root.get_time()
     t_stop = root.get_time()
-    assert t_contact is not None, "the finger never met the box"
+    assert t_contact is not None, f"the finger never met the box ({status()} at {t_stop:.3f} s)"
     assert t_stop - t_contact <= 0.020 + 1e-9, f"stopped {1e3 * (t_stop - t_contact):.0f} ms after the contact"
     sim.AdvanceTo(root.get_time() + 0.3)
     assert status() == MotionStatus.BLOCKED   # no pad felt it
