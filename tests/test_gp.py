@@ -1,4 +1,4 @@
-"""GridGP (core/gp.py) against a naive dense implementation of Eqs. 4-7."""
+"""GridGP (core/gp/) against a naive dense implementation of Eqs. 4-7."""
 
 import numpy as np
 import pytest
