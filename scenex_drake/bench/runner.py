@@ -21,11 +21,13 @@ import numpy as np
 from scenex_drake import jsonio
 
 from scenex_drake.core.exploration import ExplorationConfig, GpTracker, explore, gp_map_probability
-from scenex_drake.core.metrics import auc, roc_on_grid
+from scenex_drake.core.metrics import auc, crossings, roc_on_grid
+from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.core.scenes import SceneConfig, make_scene
 from scenex_drake.errors import ScenexError
 
-STRATEGIES = ("stc", "u1", "u2", "u3", "random")
+#: AUC levels at which the measurements a strategy needed are reported
+AUC_THRESHOLDS = (0.90, 0.95, 0.97)
 KERNELS = ("se", "nn")
 #: FPR points at which per-scene ROC curves are sampled and averaged (Fig. 6)
 FPR_GRID = np.linspace(0.0, 1.0, 101)

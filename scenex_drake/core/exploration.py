@@ -301,14 +301,17 @@ def explore(truth, camera_grid: OccupancyGrid, planner, gp_tracker: GpTracker | 
             stop = "explored"
             break
         interval = min(next_mark - 1, plan_s.size - 1)
-        variance = None
+        variance, extra = None, {}
         if planner.needs_variance:
             t0 = time.perf_counter()
-            variance = gp_tracker.predict()[1].reshape(truth.shape)
+            _, var_flat, prob_flat = gp_tracker.predict()
+            variance = var_flat.reshape(truth.shape)
+            if getattr(planner, "needs_probability", False):
+                extra["probability"] = prob_flat.reshape(truth.shape)
             gp_s[interval] += time.perf_counter() - t0
         blocked = grid.known_mask() & (grid.prob() > config.blocked_above)
         t0 = time.perf_counter()
-        path = planner.plan((int(pos[0]), int(pos[1])), unknown, blocked, variance, rng)
+        path = planner.plan((int(pos[0]), int(pos[1])), unknown, blocked, variance, rng, **extra)
         plan_s[interval] += time.perf_counter() - t0
         n_plans += 1
         path = np.asarray(path, dtype=np.int64).reshape(-1, 2)

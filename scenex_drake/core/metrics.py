@@ -67,3 +67,44 @@ def roc_on_grid(prob, truth, fpr_grid, mask=None) -> np.ndarray:
     if np.isnan(fpr[-1]) or np.isnan(tpr[-1]):
         return np.full(np.shape(fpr_grid), np.nan)
     return np.interp(fpr_grid, fpr, tpr)
+
+
+def first_crossing(measurements, curve, threshold: float) -> int | None:
+    """The first checkpoint (a measurement count) at which ``curve`` reaches ``threshold``; None if it never does.
+
+    Args:
+        measurements: checkpoint measurement counts, increasing.
+        curve: AUC at each checkpoint (NaN never counts as reached).
+        threshold: the AUC level.
+    """
+    m = np.asarray(measurements)
+    c = np.asarray(curve, dtype=float)
+    if m.shape != c.shape:
+        raise ScenexError(f"curve has {c.size} points but measurements has {m.size}")
+    hit = np.flatnonzero(c >= threshold)
+    return int(m[hit[0]]) if hit.size else None
+
+
+def crossings(measurements, curves, thresholds) -> dict:
+    """Measurements needed to reach each AUC threshold, per run and summarised.
+
+    Args:
+        measurements: checkpoint measurement counts shared by every run.
+        curves: one AUC curve per run (scene), each as long as ``measurements``.
+        thresholds: AUC levels.
+
+    Returns:
+        ``{"0.95": {"per_scene": [int or None, ...], "mean": mean over the
+        runs that reached it (None if none did), "count": how many did,
+        "mean_curve": first crossing of the mean curve over runs (None if
+        never)}, ...}``, keys formatted with two decimals.
+    """
+    curves = [np.asarray(c, dtype=float) for c in curves]
+    mean_curve = np.nanmean(np.asarray(curves), axis=0) if curves else np.full(np.shape(measurements), np.nan)
+    out = {}
+    for thr in thresholds:
+        per = [first_crossing(measurements, c, thr) for c in curves]
+        got = [x for x in per if x is not None]
+        out[f"{thr:.2f}"] = {"per_scene": per, "mean": float(np.mean(got)) if got else None, "count": len(got),
+                             "mean_curve": first_crossing(measurements, mean_curve, thr)}
+    return out

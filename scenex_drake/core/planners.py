@@ -16,24 +16,30 @@ start), never entering ``blocked``; shape (0, 2) when no unknown cell is
 reachable any more. The finger sweeps it cell by cell, each cell is measured,
 and after a contact the loop simply calls ``plan`` again from the arm's cell.
 
+A planner with ``needs_probability = True`` (``ig``) also takes the keyword
+``probability``: the GP's P(occ) per cell (Eq. 7); without it it falls back
+to an estimate of its own, so the positional call above works for every planner.
+
 Strategies: ``stc`` (:class:`~scenex_drake.core.coverage.SpanningTreeCoverage`),
-``u1``/``u2``/``u3`` (:class:`~scenex_drake.core.roadmap.RoadmapPlanner`) and
-``random`` (:class:`RandomWalkPlanner`, the baseline).
+``u1``/``u2``/``u3`` (:class:`~scenex_drake.core.roadmap.RoadmapPlanner`),
+``random`` (:class:`RandomWalkPlanner`, the baseline) and ``ig``
+(:class:`~scenex_drake.core.infogain.InfoGainPlanner`). :data:`REGISTRY` is the
+one list of them (name -> label, plot colour, factory); everything else
+(benchmark, reports, CLIs) takes names and labels from it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
 from scenex_drake.core.coverage import MST_METHODS, SpanningTreeCoverage
 from scenex_drake.core.gridpaths import EMPTY_PATH, NEIGHBOURS, check_plan_inputs, grid_graph, reachable_from
+from scenex_drake.core.infogain import InfoGainPlanner
 from scenex_drake.core.roadmap import RoadmapPlanner
 from scenex_drake.errors import ScenexError
-
-STRATEGIES = ("stc", "u1", "u2", "u3", "random")
 
 
 class Planner(Protocol):
@@ -52,7 +58,8 @@ class PlannerConfig:
     """Every planner setting in one place (the paper leaves all values open).
 
     Attributes:
-        strategy: ``"stc"``, ``"u1"``, ``"u2"``, ``"u3"`` or ``"random"``.
+        strategy: a name of :data:`REGISTRY`: ``"stc"``, ``"u1"``, ``"u2"``,
+            ``"u3"``, ``"random"`` or ``"ig"``.
         alpha: U2 weight of the normalised variance against the normalised
             path length (Eq. 9), 0 < alpha < 1; 0.5 weighs them equally.
         delta: U3 discount per measurement (Eq. 10), 0 < delta < 1; 0.9 halves
@@ -66,6 +73,12 @@ class PlannerConfig:
             neighbour against any other free neighbour in the random walk (>= 1;
             1 is an unbiased walk).
         stc_mst: spanning-tree algorithm for STC, ``"prim"`` or ``"scipy"``.
+        ig_length_scale: ``ig``'s SE length scale in cells (GpConfig's default 4).
+        ig_noise_var: ``ig``'s GP noise variance (GpConfig's default 0.05).
+        ig_min_var: variance at or below which a measured cell does not join the
+            GP (ExplorationConfig.gp_min_var's default 0.2).
+        ig_sweep_length: longest straight sweep from the start ``ig`` considers, cells.
+        ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
     """
 
     strategy: str = "stc"
@@ -76,6 +89,11 @@ class PlannerConfig:
     random_walk_length: int = 30
     random_unknown_weight: float = 4.0
     stc_mst: str = "prim"
+    ig_length_scale: float = 4.0
+    ig_noise_var: float = 0.05
+    ig_min_var: float = 0.2
+    ig_sweep_length: int = 12
+    ig_plan_cost: float = 3.0
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -86,13 +104,14 @@ class PlannerConfig:
                     or not np.isfinite(value):
                 raise ScenexError(f"{field} must be a finite number, got {value!r}")
 
-        for f in ("alpha", "delta", "connect_radius", "random_unknown_weight"):
+        for f in ("alpha", "delta", "connect_radius", "random_unknown_weight", "ig_length_scale", "ig_noise_var",
+                  "ig_min_var", "ig_plan_cost"):
             number(f, getattr(self, f))
         if not 0.0 < self.alpha < 1.0:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
         if not 0.0 < self.delta < 1.0:
             raise ScenexError(f"delta must lie strictly between 0 and 1 (Eq. 10), got {self.delta!r}")
-        for f in ("n_samples", "random_walk_length"):
+        for f in ("n_samples", "random_walk_length", "ig_sweep_length"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ScenexError(f"{f} must be a positive integer, got {v!r}")
@@ -102,6 +121,12 @@ class PlannerConfig:
             raise ScenexError(f"random_unknown_weight must be >= 1, got {self.random_unknown_weight!r}")
         if self.stc_mst not in MST_METHODS:
             raise ScenexError(f"stc_mst must be one of {', '.join(MST_METHODS)}, got {self.stc_mst!r}")
+        for f in ("ig_length_scale", "ig_noise_var"):
+            if not getattr(self, f) > 0:
+                raise ScenexError(f"{f} must be > 0, got {getattr(self, f)!r}")
+        for f in ("ig_min_var", "ig_plan_cost"):
+            if not getattr(self, f) >= 0:
+                raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
 
 
 class RandomWalkPlanner:
@@ -154,13 +179,43 @@ class RandomWalkPlanner:
         return out
 
 
+@dataclass(frozen=True)
+class Strategy:
+    """One exploration strategy: its display label, plot colour and planner factory."""
+
+    label: str
+    colour: str
+    factory: Callable[[PlannerConfig], Planner]
+
+
+def _roadmap(utility):
+    return lambda c: RoadmapPlanner(utility, alpha=c.alpha, delta=c.delta, n_samples=c.n_samples,
+                                    connect_radius=c.connect_radius)
+
+
+#: every strategy, by name (the order fixes each strategy's seed stream in the benchmark: append only)
+REGISTRY: dict[str, Strategy] = {
+    "stc": Strategy("STC", "tab:blue", lambda c: SpanningTreeCoverage(mst=c.stc_mst)),
+    "u1": Strategy("U1 (variance, Eq. 8)", "tab:orange", _roadmap("u1")),
+    "u2": Strategy("U2 (variance - distance, Eq. 9)", "tab:green", _roadmap("u2")),
+    "u3": Strategy("U3 (discounted variance, Eq. 10)", "tab:red", _roadmap("u3")),
+    "random": Strategy("random walk", "tab:gray", lambda c: RandomWalkPlanner(c.random_walk_length,
+                                                                             c.random_unknown_weight)),
+    "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
+                   lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
+                                             c.connect_radius, c.ig_sweep_length, c.ig_plan_cost)),
+}
+#: the strategy names, in registry order
+STRATEGIES = tuple(REGISTRY)
+
+
+def strategy_label(name: str) -> str:
+    """Display label of a strategy (the name itself for one not registered)."""
+    return REGISTRY[name].label if name in REGISTRY else name
+
+
 def make_planner(config: PlannerConfig) -> Planner:
     """The planner for ``config.strategy`` with the config's settings."""
     if not isinstance(config, PlannerConfig):
         raise ScenexError(f"make_planner expects a PlannerConfig, got {type(config).__name__}")
-    if config.strategy == "stc":
-        return SpanningTreeCoverage(mst=config.stc_mst)
-    if config.strategy == "random":
-        return RandomWalkPlanner(config.random_walk_length, config.random_unknown_weight)
-    return RoadmapPlanner(config.strategy, alpha=config.alpha, delta=config.delta,
-                          n_samples=config.n_samples, connect_radius=config.connect_radius)
+    return REGISTRY[config.strategy].factory(config)

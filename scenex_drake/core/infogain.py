@@ -1,0 +1,234 @@
+"""``ig``: measurement paths by expected information per unit of travel, knowing a path stops at its first contact.
+
+None of the paper's utilities (Eqs. 8-10) models that a sweep ends at the
+first cell that is occupied. This planner scores a candidate path
+``p = [c_1 .. c_K]`` (start excluded) by
+
+    G(p) = sum_k w_k g(c_k),   C(p) = sum_k w_k,   score = G / (C + plan_cost)
+
+* ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
+  still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
+  whether it is free or not; a contact ends the path). ``q`` is the GP's
+  P(occ) (Eq. 7) on unknown cells and 0 on known free ones (the path never
+  enters a known occupied cell).
+* ``g(n)`` is the expected reduction of the GP's integrated predictive
+  variance over the unknown set when cell n is measured (the information
+  measure: for a Gaussian the integrated variance is the expected squared
+  error of the map the AUC scores, so reducing it is what improves the GP
+  map). Measuring an unknown cell n removes its own variance ``V_n`` from
+  the unknown set (it becomes known) and, through the GP's rank-one update,
+  lowers each unknown cell j by ``cov(j, n)^2 / (V_n + noise_var)``. The
+  planner sees only the marginal variances, so ``cov(j, n)`` is taken as
+  ``rho(j, n) sqrt(V_j V_n)`` with ``rho`` the SE kernel's correlation
+  (Eq. 6), giving ``a_n sum_j rho(j, n)^2 V_j``, ``a_n = V_n / (V_n +
+  noise_var)``: a Gaussian filtering of ``V`` over the unknown set. Consecutive
+  cells of a sweep share most of their neighbours, so the neighbour term is
+  divided by ``s1 = sum_k exp(-k^2 / l^2)``, the number of cells one
+  neighbour is counted for along a straight sweep: the term is then the
+  variance removed from a one-cell strip across the path. A cell with ``V_n
+  <= min_var`` does not join the GP (``ExplorationConfig.gp_min_var``), so
+  it has no neighbour term. Known cells have ``g = 0``.
+* ``C`` is the expected number of measurements the path costs (every cell
+  entered is measured), ``plan_cost`` a fixed cost per plan in measurements
+  (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
+
+Candidates: every prefix of every path of the PRM's Dijkstra tree
+(``core.roadmap``, nodes sampled by variance), plus straight sweeps from
+the start in the four grid directions up to ``sweep_length`` cells. All are
+scored by cumulative sums along the tree, O(cells of the tree).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.ndimage
+
+from scenex_drake.core.gridpaths import (EMPTY_PATH, NEIGHBOURS, check_plan_inputs, nearest, reachable_targets,
+                                         to_cells)
+from scenex_drake.core.roadmap import Roadmap, build_roadmap
+from scenex_drake.errors import ScenexError
+
+#: q is kept below 1 so that log(1 - q) stays finite
+_Q_MAX = 1.0 - 1e-9
+
+
+def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
+              min_var: float = 0.0) -> np.ndarray:
+    """Expected integrated-variance reduction over the unknown set from measuring each cell (module docstring).
+
+    Args:
+        variance: GP latent variance per cell, [rows, cols].
+        unknown: bool [rows, cols], the unknown set.
+        length_scale: SE length scale l of the GP, in cells.
+        noise_var: the GP's noise variance (its diagonal term).
+        min_var: cells with variance at or below this do not update the GP.
+
+    Returns:
+        float [rows, cols], 0 on known cells.
+    """
+    v = np.clip(np.asarray(variance, dtype=float), 0.0, None) * unknown
+    sigma = length_scale / np.sqrt(2.0)            # rho^2 = exp(-d^2 / l^2)
+    k = np.arange(-int(np.ceil(4 * sigma)), int(np.ceil(4 * sigma)) + 1)
+    s1 = np.exp(-(k / length_scale) ** 2).sum()
+    # normalised filter * s1^2 = sum_j rho^2 V_j; divided by s1 for the overlap along a sweep
+    spread = s1 * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
+    a = np.where(v > min_var, v / (v + noise_var), 0.0)
+    return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
+
+
+def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: float) -> np.ndarray:
+    """P(occ) of unknown cells without the GP's mean: the Gaussian-weighted occupied fraction of nearby known cells.
+
+    Used when ``plan`` is given no ``probability`` (the Drake loop's planner
+    system passes only the variance); the global occupied fraction of the
+    known cells where no known cell is near.
+    """
+    known = ~unknown
+    occ = known & blocked
+    if not known.any():
+        return np.full(unknown.shape, 0.5)
+    prior = occ.sum() / known.sum()
+    num = scipy.ndimage.gaussian_filter(occ.astype(float), length_scale, mode="constant")
+    den = scipy.ndimage.gaussian_filter(known.astype(float), length_scale, mode="constant")
+    weight = np.clip(den / max(den.max(), 1e-12), 0.0, 1.0)
+    local = np.where(den > 1e-9, num / np.maximum(den, 1e-12), prior)
+    return weight * local + (1.0 - weight) * prior
+
+
+def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
+    """(G, C) of one path: expected gain and expected measurements, given per-cell gains and P(contact)."""
+    g = np.asarray(gain_cells, dtype=float)
+    q = np.clip(np.asarray(q_cells, dtype=float), 0.0, 1.0)
+    w = np.concatenate([[1.0], np.cumprod(1.0 - q)[:-1]]) if q.size else q
+    return float(np.sum(w * g)), float(np.sum(w))
+
+
+def _tree_edges(rm: Roadmap):
+    """Tree edges parent -> child in Dijkstra order and their cells (parent's cell excluded), concatenated."""
+    n = rm.nodes.shape[0]
+    child = np.flatnonzero(np.isfinite(rm.dist) & (np.arange(n) > 0))
+    child = child[np.argsort(rm.dist[child], kind="stable")]
+    parent = rm.pred[child]
+    if child.size == 0:
+        return child, parent, np.zeros(0, np.int64), np.zeros(1, np.int64)
+    e = np.asarray(rm._edge_id[parent, child]).ravel().astype(np.int64)
+    lo, hi = rm.edge_offsets[np.abs(e) - 1], rm.edge_offsets[np.abs(e)]
+    length = hi - lo - 1                               # cells after the parent's
+    off = np.zeros(child.size + 1, dtype=np.int64)
+    np.cumsum(length, out=off[1:])
+    seg = np.repeat(np.arange(child.size), length)
+    k = np.arange(off[-1]) - off[seg]                  # 0 .. length-1 within the edge
+    idx = np.where(e[seg] > 0, lo[seg] + 1 + k, hi[seg] - 2 - k)
+    return child, parent, idx, off
+
+
+class InfoGainPlanner:
+    """The ``ig`` strategy (module docstring).
+
+    Args:
+        length_scale: SE length scale of the GP, in cells (GpConfig's default 4).
+        noise_var: the GP's noise variance (GpConfig's default 0.05).
+        min_var: variance at or below which a measured cell does not join the GP.
+        n_samples: PRM nodes, drawn in proportion to variance.
+        connect_radius: PRM edge radius in cells.
+        sweep_length: longest straight sweep from the start, in cells.
+        plan_cost: fixed cost of a plan, in measurements.
+    """
+
+    name = "ig"
+    needs_variance = True
+    needs_probability = True
+
+    def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
+                 n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 12,
+                 plan_cost: float = 3.0):
+        for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
+                             ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
+                             ("n_samples", n_samples, int(n_samples) >= 1),
+                             ("connect_radius", connect_radius, connect_radius >= 1.0),
+                             ("ig_sweep_length", sweep_length, int(sweep_length) >= 1),
+                             ("ig_plan_cost", plan_cost, plan_cost >= 0)):
+            if not ok:
+                raise ScenexError(f"{field} out of range, got {v!r}")
+        self.length_scale, self.noise_var, self.min_var = float(length_scale), float(noise_var), float(min_var)
+        self.n_samples, self.connect_radius = int(n_samples), float(connect_radius)
+        self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
+        self.last_roadmap: Roadmap | None = None
+        self.last_score = float("nan")
+
+    def contact_probability(self, unknown, blocked, variance, probability) -> np.ndarray:
+        """q per cell: P(occ) on unknown cells (the GP's, else ``fallback_occupancy``), 0 elsewhere."""
+        if probability is None:
+            p = fallback_occupancy(unknown, blocked, self.length_scale)
+        else:
+            p = np.asarray(probability, dtype=float)
+            if p.shape != unknown.shape or not np.all(np.isfinite(p)):
+                raise ScenexError(f"probability must be a finite array of shape {unknown.shape}, got {p.shape}")
+        return np.where(unknown, np.clip(p, 0.0, _Q_MAX), 0.0)
+
+    def plan(self, start, unknown, blocked, variance, rng, probability=None) -> np.ndarray:
+        """The best-scoring candidate path, (K, 2) int 4-adjacent cells from ``start`` (excluded).
+
+        ``probability``: the GP's P(occ) per cell (Eq. 7), optional. Shape
+        (0, 2) when no unknown cell is reachable.
+        """
+        start, unknown, free, variance = check_plan_inputs(start, unknown, blocked, variance, needs_variance=True)
+        rows, cols = unknown.shape
+        graph, reach, targets = reachable_targets(start, unknown, free)
+        if not targets.any():
+            return EMPTY_PATH.copy()
+        q = self.contact_probability(unknown, ~free, variance, probability)
+        gain = cell_gain(variance, targets, self.length_scale, self.noise_var, self.min_var)
+        log_s = np.log1p(-q)
+        best = (-np.inf, None)
+        # straight sweeps from the start
+        for d in NEIGHBOURS:
+            cells = np.asarray(start) + np.arange(1, self.sweep_length + 1)[:, None] * d
+            inside = (cells[:, 0] >= 0) & (cells[:, 0] < rows) & (cells[:, 1] >= 0) & (cells[:, 1] < cols)
+            cells = cells[np.cumprod(inside) > 0]
+            cells = cells[np.cumprod(free[cells[:, 0], cells[:, 1]]) > 0]
+            if cells.shape[0] == 0:
+                continue
+            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
+            w = np.exp(np.concatenate([[0.0], np.cumsum(ls)[:-1]]))
+            score = np.cumsum(w * g) / (np.cumsum(w) + self.plan_cost)
+            k = int(np.argmax(score))
+            if score[k] > best[0]:
+                best = (float(score[k]), cells[: k + 1])
+        # every prefix of every PRM tree path
+        rm = build_roadmap(start, free, reach, targets, variance, self.n_samples, self.connect_radius, rng)
+        self.last_roadmap = rm
+        child, parent, idx, off = _tree_edges(rm)
+        if idx.size:
+            cells = rm.edge_cells[idx]
+            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
+            seg = np.repeat(np.arange(child.size), np.diff(off))
+            # survival within an edge up to (excluding) each cell, then the cumulative sums per edge
+            cum_ls = np.cumsum(ls)
+            start_ls = np.r_[0.0, cum_ls][off[:-1]][seg]
+            w_in = np.exp(cum_ls - ls - start_ls)
+            cg, cc = np.cumsum(w_in * g), np.cumsum(w_in)
+            base_g = np.r_[0.0, cg][off[:-1]]
+            base_c = np.r_[0.0, cc][off[:-1]]
+            loc_g, loc_c = cg - base_g[seg], cc - base_c[seg]
+            edge_g, edge_c = loc_g[off[1:] - 1], loc_c[off[1:] - 1]
+            edge_ls = cum_ls[off[1:] - 1] - np.r_[0.0, cum_ls][off[:-1]]
+            n = rm.nodes.shape[0]
+            node_g, node_c, node_ls = np.zeros(n), np.zeros(n), np.zeros(n)
+            for i, (j, p) in enumerate(zip(child.tolist(), parent.tolist())):
+                sp = np.exp(node_ls[p])
+                node_g[j] = node_g[p] + sp * edge_g[i]
+                node_c[j] = node_c[p] + sp * edge_c[i]
+                node_ls[j] = node_ls[p] + edge_ls[i]
+            sp = np.exp(node_ls[parent])[seg]
+            score = (node_g[parent][seg] + sp * loc_g) / (node_c[parent][seg] + sp * loc_c + self.plan_cost)
+            m = int(np.argmax(score))
+            if score[m] > best[0]:
+                e = seg[m]
+                head = rm.path_to(int(parent[e]))
+                best = (float(score[m]), np.concatenate([head, cells[off[e]: m + 1]]))
+        self.last_score = best[0]
+        if best[1] is None or not best[0] > 0:
+            _, path = nearest(graph, start[0] * cols + start[1], targets.ravel())
+            return to_cells(path[1:], cols)
+        return np.asarray(best[1], dtype=np.int64)
