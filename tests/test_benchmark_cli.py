@@ -34,7 +34,7 @@ def test_results_json_keys_values_and_files(tiny_run):
     assert set(res["kernels"]) == {"se", "nn"}
     assert all(0.5 < res["kernels"][k]["auc"] < 1.0 for k in ("se", "nn"))
     assert res["kernels"]["se"]["auc"] == cam["gp_auc"]["mean"]
-    assert set(res["strategies"]) == {"stc", "u1", "u2", "u3", "random"}
+    assert set(res["strategies"]) == {"stc", "u1", "u2", "u3", "random", "ig"}
     for s in res["strategies"].values():
         assert s["measurements"] == [0, 10, 20, 30]
         for key in ("og_auc_mean", "og_auc_var", "gp_auc_mean", "gp_auc_var"):
@@ -46,15 +46,22 @@ def test_results_json_keys_values_and_files(tiny_run):
         assert cam["og_auc"]["mean"] < s["gp_auc_mean"][0] <= cam["gp_auc"]["mean"] + 0.02
         assert s["og_auc_mean"][-1] > s["og_auc_mean"][0]
         assert s["n_measurements_mean"] == 30
+        for key in ("measurements_to_gp_auc", "measurements_to_og_auc"):
+            assert set(s[key]) == {"0.90", "0.95", "0.97"}
+            for c in s[key].values():
+                got = [x for x in c["per_scene"] if x is not None]
+                assert len(c["per_scene"]) == 2 and c["count"] == len(got)
+                assert all(x in (0, 10, 20, 30) for x in got)
     cfg = res["config"]
     assert cfg["exploration"]["budget"] == 30 and cfg["n_scenes"] == 2 and cfg["seed"] == 0
     assert cfg["camera_gp_configs"]["nn"]["kernel"] == "nn" and cfg["camera_gp_configs"]["se"]["n_train"] == 5000
     assert cfg["exploration_gp_config"]["n_train"] == 1000 and cfg["planner_configs"]["u3"]["delta"] > 0
     assert cfg["run"]["workers"] == 1
-    for name in ("fig5a_utility_og.png", "fig5b_utility_gp.png", "fig5c_stc_vs_u3.png", "fig6_kernels_roc.png"):
+    for name in ("fig5a_utility_og.png", "fig5b_utility_gp.png", "fig5c_stc_vs_u3.png", "fig6_kernels_roc.png",
+                 "touches_to_gp_auc.png"):
         assert (tiny_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     curves = (tiny_run / "curves.csv").read_text().splitlines()
-    assert curves[0].startswith("strategy,measurements") and len(curves) == 1 + 5 * 4
+    assert curves[0].startswith("strategy,measurements") and len(curves) == 1 + 6 * 4
     table = (tiny_run / "results.md").read_text()
     assert "0.7697" in table and "0.9058" in table and f"{cam['og_auc']['mean']:.4f}" in table
 
@@ -133,7 +140,7 @@ def test_default_budget_and_cadence_follow_the_largest_map(tmp_path):
     config, jobs = cli.build_config(parser.parse_args(["--maps", str(tmp_path)]))
     assert [name for _, _, name in jobs] == ["large.npy", "small.npy"]
     assert config.exploration.budget == 1440  # ceil(1.2 * 30 * 40)
-    assert config.exploration.record_every == 29  # ceil(1440 / 50)
+    assert config.exploration.record_every == 20  # ceil(1440 / 50) = 29, capped at RECORD_EVERY_MAX
     config, jobs = cli.build_config(parser.parse_args(["--scenes", "3", "--strategies", "u3,stc,u3"]))
     assert len(jobs) == 3 and config.strategies == ("u3", "stc")
     assert config.exploration.budget == 5880 and config.n_scenes == 3

@@ -5,6 +5,7 @@ import pytest
 from scipy.ndimage import label
 
 from scenex_drake.core.coverage import SpanningTreeCoverage
+from scenex_drake.core.infogain import InfoGainPlanner
 from scenex_drake.core.planners import STRATEGIES, PlannerConfig, RandomWalkPlanner, make_planner
 from scenex_drake.core.roadmap import RoadmapPlanner
 from scenex_drake.errors import ScenexError
@@ -21,6 +22,8 @@ from planner_walk import explore_by_touch
     ({"random_walk_length": 0}, "random_walk_length"),
     ({"random_unknown_weight": 0.5}, "random_unknown_weight"),
     ({"stc_mst": "boruvka"}, "stc_mst"),
+    ({"ig_length_scale": 0.0}, "ig_length_scale"), ({"ig_noise_var": -1.0}, "ig_noise_var"),
+    ({"ig_plan_cost": -1.0}, "ig_plan_cost"), ({"ig_sweep_length": 0}, "ig_sweep_length"),
 ])
 def test_config_rejects_bad_fields_naming_them(kw, field):
     with pytest.raises(ScenexError, match=field):
@@ -29,13 +32,15 @@ def test_config_rejects_bad_fields_naming_them(kw, field):
 
 def test_factory_builds_each_strategy():
     kinds = {"stc": SpanningTreeCoverage, "u1": RoadmapPlanner, "u2": RoadmapPlanner,
-             "u3": RoadmapPlanner, "random": RandomWalkPlanner}
+             "u3": RoadmapPlanner, "random": RandomWalkPlanner, "ig": InfoGainPlanner}
     for s in STRATEGIES:
         p = make_planner(PlannerConfig(strategy=s, alpha=0.3, delta=0.7, n_samples=77, connect_radius=6.0))
         assert isinstance(p, kinds[s]) and p.name == s
-        assert p.needs_variance == (s in ("u1", "u2", "u3"))
+        assert p.needs_variance == (s in ("u1", "u2", "u3", "ig"))
         if isinstance(p, RoadmapPlanner):
             assert (p.alpha, p.delta, p.n_samples, p.connect_radius) == (0.3, 0.7, 77, 6.0)
+        if isinstance(p, InfoGainPlanner):
+            assert (p.n_samples, p.connect_radius) == (77, 6.0)
     assert make_planner(PlannerConfig(stc_mst="scipy")).mst == "scipy"
     with pytest.raises(ScenexError):
         make_planner({"strategy": "stc"})

@@ -10,6 +10,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
 
 HELP = (
@@ -24,14 +25,16 @@ HELP = (
 #: scenes of seed 0 it needed 3462 measurements on average, 5320 at most
 #: (1.09 per cell), so 1.2 per cell lets it finish with a margin.
 BUDGET_PER_CELL = 1.2
+#: default upper bound of --record-every: the curves resolve touches-to-AUC to this many measurements
+RECORD_EVERY_MAX = 20
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--maps", metavar="DIR", default=None,
                         help="folder of ground-truth maps (*.png: non-zero = occupied, *.npy: bool arrays, "
                              "any size) used instead of synthetic scenes; one scene per map")
-    parser.add_argument("--strategies", default="stc,u1,u2,u3,random",
-                        help="comma list of exploration strategies from stc,u1,u2,u3,random")
+    parser.add_argument("--strategies", default=",".join(STRATEGIES),
+                        help="comma list of exploration strategies from " + ",".join(STRATEGIES))
     parser.add_argument("--kernels", default="se,nn",
                         help="comma list of GP kernels compared after the camera (Fig. 6), from se,nn; "
                              "exploration uses se when listed, else the first")
@@ -40,7 +43,8 @@ def add_arguments(parser) -> None:
                         help="haptic measurements per scene; when not given, %g x the number of map cells "
                              "(enough for STC to finish)" % BUDGET_PER_CELL)
     parser.add_argument("--record-every", type=int, default=None,
-                        help="measurements between two AUC checkpoints; when not given, budget/50 (at least 10)")
+                        help="measurements between two AUC checkpoints; when not given, budget/50, "
+                             f"at most {RECORD_EVERY_MAX} (fine enough to read the touches to an AUC level)")
     parser.add_argument("--seed", type=int, default=0, help="master seed; same seed, same numbers")
     parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (one scene each at a time)")
     parser.add_argument("--out", default="benchmark_out", help="output folder")
@@ -79,7 +83,7 @@ def _job(payload):
 
 def build_config(args):
     """BenchmarkConfig and the list of (index, truth or None, name) jobs from the arguments."""
-    from scenex_drake.bench.runner import KERNELS, STRATEGIES, BenchmarkConfig, with_budget
+    from scenex_drake.bench.runner import KERNELS, BenchmarkConfig, with_budget
     from scenex_drake.core.scenes import load_maps
 
     strategies = _parse_list(args.strategies, STRATEGIES, "strategies")
@@ -106,7 +110,7 @@ def build_config(args):
         jobs = [(i, None, "") for i in range(args.scenes)]
         n_cells = config.scene.shape[0] * config.scene.shape[1]
     budget = args.budget if args.budget is not None else int(math.ceil(BUDGET_PER_CELL * n_cells))
-    record_every = args.record_every or max(10, int(math.ceil(budget / 50)))
+    record_every = args.record_every or max(1, min(RECORD_EVERY_MAX, int(math.ceil(budget / 50))))
     return with_budget(config, budget, record_every), jobs
 
 

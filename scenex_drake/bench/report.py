@@ -10,9 +10,18 @@ import numpy as np
 from scenex_drake import jsonio
 
 from scenex_drake.bench.runner import PAPER_GP_AUC, PAPER_OG_AUC
+from scenex_drake.core.planners import REGISTRY, strategy_label
 
-_LABELS = {"stc": "STC", "u1": "U1 (variance, Eq. 8)", "u2": "U2 (variance - distance, Eq. 9)",
-           "u3": "U3 (discounted variance, Eq. 10)", "random": "random walk"}
+
+def _colour(name: str) -> str:
+    return REGISTRY[name].colour if name in REGISTRY else "k"
+
+
+def _crossing_cells(c: dict) -> str:
+    """'mean-curve crossing (mean over the n scenes that got there, n/N)' for one threshold."""
+    mc = "never" if c["mean_curve"] is None else str(c["mean_curve"])
+    mean = "—" if c["mean"] is None else f"{c['mean']:.0f}"
+    return f"{mc} ({mean}, {c['count']}/{len(c['per_scene'])})"
 
 
 def write_csv(out: Path, res: dict) -> list[Path]:
@@ -67,6 +76,17 @@ def write_table(out: Path, res: dict) -> Path:
         r = s["stop_reasons"]
         lines.append(f"| {name} | {s['n_measurements_mean']:.0f} | {r['explored']} / {r['unreachable']} / {r['budget']} | "
                      f"{s['og_auc_mean'][-1]:.4f} | {s['gp_auc_mean'][-1]:.4f} |")
+    for key, what in (("gp", "GP-predicted map"), ("og", "occupancy grid")):
+        name0 = next(iter(res["strategies"].values()), {}).get(f"measurements_to_{key}_auc")
+        if not name0:
+            continue
+        thr = list(name0)
+        lines += ["", f"Touches to {what} AUC: first checkpoint where the mean curve reaches the level "
+                  "(in brackets: mean first crossing over the scenes that reached it, and how many did)", "",
+                  "| strategy | " + " | ".join(f"AUC {t}" for t in thr) + " |", "|---" * (len(thr) + 1) + "|"]
+        for name, s in res["strategies"].items():
+            c = s[f"measurements_to_{key}_auc"]
+            lines.append(f"| {name} | " + " | ".join(_crossing_cells(c[t]) for t in thr) + " |")
     path = out / "results.md"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -80,22 +100,45 @@ def _band(ax, s, key, label, color, style="-"):
     ax.fill_between(x, m - sd, m + sd, color=color, alpha=0.12, linewidth=0)
 
 
+def _touches_plot(plt, out: Path, strat: dict) -> Path:
+    """touches_to_gp_auc.png: per strategy and threshold, each scene's first crossing (dots) and the mean-curve one (bar)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    names = [n for n in strat if strat[n].get("measurements_to_gp_auc")]
+    width = 0.8 / max(len(names), 1)
+    for i, name in enumerate(names):
+        for j, (thr, c) in enumerate(strat[name]["measurements_to_gp_auc"].items()):
+            x = j + (i - (len(names) - 1) / 2) * width
+            if c["mean_curve"] is not None:
+                ax.bar(x, c["mean_curve"], width * 0.9, color=_colour(name), alpha=0.5,
+                       label=strategy_label(name) if j == 0 else None)
+            got = [v for v in c["per_scene"] if v is not None]
+            ax.plot(np.full(len(got), x), got, ".", color=_colour(name), ms=3)
+    thresholds = list(strat[names[0]]["measurements_to_gp_auc"]) if names else []
+    ax.set_xticks(range(len(thresholds)), [f"GP AUC {t}" for t in thresholds])
+    ax.set(ylabel="haptic measurements to reach it", title="Touches to GP-map AUC (bar: mean curve; dots: scenes)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "touches_to_gp_auc.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def write_plots(out: Path, res: dict) -> list[Path]:
-    """fig5a_utility_og.png, fig5b_utility_gp.png, fig5c_stc_vs_u3.png, fig6_kernels_roc.png."""
+    """fig5a_utility_og.png, fig5b_utility_gp.png, fig5c_stc_vs_u3.png, touches_to_gp_auc.png, fig6_kernels_roc.png."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"stc": "tab:blue", "u1": "tab:orange", "u2": "tab:green", "u3": "tab:red", "random": "tab:gray"}
     strat = res["strategies"]
     paths = []
     for fname, key, title in (("fig5a_utility_og.png", "og", "Fig. 5(a): utility-based exploration, OG"),
                               ("fig5b_utility_gp.png", "gp", "Fig. 5(b): utility-based exploration, GP map")):
         fig, ax = plt.subplots(figsize=(6, 4))
-        for name in ("u1", "u2", "u3", "random"):
-            if name in strat:
-                _band(ax, strat[name], key, _LABELS[name], colors[name])
+        for name in strat:
+            if name != "stc":
+                _band(ax, strat[name], key, strategy_label(name), _colour(name))
         ax.set(xlabel="haptic measurements", ylabel="AUC (mean ± std)", title=title)
         ax.legend(loc="lower right", fontsize=8)
         fig.tight_layout()
@@ -105,14 +148,15 @@ def write_plots(out: Path, res: dict) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in ("stc", "u3"):
         if name in strat:
-            _band(ax, strat[name], "og", f"{name.upper()} OG", colors[name])
-            _band(ax, strat[name], "gp", f"{name.upper()} GP", colors[name], "--")
+            _band(ax, strat[name], "og", f"{name.upper()} OG", _colour(name))
+            _band(ax, strat[name], "gp", f"{name.upper()} GP", _colour(name), "--")
     ax.set(xlabel="haptic measurements", ylabel="AUC (mean ± std)", title="Fig. 5(c): STC vs U3")
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "fig5c_stc_vs_u3.png", dpi=100)
     plt.close(fig)
     paths.append(out / "fig5c_stc_vs_u3.png")
+    paths.append(_touches_plot(plt, out, strat))
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     cam = res["camera_only"]
     ax.plot(cam["og_roc"]["fpr"], cam["og_roc"]["tpr"], color="k", lw=1, label=f"OG (AUC {cam['og_auc']['mean']:.3f})")

@@ -22,7 +22,7 @@ from scenex_drake import jsonio
 
 from scenex_drake.core.exploration import ExplorationConfig, GpTracker, explore, gp_map_probability
 from scenex_drake.core.metrics import auc, crossings, roc_on_grid
-from scenex_drake.core.planners import STRATEGIES
+from scenex_drake.core.planners import STRATEGIES, strategy_label
 from scenex_drake.core.scenes import SceneConfig, make_scene
 from scenex_drake.errors import ScenexError
 
@@ -271,6 +271,7 @@ def aggregate(config: BenchmarkConfig, scenes: list[dict], wall_s: float | None 
         with np.errstate(invalid="ignore", divide="ignore"):
             per = np.where(made > 0, (plan + gps) / np.maximum(made, 1), np.nan)
         res["strategies"][strategy] = {
+            "label": strategy_label(strategy),
             "measurements": runs[0]["measurements"],
             "og_auc_mean": og_mean, "og_auc_var": og_var,
             "gp_auc_mean": gp_mean, "gp_auc_var": gp_var,
@@ -279,6 +280,9 @@ def aggregate(config: BenchmarkConfig, scenes: list[dict], wall_s: float | None 
             "stop_reasons": {k: sum(r["stop_reason"] == k for r in runs) for k in ("explored", "unreachable", "budget")},
             "unknown_left_mean": float(np.mean([r["unknown_left"] for r in runs])),
             "predict_plan_s_per_measurement": [None if not np.isfinite(x) else float(x) for x in per],
+            # first checkpoint at which each scene's curve (and the mean curve) reaches 0.90 / 0.95 / 0.97
+            "measurements_to_gp_auc": crossings(marks, [r["gp_auc"] for r in runs], AUC_THRESHOLDS),
+            "measurements_to_og_auc": crossings(marks, [r["og_auc"] for r in runs], AUC_THRESHOLDS),
         }
     res["timing"] = {"scene_seconds_mean": float(np.mean([s["seconds"] for s in scenes])) if scenes else None,
                      "wall_seconds": wall_s}
