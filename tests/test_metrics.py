@@ -5,6 +5,7 @@ import pytest
 from sklearn.metrics import roc_auc_score, roc_curve as sk_roc_curve
 
 from scenex_drake.core.metrics import auc, roc_curve, roc_on_grid
+from scenex_drake.errors import ScenexError
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -38,3 +39,31 @@ def test_roc_on_grid_interpolates():
     truth = np.array([True, True, False, False])
     prob = np.array([0.9, 0.4, 0.6, 0.1])
     np.testing.assert_allclose(roc_on_grid(prob, truth, [0.0, 0.5, 1.0]), [0.5, 1.0, 1.0])
+
+
+def test_first_crossing_and_crossings_on_a_hand_made_curve():
+    from scenex_drake.core.metrics import crossings, first_crossing
+
+    marks = [0, 10, 20, 30, 40]
+    a = [0.88, 0.91, 0.96, 0.95, 0.98]   # dips after crossing 0.95: the first crossing counts
+    b = [0.85, 0.89, 0.90, 0.94, 0.94]   # never reaches 0.95
+    c = [0.80, np.nan, 0.97, 0.97, 0.97]  # NaN never counts as reached
+    assert first_crossing(marks, a, 0.95) == 20
+    assert first_crossing(marks, b, 0.95) is None
+    assert first_crossing(marks, c, 0.90) == 20
+    assert first_crossing(marks, a, 0.88) == 0
+    with pytest.raises(ScenexError, match="curve"):
+        first_crossing(marks, a[:3], 0.9)
+    out = crossings(marks, [a, b, c], (0.90, 0.95, 0.97))
+    assert set(out) == {"0.90", "0.95", "0.97"}
+    assert out["0.90"]["per_scene"] == [10, 20, 20]
+    assert out["0.90"]["mean"] == pytest.approx(50 / 3) and out["0.90"]["count"] == 3
+    assert out["0.95"]["per_scene"] == [20, None, 20]
+    assert out["0.95"]["mean"] == 20.0 and out["0.95"]["count"] == 2
+    assert out["0.97"]["per_scene"] == [40, None, 20] and out["0.97"]["mean"] == 30.0
+    # the mean curve (NaN ignored): 0.8433, 0.90, 0.9433, 0.9533, 0.9633
+    assert out["0.90"]["mean_curve"] == 10
+    assert out["0.95"]["mean_curve"] == 30
+    assert out["0.97"]["mean_curve"] is None
+    empty = crossings(marks, [b], (0.99,))["0.99"]
+    assert empty == {"per_scene": [None], "mean": None, "count": 0, "mean_curve": None}

@@ -116,7 +116,8 @@ def _touches_plot(plt, out: Path, strat: dict) -> Path:
     thresholds = list(strat[names[0]]["measurements_to_gp_auc"]) if names else []
     ax.set_xticks(range(len(thresholds)), [f"GP AUC {t}" for t in thresholds])
     ax.set(ylabel="haptic measurements to reach it", title="Touches to GP-map AUC (bar: mean curve; dots: scenes)")
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     path = out / "touches_to_gp_auc.png"
     fig.savefig(path, dpi=100)

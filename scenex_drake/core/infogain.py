@@ -178,7 +178,7 @@ class InfoGainPlanner:
         if not targets.any():
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
-        gain = cell_gain(variance, targets, self.length_scale, self.noise_var, self.min_var)
+        gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         log_s = np.log1p(-q)
         best = (-np.inf, None)
         # straight sweeps from the start

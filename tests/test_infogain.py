@@ -1,0 +1,110 @@
+"""The ``ig`` planner (core/infogain.py): gain model, survival weighting, path validity."""
+
+import numpy as np
+import pytest
+
+from scenex_drake.core.infogain import InfoGainPlanner, cell_gain, fallback_occupancy, path_value
+from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.errors import ScenexError
+
+
+def _valid(path, start, blocked):
+    path = np.asarray(path)
+    steps = np.abs(np.diff(np.vstack([start, path]), axis=0)).sum(axis=1)
+    return path.shape[0] > 0 and np.all(steps == 1) and not blocked[path[:, 0], path[:, 1]].any()
+
+
+def test_path_value_weighs_each_cell_by_the_chance_the_path_still_runs():
+    # w = 1, (1 - 0.5), (1 - 0.5)(1 - 0.5): G = 1*2 + 0.5*4 + 0.25*8, C = 1.75
+    assert path_value([2.0, 4.0, 8.0], [0.5, 0.5, 0.0]) == pytest.approx((6.0, 1.75))
+    # a certain contact on the first cell: only that cell is measured
+    assert path_value([2.0, 4.0, 8.0], [1.0, 0.0, 0.0]) == pytest.approx((2.0, 1.0))
+    assert path_value([], []) == (0.0, 0.0)
+
+
+def test_cell_gain_is_zero_on_known_cells_and_the_own_variance_when_alone():
+    unknown = np.zeros((15, 15), bool)
+    unknown[7, 7] = True
+    var = np.full((15, 15), 0.7)
+    g = cell_gain(var, unknown, 4.0, 0.05)
+    assert g[7, 7] == pytest.approx(0.7) and np.count_nonzero(g) == 1
+    # with unknown neighbours the cell also informs them: more gain; none below min_var
+    unknown[5:10, 5:10] = True
+    g2 = cell_gain(var, unknown, 4.0, 0.05)
+    assert g2[7, 7] > 0.7 + 0.5 and g2[7, 7] > g2[5, 5]
+    assert cell_gain(var, unknown, 4.0, 0.05, min_var=0.7)[7, 7] == pytest.approx(0.7)
+
+
+def test_fallback_occupancy_is_the_local_occupied_fraction():
+    unknown = np.ones((20, 20), bool)
+    assert np.all(fallback_occupancy(unknown, np.zeros_like(unknown), 4.0) == 0.5)
+    unknown[:, :10] = False                      # left half known: its top half occupied
+    blocked = np.zeros_like(unknown)
+    blocked[:10, :10] = True
+    p = fallback_occupancy(unknown, blocked, 4.0)
+    assert p[2, 12] > 0.6 and p[17, 12] < 0.4 and p[2, 19] < p[2, 12]
+
+
+def _corridor():
+    """1 x 21 corridor, arm in the middle; left: high variance behind a likely-occupied cell; right: free-looking."""
+    unknown = np.ones((1, 21), bool)
+    unknown[0, 10] = False
+    var = np.where(np.arange(21) < 10, 1.0, 0.5)[None, :]
+    prob = np.full((1, 21), 0.01)
+    prob[0, 9] = 0.99
+    return (0, 10), unknown, np.zeros((1, 21), bool), var, prob
+
+
+def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
+    start, unknown, blocked, var, prob = _corridor()
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12)
+    path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=prob)
+    assert _valid(path, start, blocked)
+    assert np.all(path[:, 1] > 10) and path.shape[0] == 10            # the whole right side
+    # what it scored is the expected gain per expected measurement of that path
+    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
+    q = np.where(unknown, prob, 0.0)
+    g, c = path_value(gain[0, path[:, 1]], q[0, path[:, 1]])
+    assert planner.last_score == pytest.approx(g / (c + 3.0))
+    # without the weighting (nothing expected to stop the path) the richer left side wins
+    path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=np.zeros((1, 21)))
+    assert np.all(path[:, 1] < 10) and path.shape[0] == 10
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_paths_are_valid_and_score_what_path_value_says(seed):
+    rng = np.random.default_rng(seed)
+    shape = (30, 34)
+    blocked = np.zeros(shape, bool)
+    for _ in range(6):
+        r, c = rng.integers(0, shape[0] - 3), rng.integers(0, shape[1] - 3)
+        blocked[r:r + rng.integers(2, 8), c:c + rng.integers(2, 8)] = True
+    start = (int(rng.integers(shape[0])), int(rng.integers(shape[1])))
+    blocked[start] = False
+    unknown = (rng.random(shape) < 0.7) & ~blocked
+    var = np.where(unknown, rng.random(shape), 0.01)
+    prob = rng.random(shape)
+    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0))
+    path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
+    assert _valid(path, start, blocked)
+    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
+    q = np.where(unknown, prob, 0.0)
+    g, c = path_value(gain[path[:, 0], path[:, 1]], q[path[:, 0], path[:, 1]])
+    assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
+    # the positional call of the Drake loop (no probability) gives a valid path too
+    path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))
+    assert _valid(path, start, blocked)
+
+
+def test_nothing_reachable_and_bad_inputs():
+    planner = InfoGainPlanner()
+    boxed = np.ones((3, 3), bool)
+    boxed[1, 1] = False
+    assert planner.plan((1, 1), np.ones((3, 3), bool), boxed, np.ones((3, 3)), np.random.default_rng(0)).shape == (0, 2)
+    with pytest.raises(ScenexError, match="variance"):
+        planner.plan((0, 0), np.ones((3, 3), bool), np.zeros((3, 3), bool), None, np.random.default_rng(0))
+    with pytest.raises(ScenexError, match="probability"):
+        planner.plan((0, 0), np.ones((3, 3), bool), np.zeros((3, 3), bool), np.ones((3, 3)),
+                     np.random.default_rng(0), probability=np.ones((2, 2)))
+    with pytest.raises(ScenexError, match="ig_plan_cost"):
+        InfoGainPlanner(plan_cost=-1.0)
