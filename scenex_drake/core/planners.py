@@ -77,7 +77,8 @@ class PlannerConfig:
         ig_noise_var: ``ig``'s GP noise variance (GpConfig's default 0.05).
         ig_min_var: variance at or below which a measured cell does not join the
             GP (ExplorationConfig.gp_min_var's default 0.2).
-        ig_sweep_length: longest straight sweep from the start ``ig`` considers, cells.
+        ig_sweep_length: longest straight sweep from the start ``ig`` considers, cells
+            (25: on tuning seeds 7 and 11 it reached GP AUC 0.97 sooner than 12).
         ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
     """
 
@@ -92,7 +93,7 @@ class PlannerConfig:
     ig_length_scale: float = 4.0
     ig_noise_var: float = 0.05
     ig_min_var: float = 0.2
-    ig_sweep_length: int = 12
+    ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
 
     def __post_init__(self):
