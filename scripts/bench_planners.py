@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=70, help="grid side in cells (default 70, the paper's)")
     ap.add_argument("--repeats", type=int, default=30, help="timed runs per case; the median is printed (default 30)")
     ap.add_argument("--n-samples", default="100,150,200",
-                    help="comma-separated PRM sizes for U1-U3 (default 100,150,200)")
+                    help="comma-separated PRM sizes for U1-U3 and ig (default 100,150,200)")
     ap.add_argument("--seed", type=int, default=0, help="scene and sampling seed (default 0)")
     ap.add_argument("--json", action="store_true", help="print one JSON object per case instead of text")
     args = ap.parse_args(argv)
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
         report("forest prim", map_name, tp, blocks=int(vertex.sum()))
         report("forest scipy", map_name, ts)
         ratio("forest prim/scipy", map_name, tp / ts)
-        for strategy in ("u1", "u2", "u3"):
+        for strategy in ("u1", "u2", "u3", "ig"):
             for n in n_samples:
                 planner = make_planner(PlannerConfig(strategy=strategy, n_samples=n))
                 seeds = iter(range(10 ** 9))

@@ -31,7 +31,8 @@ one list of them (name -> label, plot colour, factory); everything else
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
