@@ -108,3 +108,21 @@ def test_nothing_reachable_and_bad_inputs():
                      np.random.default_rng(0), probability=np.ones((2, 2)))
     with pytest.raises(ScenexError, match="ig_plan_cost"):
         InfoGainPlanner(plan_cost=-1.0)
+
+
+def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():
+    from scenex_drake.core.session import ExplorationSession
+
+    shape = (12, 12)
+    reachable = np.ones(shape, bool)
+    reachable[:, 10:] = False                     # outside the arm's reach
+    session = ExplorationSession(shape, (0, 0), reachable, budget=100)
+    prob = np.full(shape, 0.5)
+    known = np.zeros(shape, bool)
+    known[0, :3] = True
+    prob[0, :3] = 0.1
+    planner = make_planner(PlannerConfig(strategy="ig", n_samples=30))
+    assert planner.needs_variance
+    # ExplorationPlanner passes the grid's P(occ), the known mask and the GP variance as flat vectors
+    path = session.plan(planner, prob.ravel(), known.ravel(), np.ones(shape).ravel(), np.random.default_rng(0))
+    assert _valid(path, (0, 0), ~reachable) and session.path_len == len(path) and not session.done
