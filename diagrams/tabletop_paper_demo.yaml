@@ -50,7 +50,7 @@ head:
   fixations:
     - point: [0.56, 0.13, 0.80]
     - point: [0.66, -0.13, 0.81]
-camera:
+stereo:
   width: 640
   height: 480
   fx: 540.0

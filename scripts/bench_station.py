@@ -42,8 +42,8 @@ def main() -> int:
 
     def one_run(hint: float, compliance: str, sweep: bool):
         sc = load_scenario(path)
-        sc.plant.pad_resolution_hint = hint
-        sc.plant.object_compliance = compliance
+        sc.contact.pad_resolution_hint = hint
+        sc.contact.object_compliance = compliance
         t0 = time.perf_counter()
         st = build_station(sc)
         build_s = time.perf_counter() - t0

@@ -56,10 +56,10 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"[bench] scenario {scenario.name}: {len(scenario.head.fixations)} views, "
-          f"{scenario.camera.width}x{scenario.camera.height} px, repeats {args.repeats}")
+          f"{scenario.stereo.width}x{scenario.stereo.height} px, repeats {args.repeats}")
     run = run_vision(scenario, progress=False)
     params = vision_params(scenario)
-    intr, B = camera_intrinsics(scenario), scenario.camera.baseline
+    intr, B = camera_intrinsics(scenario), scenario.stereo.baseline
     station, ctx = run.station, run.context
     plant_ctx = station.plant.GetMyMutableContextFromRoot(ctx)
     st_ctx = station.diagram.GetMyMutableContextFromRoot(ctx)

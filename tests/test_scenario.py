@@ -80,10 +80,10 @@ def test_pan_tilt_from_a_fixation_point():
 
 
 def test_camera_intrinsics():
-    sc = load_scenario("camera: {width: 640, height: 480, fx: 540.0}\n")
-    assert sc.camera.vertical_fov() == pytest.approx(2 * math.atan(240 / 540))
-    sc = load_scenario("camera: {fx: 0.0, fov_y: 0.8}\n")
-    assert sc.camera.focal_length() == pytest.approx(240 / math.tan(0.4))
+    sc = load_scenario("stereo: {width: 640, height: 480, fx: 540.0}\n")
+    assert sc.stereo.vertical_fov() == pytest.approx(2 * math.atan(240 / 540))
+    sc = load_scenario("stereo: {fx: 0.0, fov_y: 0.8}\n")
+    assert sc.stereo.focal_length() == pytest.approx(240 / math.tan(0.4))
 
 
 @pytest.mark.parametrize("text,expected", [
@@ -100,7 +100,7 @@ def test_camera_intrinsics():
     ("objects:\n  - {shape: cone}\n", "objects[0].shape must be one of box, cylinder, ellipsoid"),
     ("exploration:\n  strategy: greedy\n", "exploration.strategy must be one of stc, u1, u2, u3, random, got 'greedy'"),
     ("plant:\n  discrete_contact_approximation: tamsi\n", "plant.discrete_contact_approximation"),
-    ("camera: {width: 100000, height: 100000}\n", "camera.width and camera.height must be in"),
+    ("stereo: {width: 100000, height: 100000}\n", "stereo.width and stereo.height must be in"),
     ("grid: {origin: [5.0, 5.0]}\n", "must lie on the"),
     ("robot:\n  iiwa_q0: [0, 2.5, 0, 0, 0, 0, 0]\n", "robot.iiwa_q0[1] is outside the joint limit"),
     ("random_objects: {count: 2, hidden: 3}\n", "random_objects.hidden must be in [0, count]"),

@@ -16,7 +16,7 @@ from scenex_drake.sim.station import build_station
 
 SCENE = """
 name: station_test
-camera: {width: 320, height: 240, fx: 270.0}
+stereo: {width: 320, height: 240, fx: 270.0}
 objects:
   - {name: box, shape: box, size: [0.07, 0.09, 0.10], position: [0.56, 0.13], yaw: 0.3, mass: 0.4}
   - {name: can, shape: cylinder, size: [0.04, 0.12], position: [0.66, -0.13], mass: 0.3,

@@ -1,25 +1,131 @@
-"""Tabletop objects: seeded random placement and their SDF text.
+"""Tabletop objects: their schema, geometry, seeded random placement and SDF text.
 
 Objects stand upright on the table (cylinder axes and ellipsoid c axes vertical),
 yawed about the vertical, and are free compliant-hydroelastic bodies, so the finger
 can touch and push them. Placement is rejection sampling on footprint circles:
 no two footprints closer than ``gap``, every footprint on the table (``gap`` from
 the edge), clear of the robot base and within the reach radius.
-"""
 
-from __future__ import annotations
+This module knows nothing of the whole scenario: :func:`generate_objects` takes
+the placement limits it needs as a :class:`PlacementArea`.
+"""
 
 import colorsys
 import math
-from typing import List
+from dataclasses import dataclass, field, replace
+from typing import Callable, List, Optional
 
 import numpy as np
 
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim.models import SPECKLE_URI
 
+SHAPES = ("box", "cylinder", "ellipsoid")
 ROBOT_BASE_CLEARANCE = 0.2  # m, the iiwa base cylinder (r = 0.139) plus margin
 MAX_TRIES = 2000
+
+
+@dataclass
+class ObjectConfig:
+    """One object resting on the table (compliant-hydroelastic, free body).
+
+    Attributes:
+        name: model name (unique); empty = ``object_<i>``.
+        shape: 'box' | 'cylinder' | 'ellipsoid'.
+        size: box [lx, ly, lz]; cylinder [radius, height]; ellipsoid [a, b, c]
+            semi-axes with c vertical (m).
+        position: footprint centre (x, y) in W (m).
+        yaw: rotation about the vertical (rad).
+        color: RGBA in [0, 1].
+        mass: kg.
+        visible: False = no perception role: in the plant and in Meshcat, absent
+            from the camera images (the paper's object hidden from vision).
+    """
+
+    name: str = ""
+    shape: str = "box"
+    size: List[float] = field(default_factory=lambda: [0.06, 0.06, 0.1])
+    position: List[float] = field(default_factory=lambda: [0.5, 0.0])
+    yaw: float = 0.0
+    color: List[float] = field(default_factory=lambda: [0.8, 0.2, 0.2, 1.0])
+    mass: float = 0.5
+    visible: bool = True
+
+    def height(self) -> float:
+        """Vertical extent (m)."""
+        return {"box": lambda s: s[2], "cylinder": lambda s: s[1],
+                "ellipsoid": lambda s: 2 * s[2]}[self.shape](self.size)
+
+    def footprint_radius(self) -> float:
+        """Radius of the smallest vertical cylinder about the centre holding it (m)."""
+        s = self.size
+        return {"box": lambda: 0.5 * math.hypot(s[0], s[1]), "cylinder": lambda: s[0],
+                "ellipsoid": lambda: max(s[0], s[1])}[self.shape]()
+
+    def footprint_points(self, n: int = 32) -> np.ndarray:
+        """Points (n, 2) on the footprint outline in W (box corners are exact)."""
+        s, c, sn = self.size, math.cos(self.yaw), math.sin(self.yaw)
+        if self.shape == "box":
+            local = np.array([[sx * s[0] / 2, sy * s[1] / 2] for sx in (-1, 1) for sy in (-1, 1)])
+        else:
+            a, b = (s[0], s[0]) if self.shape == "cylinder" else (s[0], s[1])
+            t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+            local = np.stack([a * np.cos(t), b * np.sin(t)], axis=1)
+        R = np.array([[c, -sn], [sn, c]])
+        return local @ R.T + np.asarray(self.position, dtype=float)
+
+
+@dataclass
+class RandomObjectsConfig:
+    """Objects drawn from a seed (added after the listed ones, avoiding them).
+
+    Attributes:
+        seed: RNG seed; same seed, same objects. None (the default) = derived
+            from the scenario's ``random_seed`` (see ``scenario.derived_seed``).
+        count: how many objects.
+        shapes: shapes to draw from.
+        footprint: [min, max] box side / cylinder diameter / ellipsoid axis (m).
+        height: [min, max] vertical extent (m).
+        region: [xmin, ymin, xmax, ymax] in W where centres may go; empty = the
+            grid's area.
+        gap: minimum clearance between footprints and to the table edge (m).
+        density: kg/m^3, gives each object's mass from its volume.
+        hidden: how many of them are invisible to the cameras (the last ones).
+    """
+
+    seed: Optional[int] = None
+    count: int = 3
+    shapes: List[str] = field(default_factory=lambda: ["box", "cylinder", "ellipsoid"])
+    footprint: List[float] = field(default_factory=lambda: [0.05, 0.11])
+    height: List[float] = field(default_factory=lambda: [0.05, 0.14])
+    region: List[float] = field(default_factory=list)
+    gap: float = 0.03
+    density: float = 400.0
+    hidden: int = 0
+
+
+@dataclass
+class PlacementArea:
+    """Where random objects may go.
+
+    Attributes:
+        region: [xmin, ymin, xmax, ymax] in W for the footprint centres (m).
+        table_half_extent: (half length, half width) of the table top (m).
+        to_table: maps (n, 2) world xy to table-frame xy (m).
+        robot_base: (x, y) of the arm base in W (m).
+        reach_radius: horizontal reach from the base (m).
+    """
+
+    region: tuple
+    table_half_extent: tuple
+    to_table: Callable[[np.ndarray], np.ndarray]
+    robot_base: tuple
+    reach_radius: float
+
+
+def named(obj: ObjectConfig, i: int) -> ObjectConfig:
+    """``obj``, or a copy named ``object_<i>`` when its name is empty."""
+    return obj if obj.name else replace(obj, name=f"object_{i}")
 
 
 def shape_volume(shape: str, size) -> float:
@@ -104,33 +210,25 @@ def _draw_shape(rng: np.random.Generator, shape: str, footprint, height) -> List
     return [a, b, min(h / 2, a, b)]
 
 
-def generate_objects(scenario, spec, existing) -> list:
-    """Draws ``spec.count`` objects from ``spec.seed`` around the ``existing`` ones.
+def generate_objects(spec: RandomObjectsConfig, area: PlacementArea, existing) -> List[ObjectConfig]:
+    """Draws ``spec.count`` objects from ``spec.seed`` in ``area`` around the ``existing`` ones.
 
     Args:
-        scenario: the Scenario (table, grid, robot base, reach radius).
-        spec: a RandomObjectsConfig.
+        spec: a RandomObjectsConfig whose seed is set (not None).
+        area: the placement limits.
         existing: already placed ObjectConfigs to keep clear of.
 
     Returns:
         A list of named ObjectConfigs (``random_<i>``); the last ``spec.hidden``
         are invisible to the cameras.
     """
-    from scenex_drake.sim.scenario import ObjectConfig
-
+    if spec.seed is None:
+        raise ScenexError("random_objects.seed is unset: load the scenario with load_scenario, "
+                          "which derives it from random_seed")
     rng = np.random.default_rng(spec.seed)
-    table = scenario.table
-    if spec.region:
-        x0, y0, x1, y1 = spec.region
-    else:
-        g = scenario.grid
-        corners_T = np.array([[g.origin[0], g.origin[1]], [g.origin[0] + g.extent[0], g.origin[1]],
-                              [g.origin[0], g.origin[1] + g.extent[1]],
-                              [g.origin[0] + g.extent[0], g.origin[1] + g.extent[1]]])
-        corners_W = scenario.to_world(corners_T)
-        (x0, y0), (x1, y1) = corners_W.min(axis=0), corners_W.max(axis=0)
-    base = np.asarray(scenario.robot.base_position[:2], dtype=float)
-    reach = scenario.exploration.reach_radius
+    x0, y0, x1, y1 = area.region
+    half_length, half_width = area.table_half_extent
+    base = np.asarray(area.robot_base, dtype=float)
     placed = [(np.asarray(o.position, float), o.footprint_radius()) for o in existing]
     out = []
     for i in range(spec.count):
@@ -145,11 +243,11 @@ def generate_objects(scenario, spec, existing) -> list:
                                visible=i < spec.count - spec.hidden)
             rad = obj.footprint_radius()
             if np.linalg.norm(xy - base) < ROBOT_BASE_CLEARANCE + rad or \
-                    np.linalg.norm(xy - base) + rad > reach:
+                    np.linalg.norm(xy - base) + rad > area.reach_radius:
                 continue
-            p_T = scenario.to_table(obj.footprint_points())
-            if np.any(np.abs(p_T[:, 0]) > table.length / 2 - spec.gap) or \
-                    np.any(np.abs(p_T[:, 1]) > table.width / 2 - spec.gap):
+            p_T = area.to_table(obj.footprint_points())
+            if np.any(np.abs(p_T[:, 0]) > half_length - spec.gap) or \
+                    np.any(np.abs(p_T[:, 1]) > half_width - spec.gap):
                 continue
             if any(np.linalg.norm(xy - c) < rad + r + spec.gap for c, r in placed):
                 continue

@@ -121,11 +121,7 @@ def hand_positions(posture) -> np.ndarray:
 
 
 def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
-    p = scenario.plant
-    return MultibodyPlantConfig(
-        time_step=p.time_step, contact_model=p.contact_model,
-        discrete_contact_approximation=p.discrete_contact_approximation,
-        contact_surface_representation=p.contact_surface_representation)
+    return scenario.plant
 
 
 def _add_robot(plant: MultibodyPlant, parser, scenario: Scenario):
@@ -182,7 +178,7 @@ def make_arm_plant(scenario: Scenario) -> MultibodyPlant:
 
 
 def _assign_pad_properties(plant, scene_graph, hand, scenario: Scenario) -> None:
-    p = scenario.plant
+    p = scenario.contact
     for name in M.PAD_BODIES:
         body = plant.GetBodyByName(name, hand)
         for gid in plant.GetCollisionGeometriesForBody(body):
@@ -198,12 +194,12 @@ def _head_sdf(baseline: float) -> str:
         return text
     old = '0.03 -0.0465 0 -1.57079632679 0 -1.57079632679'
     if old not in text:
-        raise ScenexError("models/stereo_head.sdf: camera_right pose not found; cannot set camera.baseline")
+        raise ScenexError("models/stereo_head.sdf: camera_right pose not found; cannot set stereo.baseline")
     return text.replace(old, f'0.03 {0.0465 - baseline:.9g} 0 -1.57079632679 0 -1.57079632679')
 
 
 def _add_cameras(builder, plant, scene_graph, head, scenario: Scenario) -> dict:
-    c = scenario.camera
+    c = scenario.stereo
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
     info = CameraInfo(c.width, c.height, c.vertical_fov())
     core = RenderCameraCore(RENDERER, info, ClippingRange(c.near, c.far), RigidTransform())
@@ -231,7 +227,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
     parser = M.make_parser(plant, scene_graph)
 
     iiwa, hand = _add_robot(plant, parser, scenario)
-    head = parser.AddModelsFromString(_head_sdf(scenario.camera.baseline), "sdf")[0]
+    head = parser.AddModelsFromString(_head_sdf(scenario.stereo.baseline), "sdf")[0]
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(M.HEAD_BASE_FRAME, head),
                      X_W_base(scenario.head.base_position, scenario.head.base_yaw))
     t = scenario.table
@@ -246,7 +242,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
                                                 scenario.robot.base_position[1], base_z / 2]),
             Box(0.3, 0.3, base_z), "pedestal", np.array([0.35, 0.35, 0.38, 1.0]))
 
-    p = scenario.plant
+    p = scenario.contact
     object_configs = scenario.all_objects()
     objects = {}
     for obj in object_configs:
@@ -285,7 +281,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
     controller.set_name("iiwa_controller")
     builder.Connect(plant.get_state_output_port(iiwa), controller.get_input_port_estimated_state())
     builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(iiwa))
-    desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, p.time_step, True))
+    desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, scenario.plant.time_step, True))
     desired.set_name("iiwa_desired_state")
     builder.Connect(desired.get_output_port(), controller.get_input_port_desired_state())
     builder.ExportInput(desired.get_input_port(), "iiwa_position")

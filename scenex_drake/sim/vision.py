@@ -31,19 +31,19 @@ from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams
 
 def camera_intrinsics(scenario) -> CameraIntrinsics:
     """Intrinsics of the station's cameras (Drake's CameraInfo(w, h, fov_y) convention)."""
-    c = scenario.camera
+    c = scenario.stereo
     return CameraIntrinsics.from_fov_y(c.width, c.height, c.vertical_fov())
 
 
 def vision_params(scenario) -> VisionParams:
-    """VisionParams from ``scenario.vision`` and ``scenario.camera``; the rest default."""
+    """VisionParams from ``scenario.vision`` and ``scenario.stereo``; the rest default."""
     v = scenario.vision
     return VisionParams(
         sgbm=SgbmParams(num_disparities=v.num_disparities, block_size=v.block_size),
         segmentation=SegmentationParams(roi_radius=v.fovea_radius, init_radius=v.figure_init_radius,
                                         potts=v.potts),
         projection=ProjectionParams(p_occ_object=v.p_occ_object, p_occ_surface=v.p_occ_surface),
-        max_depth=min(VisionParams().max_depth, scenario.camera.far),
+        max_depth=min(VisionParams().max_depth, scenario.stereo.far),
     )
 
 
@@ -74,7 +74,7 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
     The Segmentation ``fixation`` input is left unconnected: fix it per view.
     """
     params = params or vision_params(scenario)
-    intr, B = camera_intrinsics(scenario), scenario.camera.baseline
+    intr, B = camera_intrinsics(scenario), scenario.stereo.baseline
     stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, period=period, max_depth=params.max_depth))
     # half a period later, so each segmentation sees the stereo sample just taken
     segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period,
@@ -265,7 +265,7 @@ def summarize(run: VisionRun, scenario) -> dict:
     out = {"auc": auc(prob, truth), "known_fraction": float(run.fine.observed.mean()), "iou": [],
            "depth_median_error": [], "objects": {}}
     for v, obj in zip(run.views, fixated_objects(run, scenario)):
-        z = depth_of_disparity(v.disparity, intr, scenario.camera.baseline)
+        z = depth_of_disparity(v.disparity, intr, scenario.stereo.baseline)
         both = np.isfinite(z) & np.isfinite(v.depth)
         out["depth_median_error"].append(float(np.median(np.abs(z[both] - v.depth[both]))))
         if obj is None:
