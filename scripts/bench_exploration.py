@@ -22,18 +22,22 @@ import copy
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from scenex_drake.bench.runner import BenchmarkConfig, with_budget
+from scenex_drake.core.exploration import GpTracker, explore
+from scenex_drake.core.gp import GpConfig, GridGP, targets_from_probabilities
+from scenex_drake.core.planners import STRATEGIES, PlannerConfig, make_planner
+from scenex_drake.core.scenes import make_scene
 
-from scenex_drake.bench.runner import BenchmarkConfig, STRATEGIES, _make_gp, _planner_config, with_budget  # noqa: E402
-from scenex_drake.core.exploration import explore  # noqa: E402
-from scenex_drake.core.gp import GridGP  # noqa: E402
-from scenex_drake.core.planners import make_planner  # noqa: E402
-from scenex_drake.core.scenes import make_scene  # noqa: E402
+
+def _tracker(shape, config: BenchmarkConfig, grid, rng) -> GpTracker:
+    """The benchmark's GP (squared-exponential kernel) tracking ``grid``."""
+    gp_config = GpConfig(**{**config.gp, "kernel": "se"})
+    return GpTracker(GridGP(shape, gp_config), grid, rng, lambda p: targets_from_probabilities(p, gp_config),
+                     config.exploration.gp_min_var)
 
 
 def main(argv=None) -> int:
@@ -60,9 +64,8 @@ def _run(args) -> int:
         first, last, made_total, incr, refit = [], [], 0, [], []
         for i in range(args.scenes):
             scene = make_scene(np.random.SeedSequence([args.seed, i, 0]), config.scene)
-            tracker = _make_gp(scene.truth.shape, config, "se", scene.camera_grid,
-                               np.random.default_rng([args.seed, i, 1]))
-            planner = make_planner(_planner_config(config, strategy))
+            tracker = _tracker(scene.truth.shape, config, scene.camera_grid, np.random.default_rng([args.seed, i, 1]))
+            planner = make_planner(PlannerConfig(**{**config.planner, "strategy": strategy}))
             res = explore(scene.truth, scene.camera_grid, planner, tracker, config.exploration,
                           np.random.default_rng([args.seed, i, 2]))
             marks = res.measurements

@@ -18,19 +18,15 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from scenex_drake.core.coverage import (SpanningTreeCoverage, block_graph, prim_spanning_forest,  # noqa: E402
+from scenex_drake.core.coverage import (SpanningTreeCoverage, block_graph, prim_spanning_forest,
                                         scipy_spanning_forest)
-from scenex_drake.core.planners import PlannerConfig, make_planner  # noqa: E402
-from scenex_drake.core.scenes import SceneConfig, make_scene  # noqa: E402
+from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.core.scenes import SceneConfig, make_scene
 
 
 def median_s(fn, repeats):

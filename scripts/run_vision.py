@@ -16,9 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from scenex_drake.errors import ScenexError  # noqa: E402
+from scenex_drake.errors import ScenexError
 
 
 def main(argv=None) -> int:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
 
@@ -236,6 +236,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
         return EventStatus.Succeeded()
 
     simulator = Simulator(diagram, context)
+    ApplySimulatorConfig(scenario.simulator, simulator)
     simulator.set_monitor(monitor)
     visualizer = _visualizer(loop)
     if meshcat is not None and visualizer is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from scenex_drake import DIAGRAMS_DIR
+from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
 
 HELP = ("Run the multi-modal exploration of Algorithm 1 in Drake: the stereo head looks at the "
@@ -14,12 +15,14 @@ HELP = ("Run the multi-modal exploration of Algorithm 1 in Drake: the stereo hea
         "(self-contained Meshcat replay) and OUT/grid_*.png.")
 
 DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_paper_demo.yaml"
-STRATEGIES = ("stc", "u1", "u2", "u3", "random")
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML file (see diagrams/)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
+                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
     parser.add_argument("--strategy", choices=STRATEGIES, default=None,
                         help="exploration strategy (default: the scenario's)")
     parser.add_argument("--budget", type=int, default=None,
@@ -37,7 +40,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from scenex_drake.sim.scenario import load_scenario
 
-    scenario = load_scenario(Path(args.scenario))
+    scenario = load_scenario(Path(args.scenario), overrides=args.overrides)
     if args.budget is not None and args.budget < 0:
         raise ScenexError(f"--budget must be >= 0 measurements, got {args.budget}")
     if args.max_sim_time is not None and not args.max_sim_time > 0:

@@ -15,6 +15,9 @@ HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding t
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
+                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated seconds; None = the scenario's duration")
     parser.add_argument("--record", metavar="FILE.html", default=None,
@@ -24,20 +27,21 @@ def add_arguments(parser) -> None:
                         help="Meshcat port on localhost; None = the scenario's meshcat.port, 0 = first free from 7000")
     parser.add_argument("--realtime", type=float, default=1.0,
                         help="target real-time rate while serving (0 = as fast as possible; "
-                             "recording always runs as fast as possible)")
+                             "recording always runs as fast as possible); replaces the scenario's "
+                             "simulator.target_realtime_rate")
     parser.add_argument("--no-wait", action="store_true",
                         help="do not wait for Ctrl-C after the simulation (for scripts and tests)")
 
 
 def run(args) -> int:
-    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from tqdm import tqdm
 
     from scenex_drake.sim.meshcat_server import start_meshcat
     from scenex_drake.sim.scenario import load_scenario
     from scenex_drake.sim.station import build_station
 
-    scenario = load_scenario(Path(args.scenario))
+    scenario = load_scenario(Path(args.scenario), overrides=args.overrides)
     duration = scenario.duration if args.duration is None else args.duration
     if args.record is None and scenario.meshcat.record and scenario.meshcat.record_file:
         args.record = scenario.meshcat.record_file
@@ -63,6 +67,7 @@ def run(args) -> int:
     context = diagram.CreateDefaultContext()
     station.fix_default_inputs(context)
     simulator = Simulator(diagram, context)
+    ApplySimulatorConfig(scenario.simulator, simulator)
     visualizer = diagram.GetSubsystemByName("meshcat_visualizer")
     if args.record:
         visualizer.StartRecording(False)
