@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -37,9 +38,17 @@ def test_wheel_installs_into_a_fresh_venv_and_simulates_from_any_folder(tmp_path
     import setuptools
 
     assert int(setuptools.__version__.split(".")[0]) >= 77, "the offline wheel build needs setuptools>=77"
+    # build from a copy: setuptools writes build/ and *.egg-info next to the sources
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "scenex_drake", "models", "diagrams"):
+        if (REPO / name).is_dir():
+            shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(REPO / name, src / name)
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-                    "-q", "-w", str(wheels), str(REPO)], check=True, timeout=120, cwd=tmp_path)
+                    "-q", "-w", str(wheels), str(src)], check=True, timeout=120, cwd=tmp_path)
     (wheel,) = wheels.glob("scenex_drake-*.whl")
 
     # no PYTHONPATH: the checkout under test must not be importable in the fresh venv

@@ -8,7 +8,7 @@ import pytest
 from scenex_drake import DIAGRAMS_DIR
 from scenex_drake.cli import main as scenex_main
 from scenex_drake.errors import ScenexError
-from scenex_drake.sim.scenario import Fixation, HeadConfig, Scenario, load_scenario
+from scenex_drake.sim.scenario import Fixation, HeadConfig, Scenario, derived_seed, load_scenario
 
 RANDOM = """
 random_objects:
@@ -108,6 +108,20 @@ def test_camera_intrinsics():
     ("exploration: {block_distance: 0.002}\n", "exploration.block_distance must be 0 (off) or >= 0.005 m"),
     ("table: [1, 2\n", "not valid YAML at line 2"),
     ("- 1\n", "expected a mapping"),
+    # yaml_load_typed's own refusals, re-located to the dotted field
+    ("table: 3\n", "table: expected a mapping (TableConfig), got 3"),
+    ("objects: {a: 1}\n", "objects: expected a list (each a mapping (ObjectConfig))"),
+    ("head: {fixations: [{point: [1, x]}]}\n", "head.fixations[0].point: expected a list (each a number)"),
+    ("touch: {seed: 1.5}\n", "touch.seed: expected an integer"),
+    # Drake's own config types are checked the same way
+    ("plant: {time_step: x}\n", "plant.time_step: expected a number, got 'x'"),
+    ("plant: {foo: 1}\n", "plant.foo: unknown key; expected one of time_step,"),
+    ("simulator: {integration_scheme: rk9}\n", "simulator.integration_scheme must be one of"),
+    ("simulator: {max_step_size: 0}\n", "simulator.max_step_size must be > 0"),
+    # renamed sections say where they went
+    ("camera: {fx: 500.0}\n", "camera: unknown key (camera is now stereo)"),
+    ("plant: {friction: 0.3}\n", "(plant.friction is now contact.friction)"),
+    ("random_seed: -3\n", "random_seed must be an integer >= 0"),
 ])
 def test_bad_input_names_the_field(text, expected):
     with pytest.raises(ScenexError) as info:
@@ -132,3 +146,80 @@ def test_missing_file_and_cli_exit_code(tmp_path, capsys):
     assert err.count("\n") == 0 and "exploration.strategy" in err and "Traceback" not in err
     assert scenex_main(["diagram", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "d.dot")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_drake_config_types_are_embedded_and_merge_field_by_field():
+    from pydrake.multibody.plant import MultibodyPlantConfig
+    from pydrake.systems.analysis import SimulatorConfig
+
+    sc = load_scenario("plant: {time_step: 0.002}\nsimulator: {integration_scheme: runge_kutta2}\n")
+    assert isinstance(sc.plant, MultibodyPlantConfig) and isinstance(sc.simulator, SimulatorConfig)
+    assert sc.plant.time_step == 0.002
+    assert sc.plant.discrete_contact_approximation == "lagged"  # the rest keeps our defaults
+    assert sc.simulator.integration_scheme == "runge_kutta2" and sc.simulator.accuracy == 1e-4
+    assert sc.contact.pad_resolution_hint == 0.008
+
+
+def test_layers_defaults_then_file_then_text_then_set():
+    path = DIAGRAMS_DIR / "tabletop_random.yaml"
+    sc = load_scenario(path, data="touch: {noise_std: 5.0, calibration_frames: 40}\n",
+                       overrides=["touch.noise_std=0", "random_objects.seed=23", "meshcat.record=true"])
+    assert sc.touch.noise_std == 0.0 and sc.touch.calibration_frames == 40   # text, then --set
+    assert sc.random_objects.seed == 23 and sc.random_objects.count == 5       # --set over the file
+    assert sc.exploration.strategy == "u3" and sc.touch.sample_rate == 100.0   # file, defaults
+    assert sc.meshcat.record is True
+    base = load_scenario(path, defaults=Scenario(duration=7.0))
+    assert base.duration == 2.0 and base.random_objects.seed == 7              # the file wins over defaults
+    assert load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml", defaults=Scenario(description="x"),
+                         overrides=["name=demo"]).name == "demo"
+
+
+@pytest.mark.parametrize("item,expected", [
+    ("touch.nosie_std=0", "--set touch.nosie_std=0: touch.nosie_std: unknown key; expected one of"),
+    ("touch.noise_std=abc", "--set touch.noise_std=abc: touch.noise_std: expected a number, got 'abc'"),
+    ("random_objects.seed=x", "random_objects.seed: expected an integer"),
+    ("exploration.strategy=greedy", "with --set exploration.strategy=greedy: exploration.strategy must be one of"),
+    ("touch.noise_std", "--set touch.noise_std: expected KEY=VALUE"),
+    ("objects[0].mass=1", "no list index"),
+    ("robot.iiwa_q0=[1, 2", "VALUE is not valid YAML"),
+])
+def test_bad_set_items_name_the_field(item, expected):
+    with pytest.raises(ScenexError) as info:
+        load_scenario(DIAGRAMS_DIR / "tabletop_random.yaml", overrides=[item])
+    assert expected in str(info.value) and "\n" not in str(info.value)
+
+
+def test_set_on_the_command_line_exits_2_with_one_line(capsys, tmp_path):
+    path = str(DIAGRAMS_DIR / "tabletop_paper_demo.yaml")
+    assert scenex_main(["view", path, "--no-wait", "--set", "touch.noise_std=0", "--set", "touch.nosie=1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--set touch.nosie=1: touch.nosie: unknown key" in err
+    assert scenex_main(["simulate", path, "--set", "exploration.budget=-1", "--out", str(tmp_path / "o")]) == 2
+    assert "exploration.budget must be >= 0" in capsys.readouterr().err
+
+
+def test_one_random_seed_derives_every_unset_seed():
+    a = load_scenario("random_seed: 5\nrandom_objects: {count: 2}\n")
+    b = load_scenario("random_seed: 5\nrandom_objects: {count: 2}\n")
+    c = load_scenario("random_seed: 6\nrandom_objects: {count: 2}\n")
+    seeds = (a.random_objects.seed, a.touch.seed, a.exploration.seed)
+    assert seeds == (derived_seed(5, "random_objects"), derived_seed(5, "touch"), derived_seed(5, "exploration"))
+    assert len(set(seeds)) == 3                                   # independent streams
+    assert seeds == (b.random_objects.seed, b.touch.seed, b.exploration.seed)
+    assert [o.position for o in a.all_objects()] == [o.position for o in b.all_objects()]
+    assert [o.position for o in a.all_objects()] != [o.position for o in c.all_objects()]
+    assert c.touch.seed != a.touch.seed
+    # a seed set explicitly (file or --set) is kept; the rest still follow random_seed
+    d = load_scenario("random_seed: 5\ntouch: {seed: 11}\n", overrides=["exploration.seed=12"])
+    assert (d.touch.seed, d.exploration.seed) == (11, 12)
+    # a Scenario made in code gets the same seeds as one loaded with the defaults
+    assert Scenario().touch.seed == load_scenario("name: x\n").touch.seed == derived_seed(0, "touch")
+
+
+def test_objects_module_does_not_import_the_scenario():
+    import subprocess
+    import sys
+
+    code = ("import sys, scenex_drake.sim.objects; "
+            "sys.exit(int('scenex_drake.sim.scenario' in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

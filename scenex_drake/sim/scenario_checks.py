@@ -26,6 +26,10 @@ from scenex_drake.sim.seeds import SEED_STREAMS
 MAX_IMAGE_SIDE = 4096  # px; a 640 x 480 image is the default
 CONTACT_MODELS = ("hydroelastic", "hydroelastic_with_fallback", "point")
 APPROXIMATIONS = ("sap", "similar", "lagged")  # the coupled hand needs a SAP-based solver
+#: fields renamed when the scenario embedded Drake's config types (old -> new dotted path)
+RENAMED = {"camera": "stereo", **{f"plant.{name}": f"contact.{name}" for name in (
+    "pad_resolution_hint", "pad_hydroelastic_modulus", "object_compliance", "object_hydroelastic_modulus",
+    "object_resolution_hint", "hunt_crossley_dissipation", "friction")}}
 
 
 # ---------------------------------------------------------------------- reading
@@ -125,7 +129,8 @@ def _locate(schema, raw: Mapping, path: str):
     for key, value in raw.items():
         where = f"{path}.{key}" if path else str(key)
         if key not in hints:
-            return f"{where}: unknown key; expected one of {', '.join(hints)}"
+            moved = f" ({where} is now {RENAMED[where]})" if where in RENAMED else ""
+            return f"{where}: unknown key{moved}; expected one of {', '.join(hints)}"
         if _loads(schema, {key: value}):
             continue
         tp = _strip_optional(hints[key])
