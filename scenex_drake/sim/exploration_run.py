@@ -236,7 +236,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
         return EventStatus.Succeeded()
 
     simulator = Simulator(diagram, context)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    ApplySimulatorConfig(loop.station.scenario.simulator, simulator)
     simulator.set_monitor(monitor)
     visualizer = _visualizer(loop)
     if meshcat is not None and visualizer is not None:
