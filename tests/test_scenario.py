@@ -223,3 +223,12 @@ def test_objects_module_does_not_import_the_scenario():
     code = ("import sys, scenex_drake.sim.objects; "
             "sys.exit(int('scenex_drake.sim.scenario' in sys.modules))")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_set_reaches_the_built_station(tmp_path):
+    out = tmp_path / "station.dot"
+    item = "objects=[{name: lone_box, shape: box, size: [0.05, 0.05, 0.05], position: [0.6, 0.0]}]"
+    assert scenex_main(["diagram", str(DIAGRAMS_DIR / "tabletop_paper_demo.yaml"), "--set", item,
+                        "--out", str(out)]) == 0
+    dot = out.read_text()
+    assert "lone_box" in dot and "red_box" not in dot

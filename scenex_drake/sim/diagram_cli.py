@@ -17,7 +17,7 @@ HELP = ("Build the station (or, with --closed-loop, the whole exploration diagra
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
                         help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
                              "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
     parser.add_argument("--out", required=True, help="output file: .svg, .png, .pdf or .dot")
@@ -43,7 +43,7 @@ def closed_loop_dot(scenario, max_depth: int = 1) -> str:
 def run(args) -> int:
     from scenex_drake.sim.scenario import load_scenario
 
-    scenario = load_scenario(Path(args.scenario), overrides=args.overrides)
+    scenario = load_scenario(Path(args.scenario), overrides=args.overrides or ())
     if args.max_depth < 1:
         raise ScenexError(f"--max-depth must be >= 1, got {args.max_depth}")
     out = Path(args.out)

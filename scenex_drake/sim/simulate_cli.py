@@ -20,7 +20,7 @@ DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_paper_demo.yaml"
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
                         help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
                              "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
     parser.add_argument("--strategy", choices=STRATEGIES, default=None,
@@ -40,7 +40,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from scenex_drake.sim.scenario import load_scenario
 
-    scenario = load_scenario(Path(args.scenario), overrides=args.overrides)
+    scenario = load_scenario(Path(args.scenario), overrides=args.overrides or ())
     if args.budget is not None and args.budget < 0:
         raise ScenexError(f"--budget must be >= 0 measurements, got {args.budget}")
     if args.max_sim_time is not None and not args.max_sim_time > 0:

@@ -15,7 +15,7 @@ HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding t
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
                         help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
                              "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
     parser.add_argument("--duration", type=float, default=None,
@@ -41,7 +41,7 @@ def run(args) -> int:
     from scenex_drake.sim.scenario import load_scenario
     from scenex_drake.sim.station import build_station
 
-    scenario = load_scenario(Path(args.scenario), overrides=args.overrides)
+    scenario = load_scenario(Path(args.scenario), overrides=args.overrides or ())
     duration = scenario.duration if args.duration is None else args.duration
     if args.record is None and scenario.meshcat.record and scenario.meshcat.record_file:
         args.record = scenario.meshcat.record_file
