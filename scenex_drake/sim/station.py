@@ -132,11 +132,7 @@ def hand_positions(posture) -> np.ndarray:
 
 
 def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
-    p = scenario.plant
-    return MultibodyPlantConfig(
-        time_step=p.time_step, contact_model=p.contact_model,
-        discrete_contact_approximation=p.discrete_contact_approximation,
-        contact_surface_representation=p.contact_surface_representation)
+    return scenario.plant
 
 
 def _add_robot(plant: MultibodyPlant, parser, scenario: Scenario):
@@ -193,7 +189,7 @@ def make_arm_plant(scenario: Scenario) -> MultibodyPlant:
 
 
 def _assign_pad_properties(plant, scene_graph, hand, scenario: Scenario) -> None:
-    p = scenario.plant
+    p = scenario.contact
     for name in M.PAD_BODIES:
         body = plant.GetBodyByName(name, hand)
         for gid in plant.GetCollisionGeometriesForBody(body):
@@ -209,12 +205,12 @@ def _head_sdf(baseline: float) -> str:
         return text
     old = '0.03 -0.0465 0 -1.57079632679 0 -1.57079632679'
     if old not in text:
-        raise ScenexError("models/stereo_head.sdf: camera_right pose not found; cannot set camera.baseline")
+        raise ScenexError("models/stereo_head.sdf: camera_right pose not found; cannot set stereo.baseline")
     return text.replace(old, f'0.03 {0.0465 - baseline:.9g} 0 -1.57079632679 0 -1.57079632679')
 
 
 def _add_cameras(builder, plant, scene_graph, head, scenario: Scenario) -> dict:
-    c = scenario.camera
+    c = scenario.stereo
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
     info = CameraInfo(c.width, c.height, c.vertical_fov())
     core = RenderCameraCore(RENDERER, info, ClippingRange(c.near, c.far), RigidTransform())
@@ -251,7 +247,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     parser = M.make_parser(plant, scene_graph)
 
     iiwa, hand = _add_robot(plant, parser, scenario)
-    head = parser.AddModelsFromString(_head_sdf(scenario.camera.baseline), "sdf")[0]
+    head = parser.AddModelsFromString(_head_sdf(scenario.stereo.baseline), "sdf")[0]
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(M.HEAD_BASE_FRAME, head),
                      X_W_base(scenario.head.base_position, scenario.head.base_yaw))
     t = scenario.table
@@ -266,7 +262,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
                                                 scenario.robot.base_position[1], base_z / 2]),
             Box(0.3, 0.3, base_z), "pedestal", np.array([0.35, 0.35, 0.38, 1.0]))
 
-    p = scenario.plant
+    p = scenario.contact
     object_configs = scenario.all_objects()
     objects = {}
     for obj in object_configs:
@@ -310,7 +306,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
         builder.ExportInput(controller.get_input_port_desired_state(), "iiwa_state_desired")
         builder.ExportInput(controller.get_input_port_desired_acceleration(), "iiwa_acceleration_desired")
     else:  # positions only: the velocity by a discrete derivative
-        desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, p.time_step, True))
+        desired = builder.AddSystem(StateInterpolatorWithDiscreteDerivative(7, scenario.plant.time_step, True))
         desired.set_name("iiwa_desired_state")
         builder.Connect(desired.get_output_port(), controller.get_input_port_desired_state())
         builder.ExportInput(desired.get_input_port(), "iiwa_position")
