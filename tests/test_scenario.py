@@ -98,7 +98,7 @@ def test_camera_intrinsics():
     ("objects:\n  - {shape: cylinder, size: [0.04, 0.1], position: [1.2, 0.0]}\n", "off the table"),
     ("objects:\n  - {shape: cylinder, size: [0.04, 0.1], position: [0.945, 0.0]}\n", "off the table"),
     ("objects:\n  - {shape: cone}\n", "objects[0].shape must be one of box, cylinder, ellipsoid"),
-    ("exploration:\n  strategy: greedy\n", "exploration.strategy must be one of stc, u1, u2, u3, random, got 'greedy'"),
+    ("exploration:\n  strategy: greedy\n", "exploration.strategy must be one of stc, u1, u2, u3, random, ig, got 'greedy'"),
     ("plant:\n  discrete_contact_approximation: tamsi\n", "plant.discrete_contact_approximation"),
     ("stereo: {width: 100000, height: 100000}\n", "stereo.width and stereo.height must be in"),
     ("grid: {origin: [5.0, 5.0]}\n", "must lie on the"),
