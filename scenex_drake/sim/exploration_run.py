@@ -26,6 +26,7 @@ from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
 from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
+from scenex_drake.sim.run_controls import MeshcatControls, cells_left, expected_total
 from scenex_drake.sim.vision import observe_scene
 from scenex_drake.systems.planner import STATUS_FIELDS
 
@@ -45,7 +46,7 @@ def _grid_auc(prob, truth) -> float:
 
 
 def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None, record=True,
-                    progress=True, max_sim_time=None) -> dict:
+                    progress=True, max_sim_time=None, controls=False) -> dict:
     """Runs Algorithm 1 in the Drake diagram and writes the results.
 
     Args:
@@ -56,6 +57,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         meshcat: a Meshcat on localhost (needed for ``recording.html``), or None.
         record: record the run for the HTML replay (needs ``meshcat``).
         max_sim_time: stop after this many simulated seconds (default: from the budget).
+        controls: show Meshcat buttons to pause / stop the touch phase and a
+            real-time-rate slider (needs ``meshcat``; for live viewing).
 
     Returns:
         The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
@@ -94,7 +97,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     sim_time = 0.0
     if budget > 0:
         rows, status, sim_time = _touch(loop, diagram, context, out, budget, meshcat if record else None,
-                                        progress, max_sim_time)
+                                        progress, max_sim_time, meshcat if controls else None)
     elif meshcat is not None and record:
         diagram.ForcedPublish(context)  # the scene and the vision grid, for the replay
         if loop.overlay is not None:
@@ -137,6 +140,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "budget": budget,
         "vision_og_auc": vision_og_auc,
         "vision_fine_og_auc": vision_fine_auc,
+        "vision_known_fraction": float(np.mean(vis.coarse.observed)),
         "measurements": rows,
         "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": int(status["n_measurements"]),
                   "contacts": int(status["n_contacts"]), "replans": int(status["n_replans"]),
@@ -191,7 +195,7 @@ def _extent(scenario):
     return (x0, x0 + w, y0, y0 + d)
 
 
-def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time):
+def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time, live_meshcat=None):
     """Simulates the haptic exploration; returns (rows, status, sim seconds)."""
     planner, est, gp = loop.planner, loop.grid_estimator, loop.gp_predictor
     p_ctx = planner.GetMyContextFromRoot(context)
@@ -203,6 +207,12 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
     pending: dict[int, dict] = {}
     state = {"last_seq": 0, "t_done": None}
     bar = tqdm(total=budget, desc="[simulate] haptic measurements", unit="meas", disable=not progress)
+
+    def follow_cells_left():
+        # the ETA follows the reachable unknown cells, not the budget (STC and U3 usually stop early)
+        known = est.GetOutputPort("coarse_grid").Eval(e_ctx)[n:] > 0.5
+        bar.total = expected_total(len(rows), cells_left(known, planner.session(p_ctx).unreachable), budget)
+        bar.refresh()
 
     def monitor(root_context):
         t = root_context.get_time()
@@ -227,6 +237,10 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
                     log.flush()
                     bar.update(1)
                     bar.set_postfix(og_auc=f"{og:.3f}", gp_auc=f"{gpa:.3f}", contacts=sum(r["contact"] for r in rows))
+                if progress:
+                    follow_cells_left()
+        if ctl is not None and ctl.poll():
+            return EventStatus.ReachedTermination(planner, "stopped from Meshcat")
         status = planner.GetOutputPort("status").Eval(p_ctx)
         if status[0] > 0.5 and not pending:
             if state["t_done"] is None:
@@ -237,10 +251,13 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
 
     simulator = Simulator(diagram, context)
     simulator.set_monitor(monitor)
+    ctl = MeshcatControls(live_meshcat, simulator) if live_meshcat is not None else None
     visualizer = _visualizer(loop)
     if meshcat is not None and visualizer is not None:
         visualizer.StartRecording(False)
     simulator.Initialize()
+    if progress:
+        follow_cells_left()
     t_max = max_sim_time or (STARTUP_SECONDS + SECONDS_PER_MEASUREMENT * budget)
     try:
         simulator.AdvanceTo(t_max)
@@ -249,6 +266,8 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time)
     finally:
         bar.close()
         log.close()
+        if ctl is not None:
+            ctl.close()
     if meshcat is not None and visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()

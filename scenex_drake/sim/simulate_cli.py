@@ -26,7 +26,9 @@ def add_arguments(parser) -> None:
                         help="haptic measurements allowed; 0 = vision only (default: the scenario's)")
     parser.add_argument("--out", default="out/simulate", help="output folder")
     parser.add_argument("--meshcat", action="store_true",
-                        help="serve Meshcat live on localhost, print its URL and wait for Ctrl-C at the end")
+                        help="serve Meshcat live on localhost, print its URL and wait for Ctrl-C at the end; the "
+                             "page gets 'Pause / resume' (Space) and 'Stop run' (Escape) buttons and a "
+                             "real-time-rate slider (0 = as fast as possible) for the touch phase")
     parser.add_argument("--port", type=int, default=0, help="Meshcat port on localhost (0 = the first free one)")
     parser.add_argument("--no-record", action="store_true", help="do not write recording.html")
     parser.add_argument("--max-sim-time", type=float, default=None,
@@ -55,7 +57,8 @@ def run(args) -> int:
             print(f"[simulate] Meshcat at {meshcat.web_url()}", flush=True)
     try:
         m = run_exploration(scenario, args.out, strategy=args.strategy, budget=args.budget, meshcat=meshcat,
-                            record=not args.no_record, progress=not args.quiet, max_sim_time=args.max_sim_time)
+                            record=not args.no_record, progress=not args.quiet, max_sim_time=args.max_sim_time,
+                            controls=args.meshcat)
     except MemoryError:
         raise ScenexError("out of memory during the simulation") from None
     f = m["final"]
