@@ -17,6 +17,7 @@ from scenex_drake.errors import ScenexError
 COMMANDS = {
     "simulate": "scenex_drake.sim.simulate_cli",
     "benchmark": "scenex_drake.bench.cli",
+    "sweep": "scenex_drake.sim.sweep_cli",
     "view": "scenex_drake.sim.view_cli",
     "diagram": "scenex_drake.sim.diagram_cli",
 }
@@ -24,6 +25,7 @@ COMMANDS = {
 SUMMARIES = {
     "simulate": "run the closed-loop tabletop exploration in Drake (the main job)",
     "benchmark": "run the paper's synthetic benchmark (Sec. VIII-A)",
+    "sweep": "run the closed loop over many seeds and strategies (local processes or Ray)",
     "view": "build a scenario's station, hold the posture, show it in Meshcat",
     "diagram": "write a scenario's system diagram (SVG or DOT)",
 }

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
 import sys
 import time
 from dataclasses import replace
@@ -42,7 +40,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--record-every", type=int, default=None,
                         help="measurements between two AUC checkpoints; when not given, budget/50 (at least 10)")
     parser.add_argument("--seed", type=int, default=0, help="master seed; same seed, same numbers")
-    parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (one scene each at a time)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="parallel worker processes, or CPUs of a local Ray (one scene each at a time)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local process pool, or Ray tasks (pip install 'scenex_drake[ray]')")
+    parser.add_argument("--ray-address", default=None,
+                        help="Ray cluster to run on (e.g. auto or ray://HOST:10001); default: a local Ray "
+                             "on localhost, started for the run and stopped afterwards")
     parser.add_argument("--out", default="benchmark_out", help="output folder")
     parser.add_argument("--blas-threads", type=int, default=1,
                         help="BLAS threads per process; the GP's matrices are small, and on shared "
@@ -59,12 +63,6 @@ def _parse_list(text: str, allowed, what: str) -> tuple:
     if bad:
         raise ScenexError(f"unknown entry {bad[0]!r} in --{what}; expected a comma list from {','.join(allowed)}")
     return tuple(dict.fromkeys(items))
-
-
-def _ignore_sigint():
-    """Pool workers leave Ctrl-C to the parent, which keeps the finished scenes and says so."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _job(payload):
@@ -115,8 +113,10 @@ def run(args) -> int:
 
     from scenex_drake.bench.report import write_all
     from scenex_drake.bench.runner import aggregate, done_scenes, write_scene
+    from scenex_drake.parallel import check_backend, run_unordered
 
     config, jobs = build_config(args)
+    check_backend(args.backend, args.workers, args.ray_address)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ScenexError(f"--out {str(out)!r} exists and is not a folder")
@@ -140,26 +140,16 @@ def run(args) -> int:
     results = dict(done)
     t0 = time.perf_counter()
     with tqdm(total=len(jobs), initial=len(done), unit="scene", desc="benchmark") as bar:
-        if args.workers == 1 or len(todo) <= 1:
-            for payload in todo:
-                r = _job(payload)
-                write_scene(out, digest, r)
-                results[r["index"]] = r
-                bar.update(1)
-        else:
-            # set before the workers start so their BLAS comes up with that many threads
-            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ.setdefault(var, str(args.blas_threads))
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(min(args.workers, len(todo)), initializer=_ignore_sigint) as pool:
-                for r in pool.imap_unordered(_job, todo):
-                    write_scene(out, digest, r)
-                    results[r["index"]] = r
-                    bar.update(1)
+        for r in run_unordered(_job, todo, args.workers if len(todo) > 1 else 1, args.backend, args.ray_address,
+                               blas_threads=args.blas_threads):
+            write_scene(out, digest, r)
+            results[r["index"]] = r
+            bar.update(1)
     wall = time.perf_counter() - t0
     scenes = [results[i] for i in sorted(results)]
     res = aggregate(config, scenes, wall_s=wall)
-    res["config"]["run"] = {"workers": args.workers, "blas_threads": args.blas_threads, "out": str(out.resolve()), "resume": bool(args.resume),
+    res["config"]["run"] = {"workers": args.workers, "backend": args.backend, "ray_address": args.ray_address,
+                            "blas_threads": args.blas_threads, "out": str(out.resolve()), "resume": bool(args.resume),
                             "scenes_resumed": len(done)}
     paths = write_all(out, res, scenes)
     cam = res["camera_only"]

@@ -1,0 +1,136 @@
+"""Where independent jobs run: in this process, a local process pool, or Ray.
+
+``scenex sweep`` and ``scenex benchmark`` hand their jobs (a module-level
+function and picklable payloads) to :func:`run_unordered` and get the results
+back as they finish, whatever the backend:
+
+* ``local``: ``workers`` spawned processes (``multiprocessing``, one BLAS
+  thread each by default); with ``fresh_process`` every job gets a new
+  process (a Drake diagram and its memory go with it).
+* ``ray``: each job is a Ray task of one CPU, on the cluster at
+  ``ray_address`` or on a Ray started here for these jobs (localhost only, no
+  dashboard, ``workers`` CPUs) and shut down afterwards, also on error or
+  Ctrl-C. The cluster's nodes need scenex_drake importable (installed, or on
+  their PYTHONPATH).
+
+Ctrl-C stops the parent's loop (workers ignore it); finished results already
+handed out are the caller's to keep.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from typing import Callable, Iterable, Iterator
+
+from scenex_drake.errors import ScenexError
+
+BACKENDS = ("local", "ray")
+_BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _ignore_sigint():
+    """Workers leave Ctrl-C to the parent, which keeps the finished results and says so."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def check_backend(backend: str, workers: int, ray_address: str | None = None) -> None:
+    """Raises a one-line ScenexError for a bad --backend / --workers / --ray-address."""
+    if backend not in BACKENDS:
+        raise ScenexError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers < 1:
+        raise ScenexError(f"--workers must be >= 1, got {workers}")
+    if ray_address is not None and backend != "ray":
+        raise ScenexError("--ray-address needs --backend ray")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ScenexError("--backend ray needs Ray: pip install 'scenex_drake[ray]'") from None
+
+
+def run_unordered(fn: Callable, payloads: Iterable, workers: int = 1, backend: str = "local",
+                  ray_address: str | None = None, fresh_process: bool = False,
+                  blas_threads: int = 1) -> Iterator:
+    """Yields ``fn(payload)`` for every payload, in the order they finish.
+
+    Args:
+        fn: a module-level function (it is pickled by name).
+        payloads: picklable arguments, one job each.
+        workers: parallel jobs (local processes or Ray CPUs of a local Ray).
+        backend: 'local' or 'ray'.
+        ray_address: an existing Ray cluster ('auto', 'ray://host:10001', ...);
+            None starts a local one.
+        fresh_process: local backend: a new process for every job (also with
+            one worker); otherwise one job at a time runs in this process.
+        blas_threads: BLAS threads of each local worker process.
+
+    Raises:
+        ScenexError: bad backend settings, or Ray could not start / connect.
+        Exception: whatever ``fn`` raised (jobs should catch their own errors
+            to be recorded rather than end the loop).
+    """
+    check_backend(backend, workers, ray_address)
+    payloads = list(payloads)
+    if not payloads:
+        return
+    if backend == "ray":
+        yield from _run_ray(fn, payloads, workers, ray_address)
+    elif workers == 1 and not fresh_process:
+        for p in payloads:
+            yield fn(p)
+    else:
+        yield from _run_pool(fn, payloads, workers, fresh_process, blas_threads)
+
+
+def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
+    # set before the workers start, so their BLAS comes up with that many threads
+    saved = {v: os.environ.get(v) for v in _BLAS_VARS}
+    for var in _BLAS_VARS:
+        os.environ.setdefault(var, str(blas_threads))
+    try:
+        ctx = mp.get_context("spawn")  # fork would copy pydrake's threads and locks
+        with ctx.Pool(min(workers, len(payloads)), initializer=_ignore_sigint,
+                      maxtasksperchild=1 if fresh_process else None) as pool:
+            yield from pool.imap_unordered(fn, payloads)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
+def _run_ray(fn, payloads, workers, ray_address):
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        try:
+            if ray_address:
+                ray.init(address=ray_address, log_to_driver=False, configure_logging=False)
+            else:
+                env = {v: os.environ.get(v, "1") for v in _BLAS_VARS}
+                if os.environ.get("PYTHONPATH"):
+                    env["PYTHONPATH"] = os.environ["PYTHONPATH"]
+                # a private single-node Ray: localhost only, no dashboard, one CPU per worker
+                ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
+                         log_to_driver=False, configure_logging=False,
+                         runtime_env={"env_vars": env})
+        except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+            where = f"the Ray cluster at --ray-address {ray_address}" if ray_address else "a local Ray"
+            raise ScenexError(f"could not start or reach {where}: {' '.join(str(exc).split())[:200]}") from None
+        started = True
+    pending = []
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(fn)
+        pending = [task.remote(p) for p in payloads]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
