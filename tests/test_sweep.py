@@ -1,0 +1,348 @@
+"""``scenex sweep`` and the backend dispatch: seeds, overrides, results files, resume,
+failed runs, Ctrl-C, Ray against local processes; the run controls (Meshcat
+buttons, progress estimate).
+
+The machinery tests use a light task function instead of the Drake loop; the
+slow test runs the real closed loop on a 5 x 5 cell patch (2 seeds, budget 3).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenex_drake.cli import main
+from scenex_drake.errors import ScenexError
+from scenex_drake.sim import sweep
+from scenex_drake.sim.run_controls import (PAUSE_BUTTON, RATE_SLIDER, STOP_BUTTON, MeshcatControls, cells_left,
+                                           expected_total)
+from scenex_drake.sim.sweep import SweepSpec, apply_overrides, load_task_scenario, parse_seeds, run_sweep
+
+SCENE = Path(__file__).parent / "data" / "small_random_sweep.yaml"
+TIME_KEYS = ("wall_time_s", "real_time_factor")
+
+
+# ------------------------------------------------------------------ light task functions (run in workers)
+def fake_task(task):
+    """A run whose numbers follow from (seed, strategy); seed 1 fails."""
+    rec = {"seed": task.seed, "strategy": task.strategy, "status": "ok", "error": None,
+           **{k: None for k in sweep.RUN_KEYS}}
+    if task.seed == 1:
+        rec.update(status="failed", error="random_objects: could not place object 0")
+        return {"record": rec, "curve": None, "metrics": None}
+    bonus = 0.1 if task.strategy == "u3" else 0.0
+    n = 2 + task.seed
+    metrics = {"vision_og_auc": 0.5, "vision_known_fraction": 0.25,
+               "final": {"og_auc": 0.6 + 0.05 * task.seed + bonus, "gp_auc": 0.7, "measurements": n,
+                         "contacts": 1, "blocked": 0},
+               "object_displacement_m": {"a": 0.001, "b": 0.003}, "sim_time_s": 4.0, "wall_time_s": 8.0,
+               "real_time_factor": 0.5,
+               "measurements": [{"index": i + 1, "og_auc": 0.5 + 0.1 * (i + 1) / n, "gp_auc": 0.7}
+                                for i in range(n)]}
+    rec.update(sweep.record_from_metrics(metrics))
+    return {"record": rec, "curve": sweep.curve_from_metrics(metrics), "metrics": metrics}
+
+
+def failing_task(task):
+    rec = {"seed": task.seed, "strategy": task.strategy, "status": "failed", "error": "boom",
+           **{k: None for k in sweep.RUN_KEYS}}
+    return {"record": rec, "curve": None, "metrics": None}
+
+
+# ------------------------------------------------------------------ arguments
+def test_parse_seeds_ranges_and_lists():
+    assert parse_seeds("0-3,7,2") == [0, 1, 2, 3, 7]
+    assert parse_seeds("5") == [5]
+    for bad in ("3-1", "a", "", "1,,2", "-2"):
+        with pytest.raises(ScenexError, match="--seeds"):
+            parse_seeds(bad)
+
+
+def test_apply_overrides_sets_nested_values_as_yaml_and_keeps_the_input():
+    raw = {"exploration": {"delta": 0.9}, "objects": [{"mass": 0.3}, {"mass": 0.4}]}
+    out = apply_overrides(raw, ["exploration.delta=0.5", "objects.1.mass=0.25", "exploration.strategy=u3",
+                                "grid.origin=[0.1, -0.2]", "meshcat.record=true"])
+    assert out["exploration"] == {"delta": 0.5, "strategy": "u3"}
+    assert out["objects"][1]["mass"] == 0.25 and out["objects"][0]["mass"] == 0.3
+    assert out["grid"]["origin"] == [0.1, -0.2] and out["meshcat"]["record"] is True
+    assert raw["exploration"] == {"delta": 0.9}  # not changed in place
+    for bad, msg in (("exploration.delta", "KEY=VALUE"), ("=3", "KEY=VALUE"), ("a..b=1", "KEY=VALUE"),
+                     ("objects.5.mass=1", "objects.5 must index"), ("exploration.delta.x=1", "is a value")):
+        with pytest.raises(ScenexError, match=msg):
+            apply_overrides(raw, [bad])
+
+
+def test_task_scenario_takes_the_seed_and_the_overrides():
+    text = SCENE.read_text()
+    a = load_task_scenario(text, 3, ["exploration.delta=0.5"], "s.yaml")
+    b = load_task_scenario(text, 4, (), "s.yaml")
+    assert a.random_objects.seed == 3 and b.random_objects.seed == 4
+    assert a.exploration.delta == 0.5 and b.exploration.delta == 0.9
+    # another seed, another hidden object
+    pa, pb = a.all_objects()[-1].position, b.all_objects()[-1].position
+    assert not np.allclose(pa, pb)
+    with pytest.raises(ScenexError, match=r"s.yaml with --set exploration.nope=1: .*exploration.nope"):
+        load_task_scenario(text, 0, ["exploration.nope=1"], "s.yaml")
+    no_random = text[:text.index("random_objects:")] + text[text.index("head:"):]
+    with pytest.raises(ScenexError, match="needs a random_objects section"):
+        load_task_scenario(no_random, 0, (), "s.yaml")
+
+
+def test_record_from_metrics_leaves_keys_of_later_issues_null():
+    rec = sweep.record_from_metrics({"vision_og_auc": 0.61, "final": {"og_auc": 0.8, "gp_auc": 0.9,
+                                                                      "measurements": 12, "contacts": 3,
+                                                                      "blocked": 1},
+                                     "object_displacement_m": {"a": 0.002, "b": 0.004},
+                                     "sim_time_s": 30.0, "wall_time_s": 60.0, "real_time_factor": 0.5})
+    assert rec["final_og_auc_now"] is None and rec["vision_known_fraction"] is None
+    assert (rec["final_og_auc"], rec["final_gp_auc"], rec["measurements"], rec["contacts"], rec["blocked"]) == \
+        (0.8, 0.9, 12, 3, 1)
+    assert rec["max_displacement_m"] == 0.004 and rec["real_time_factor"] == 0.5
+    assert sweep.record_from_metrics({"final_og_auc_now": 0.7, "final": {}})["final_og_auc_now"] == 0.7
+
+
+# ------------------------------------------------------------------ the sweep machinery
+def _spec(out, **kw):
+    return SweepSpec(scenario=str(SCENE), seeds=[0, 1, 2], strategies=("stc", "u3"), budget=3, out=str(out),
+                     **kw)
+
+
+def test_sweep_writes_results_csv_table_plots_and_records_failures(tmp_path):
+    res = run_sweep(_spec(tmp_path, workers=2), task_fn=fake_task, progress=False)
+    runs = res["runs"]
+    assert [(r["seed"], r["strategy"]) for r in runs] == [(s, st) for s in (0, 1, 2) for st in ("stc", "u3")]
+    failed = [r for r in runs if r["status"] == "failed"]
+    assert [(r["seed"], r["error"]) for r in failed] == [(1, "random_objects: could not place object 0")] * 2
+    stc = res["summary"]["stc"]
+    assert (stc["n_ok"], stc["n_failed"]) == (2, 1)
+    assert stc["final_og_auc"]["mean"] == pytest.approx(0.65) and stc["final_og_auc"]["std"] == pytest.approx(0.05)
+    assert res["summary"]["u3"]["final_og_auc"]["mean"] == pytest.approx(0.75)
+    assert stc["measurements"]["mean"] == pytest.approx(3.0) and stc["max_displacement_m"]["mean"] == 0.003
+    assert stc["final_og_auc_now"] == {"mean": None, "std": None}
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["runs"] == runs and on_disk["config"]["budget"] == 3 and on_disk["config"]["workers"] == 2
+    with (tmp_path / "runs.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6 and rows[0]["final_og_auc"] == "0.6" and rows[2]["status"] == "failed"
+    table = (tmp_path / "summary.md").read_text()
+    assert "| stc | 2 | 1 | 0.500 ± 0.000 | 0.650 ± 0.050 |" in table and "seed 1 stc: random_objects" in table
+    for name in ("final_auc.png", "auc_vs_measurements.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    # the parent writes metrics.json when the worker did not (a run on another machine)
+    assert json.loads((tmp_path / "runs" / "seed_0002_u3" / "metrics.json").read_text())["final"]["measurements"] == 4
+
+
+def test_auc_curves_carry_a_finished_run_forward():
+    from scenex_drake.sim.sweep_report import auc_curves
+
+    runs = [fake_task(sweep.SweepTask("", "", s, "stc", 3)) for s in (0, 2)]  # 2 and 4 measurements
+    x, mean, std, n = auc_curves(runs, ["stc"])["stc"]
+    assert n == 2 and list(x) == [0, 1, 2, 3, 4]
+    # seed 0 ends at 0.6 after 2 measurements and stays there; seed 2 climbs by 0.025 a measurement
+    assert mean == pytest.approx([0.5, (0.55 + 0.525) / 2, (0.6 + 0.55) / 2, (0.6 + 0.575) / 2, 0.6])
+    assert std[4] == pytest.approx(0.0)
+
+
+def test_resume_keeps_finished_runs_and_reruns_failed_ones(tmp_path):
+    run_sweep(_spec(tmp_path), task_fn=fake_task, progress=False)
+    # every task would fail now: only seed 1 (failed before) is run again
+    res = run_sweep(_spec(tmp_path, resume=True), task_fn=failing_task, progress=False)
+    assert [r["status"] for r in res["runs"]] == ["ok", "ok", "failed", "failed", "ok", "ok"]
+    assert [r["error"] for r in res["runs"] if r["status"] == "failed"] == ["boom", "boom"]
+    assert res["config"]["runs_resumed"] == 4
+    # another budget is another configuration: refuse to mix it in
+    with pytest.raises(ScenexError, match="other settings"):
+        run_sweep(SweepSpec(scenario=str(SCENE), seeds=[0], strategies=("stc",), budget=4, out=str(tmp_path),
+                            resume=True), task_fn=fake_task, progress=False)
+    # without --resume everything runs again
+    res = run_sweep(_spec(tmp_path), task_fn=failing_task, progress=False)
+    assert all(r["status"] == "failed" for r in res["runs"])
+
+
+def test_ctrl_c_keeps_the_finished_runs(tmp_path, monkeypatch):
+    import scenex_drake.parallel as parallel
+
+    def interrupted(fn, payloads, *args, **kwargs):
+        yield fn(list(payloads)[0])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(parallel, "run_unordered", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(_spec(tmp_path), task_fn=fake_task, progress=False)
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert [(r["seed"], r["strategy"], r["status"]) for r in res["runs"]] == [(0, "stc", "ok")]
+    assert (tmp_path / "runs" / "seed_0000_stc" / "run.json").is_file()
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--seeds", "3-1"], "--seeds"),
+    (["--strategies", "stc,zz"], "unknown entry 'zz'"),
+    (["--set", "exploration.delta"], "KEY=VALUE"),
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--ray-address", "auto"], "--ray-address needs --backend ray"),
+    (["--budget", "-1"], "--budget must be >= 0"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, msg):
+    assert main(["sweep", str(SCENE), "--out", str(tmp_path / "o"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert msg in err[-1] and err[-1].startswith("scenex sweep: error:")
+
+
+def test_missing_scenario_and_help(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "nope.yaml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "--help"])
+    assert exc.value.code == 0 and "--backend" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ backends
+def _square(x):
+    return x * x
+
+
+def test_local_pool_and_inline_give_every_result():
+    from scenex_drake.parallel import run_unordered
+
+    assert sorted(run_unordered(_square, range(5), workers=2)) == [0, 1, 4, 9, 16]
+    assert list(run_unordered(_square, [3, 4], workers=1)) == [9, 16]
+    assert sorted(run_unordered(_square, [3, 4], workers=1, fresh_process=True)) == [9, 16]
+
+
+@pytest.mark.slow
+def test_ray_backend_matches_local_on_the_closed_loop(tmp_path):
+    """The same two seeds through Drake: Ray tasks and local processes agree (but for the clock)."""
+    pytest.importorskip("ray")
+    results = {}
+    for backend in ("local", "ray"):
+        out = tmp_path / backend
+        spec = SweepSpec(scenario=str(SCENE), seeds=[0, 1], strategies=("stc",), budget=3, out=str(out),
+                         workers=2, backend=backend)
+        results[backend] = run_sweep(spec, progress=False)
+    local, ray_ = results["local"]["runs"], results["ray"]["runs"]
+    assert [r["status"] for r in local] == ["ok", "ok"], local
+    assert sum(r["measurements"] + r["blocked"] for r in local) > 0  # the arm did something
+
+    def numbers(runs):
+        return [{k: v for k, v in r.items() if k not in TIME_KEYS} for r in runs]
+    assert numbers(local) == numbers(ray_)
+    for seed in ("seed_0000_stc", "seed_0001_stc"):
+        a = json.loads((tmp_path / "local" / "runs" / seed / "run.json").read_text())["curve"]
+        b = json.loads((tmp_path / "ray" / "runs" / seed / "run.json").read_text())["curve"]
+        assert a == b
+    import ray
+    assert not ray.is_initialized()  # the sweep's own Ray is shut down
+
+
+@pytest.mark.slow
+def test_benchmark_ray_backend_matches_local(tmp_path):
+    pytest.importorskip("ray")
+    args = ["benchmark", "--scenes", "2", "--budget", "30", "--record-every", "10", "--strategies", "stc,u3",
+            "--workers", "2"]
+    assert main([*args, "--out", str(tmp_path / "local")]) == 0
+    assert main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    a = json.loads((tmp_path / "local" / "results.json").read_text())
+    b = json.loads((tmp_path / "ray" / "results.json").read_text())
+    assert a["strategies"] == b["strategies"] and a["camera_only"] == b["camera_only"]
+    assert b["config"]["run"]["backend"] == "ray"
+
+
+# ------------------------------------------------------------------ run controls
+class _FakeMeshcat:
+    """Buttons whose click counts follow a script, one entry per poll round."""
+
+    def __init__(self, pause=(), stop=(), rate=()):
+        self.script = {PAUSE_BUTTON: list(pause), STOP_BUTTON: list(stop)}
+        self.rates = list(rate)
+        self.added, self.deleted = [], []
+
+    def AddButton(self, name, keycode=""):
+        self.added.append(name)
+
+    def AddSlider(self, name, lo, hi, step, value, *a):
+        self.added.append(name)
+        self.rate = value
+
+    def GetButtonClicks(self, name):
+        s = self.script[name]
+        return s.pop(0) if len(s) > 1 else (s[0] if s else 0)
+
+    def GetSliderValue(self, name):
+        return self.rates.pop(0) if len(self.rates) > 1 else (self.rates[0] if self.rates else self.rate)
+
+    def DeleteButton(self, name, strict=True):
+        self.deleted.append(name)
+
+    def DeleteSlider(self, name, strict=True):
+        self.deleted.append(name)
+
+
+class _FakeSimulator:
+    def __init__(self):
+        self.rates, self.resets = [], 0
+
+    def set_target_realtime_rate(self, rate):
+        self.rates.append(rate)
+
+    def ResetStatistics(self):
+        self.resets += 1
+
+
+def test_pause_blocks_until_resume_and_stop_ends_the_run(monkeypatch):
+    import scenex_drake.sim.run_controls as rc
+
+    sleeps = []
+    monkeypatch.setattr(rc.time, "sleep", sleeps.append)
+    # poll 1: nothing; poll 2: pause clicked, then two rounds paused, then resume clicked
+    mc = _FakeMeshcat(pause=[0, 1, 1, 1, 2], stop=[0])
+    sim = _FakeSimulator()
+    ctl = MeshcatControls(mc, sim)
+    assert set(mc.added) == {PAUSE_BUTTON, STOP_BUTTON, RATE_SLIDER} and sim.rates == [0.0]
+    assert ctl.poll(force=True) is False and not ctl.paused
+    assert ctl.poll(force=True) is False and not ctl.paused
+    assert len(sleeps) == 3 and sim.resets == 1  # paused for three rounds; pacing restarts at resume
+    mc.script[STOP_BUTTON] = [1]
+    assert ctl.poll(force=True) is True and ctl.stopped
+    ctl.close()
+    assert set(mc.deleted) == set(mc.added)
+
+
+def test_rate_slider_sets_the_simulator_rate():
+    mc = _FakeMeshcat(rate=[0.0, 1.5])
+    sim = _FakeSimulator()
+    ctl = MeshcatControls(mc, sim, rate=0.0)
+    ctl.poll(force=True)
+    ctl.poll(force=True)
+    assert sim.rates == [0.0, 1.5]
+
+
+def test_controls_on_a_real_meshcat():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    try:
+        sim = _FakeSimulator()
+        ctl = MeshcatControls(meshcat, sim, rate=1.0)
+        assert meshcat.GetButtonClicks(PAUSE_BUTTON) == 0 and meshcat.GetSliderValue(RATE_SLIDER) == 1.0
+        meshcat.SetSliderValue(RATE_SLIDER, 2.0)
+        assert ctl.poll(force=True) is False and sim.rates == [1.0, 2.0]
+        ctl.close()
+        with pytest.raises(RuntimeError):
+            meshcat.GetButtonClicks(STOP_BUTTON)
+    finally:
+        del meshcat
+
+
+def test_progress_total_follows_the_reachable_unknown_cells():
+    known = np.zeros((5, 5), bool)
+    known[0, :] = True                    # 5 seen
+    unreachable = np.zeros((5, 5), bool)
+    unreachable[4, :] = True              # 5 out of reach
+    unreachable[0, 0] = True              # overlaps a known cell
+    assert cells_left(known, unreachable) == 15
+    assert expected_total(measured=4, left=15, budget=300) == 19
+    assert expected_total(measured=4, left=15, budget=10) == 10
