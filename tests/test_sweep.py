@@ -247,7 +247,12 @@ def test_benchmark_ray_backend_matches_local(tmp_path):
     assert main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
     a = json.loads((tmp_path / "local" / "results.json").read_text())
     b = json.loads((tmp_path / "ray" / "results.json").read_text())
-    assert a["strategies"] == b["strategies"] and a["camera_only"] == b["camera_only"]
+    assert a["camera_only"] == b["camera_only"] and a["kernels"] == b["kernels"]
+    for strategy in ("stc", "u3"):
+        sa, sb = a["strategies"][strategy], b["strategies"][strategy]
+        sa.pop("predict_plan_s_per_measurement")  # a clock, not a result
+        sb.pop("predict_plan_s_per_measurement")
+        assert sa == sb
     assert b["config"]["run"]["backend"] == "ray"
 
 
