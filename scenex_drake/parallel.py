@@ -8,9 +8,9 @@ back as they finish, whatever the backend:
   thread each by default); with ``fresh_process`` every job gets a new
   process (a Drake diagram and its memory go with it).
 * ``ray``: each job is a Ray task of one CPU, on the cluster at
-  ``ray_address`` or on a Ray started here for these jobs (localhost only, no
-  dashboard, ``workers`` CPUs) and shut down afterwards, also on error or
-  Ctrl-C. The cluster's nodes need scenex_drake importable (installed, or on
+  ``ray_address`` or on a Ray started here for these jobs (driver on
+  127.0.0.1, no dashboard, a random auth token, ``workers`` CPUs) and shut
+  down afterwards, also on error or Ctrl-C. The cluster's nodes need scenex_drake importable (installed, or on
   their PYTHONPATH).
 
 Ctrl-C stops the parent's loop (workers ignore it); finished results already
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import secrets
 from typing import Callable, Iterable, Iterator
 
 from scenex_drake.errors import ScenexError
@@ -95,30 +96,33 @@ def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
                       maxtasksperchild=1 if fresh_process else None) as pool:
             yield from pool.imap_unordered(fn, payloads)
     finally:
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value
+        _restore(saved)
 
 
 def _run_ray(fn, payloads, workers, ray_address):
     import ray
 
     started = False
+    saved_env = {}
     if not ray.is_initialized():
         try:
             if ray_address:
-                ray.init(address=ray_address, log_to_driver=False, configure_logging=False)
+                ray.init(address=ray_address)  # Ray Client (ray://) takes few other options
             else:
+                # Ray 2.x servers listen on every interface whatever node IP is given, so the
+                # private Ray also takes a random token: nobody else on the network can use it
+                if "RAY_AUTH_MODE" not in os.environ:
+                    saved_env = {"RAY_AUTH_MODE": None, "RAY_AUTH_TOKEN": os.environ.get("RAY_AUTH_TOKEN")}
+                    os.environ.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
                 env = {v: os.environ.get(v, "1") for v in _BLAS_VARS}
                 if os.environ.get("PYTHONPATH"):
                     env["PYTHONPATH"] = os.environ["PYTHONPATH"]
-                # a private single-node Ray: localhost only, no dashboard, one CPU per worker
+                # a private single-node Ray: no dashboard, one CPU per worker
                 ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
                          log_to_driver=False, configure_logging=False,
                          runtime_env={"env_vars": env})
         except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+            _restore(saved_env)
             where = f"the Ray cluster at --ray-address {ray_address}" if ray_address else "a local Ray"
             raise ScenexError(f"could not start or reach {where}: {' '.join(str(exc).split())[:200]}") from None
         started = True
@@ -134,3 +138,12 @@ def _run_ray(fn, payloads, workers, ray_address):
             ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
+        _restore(saved_env)
+
+
+def _restore(saved: dict) -> None:
+    for var, value in saved.items():
+        if value is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = value
