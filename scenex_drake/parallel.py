@@ -28,6 +28,7 @@ from scenex_drake.errors import ScenexError
 
 BACKENDS = ("local", "ray")
 _BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_TOKEN = None
 
 
 def _ignore_sigint():
@@ -113,7 +114,7 @@ def _run_ray(fn, payloads, workers, ray_address):
                 # private Ray also takes a random token: nobody else on the network can use it
                 if "RAY_AUTH_MODE" not in os.environ:
                     saved_env = {"RAY_AUTH_MODE": None, "RAY_AUTH_TOKEN": os.environ.get("RAY_AUTH_TOKEN")}
-                    os.environ.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
+                    os.environ.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=_private_token())
                 env = {v: os.environ.get(v, "1") for v in _BLAS_VARS}
                 if os.environ.get("PYTHONPATH"):
                     env["PYTHONPATH"] = os.environ["PYTHONPATH"]
@@ -139,6 +140,14 @@ def _run_ray(fn, payloads, workers, ray_address):
         if started:
             ray.shutdown()
         _restore(saved_env)
+
+
+def _private_token() -> str:
+    """One random token per process: Ray reads its token once and keeps it for later inits."""
+    global _TOKEN
+    if _TOKEN is None:
+        _TOKEN = secrets.token_hex(16)
+    return _TOKEN
 
 
 def _restore(saved: dict) -> None:

@@ -239,6 +239,24 @@ def test_ray_backend_matches_local_on_the_closed_loop(tmp_path):
 
 
 @pytest.mark.slow
+def test_private_ray_twice_in_one_process_and_env_restored():
+    """Each call starts and stops its own Ray (with its auth token) and leaves the environment as it was."""
+    pytest.importorskip("ray")
+    import os
+
+    import ray
+
+    from scenex_drake.parallel import run_unordered
+
+    before = {k: os.environ.get(k) for k in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN")}
+    for _ in range(2):
+        got = sorted(map(tuple, run_unordered(parse_seeds, ["0-2", "5"], workers=1, backend="ray")))
+        assert got == [(0, 1, 2), (5,)]
+        assert not ray.is_initialized()
+        assert {k: os.environ.get(k) for k in before} == before
+
+
+@pytest.mark.slow
 def test_benchmark_ray_backend_matches_local(tmp_path):
     pytest.importorskip("ray")
     args = ["benchmark", "--scenes", "2", "--budget", "30", "--record-every", "10", "--strategies", "stc,u3",
