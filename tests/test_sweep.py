@@ -369,3 +369,37 @@ def test_progress_total_follows_the_reachable_unknown_cells():
     assert cells_left(known, unreachable) == 15
     assert expected_total(measured=4, left=15, budget=300) == 19
     assert expected_total(measured=4, left=15, budget=10) == 10
+
+
+@pytest.mark.slow
+def test_stop_button_ends_the_touch_phase_with_results_written(tmp_path, monkeypatch):
+    """The real loop with the controls: 'Stop run' after the first measurement ends it early and cleanly."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    import scenex_drake.sim.exploration_run as er
+    from scenex_drake.sim.scenario import load_scenario
+
+    seen = {"polls": 0, "closed": False}
+
+    class StopAfterFirstMeasurement(MeshcatControls):
+        def poll(self, force=False):
+            seen["polls"] += 1
+            lines = (tmp_path / "measurements.jsonl").read_text().splitlines()
+            return len(lines) >= 1
+
+        def close(self):
+            seen["closed"] = True
+            super().close()
+
+    monkeypatch.setattr(er, "MeshcatControls", StopAfterFirstMeasurement)
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    try:
+        m = er.run_exploration(load_scenario(Path(__file__).parent / "data" / "small_closed_loop.yaml"), tmp_path,
+                               strategy="stc", budget=14, meshcat=meshcat, record=False, progress=False,
+                               controls=True)
+    finally:
+        del meshcat
+    assert seen["closed"] and seen["polls"] > 100
+    assert m["final"]["measurements"] == 1 and not m["final"]["done"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["final"]["measurements"] == 1
+    assert 0.0 <= m["vision_known_fraction"] <= 1.0
