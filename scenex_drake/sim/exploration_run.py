@@ -206,12 +206,17 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
     rows: list[dict] = []
     pending: dict[int, dict] = {}
     state = {"last_seq": 0, "t_done": None}
-    bar = tqdm(total=budget, desc="[simulate] haptic measurements", unit="meas", disable=not progress)
 
-    def follow_cells_left():
+    def expected():
         # the ETA follows the reachable unknown cells, not the budget (STC and U3 usually stop early)
         known = est.GetOutputPort("coarse_grid").Eval(e_ctx)[n:] > 0.5
-        bar.total = expected_total(len(rows), cells_left(known, planner.session(p_ctx).unreachable), budget)
+        return expected_total(len(rows), cells_left(known, planner.session(p_ctx).unreachable), budget)
+
+    bar = tqdm(total=expected() if progress else budget, desc="[simulate] haptic measurements", unit="meas",
+               disable=not progress)
+
+    def follow_cells_left():
+        bar.total = expected()
         bar.refresh()
 
     def monitor(root_context):
