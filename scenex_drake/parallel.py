@@ -22,7 +22,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import secrets
-from typing import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 
 from scenex_drake.errors import ScenexError
 
@@ -122,7 +122,7 @@ def _run_ray(fn, payloads, workers, ray_address):
                 ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
                          log_to_driver=False, configure_logging=False,
                          runtime_env={"env_vars": env})
-        except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+        except Exception as exc:  # noqa: BLE001 (Ray raises ConnectionError, RuntimeError, ValueError, ...)
             _restore(saved_env)
             where = f"the Ray cluster at --ray-address {ray_address}" if ray_address else "a local Ray"
             raise ScenexError(f"could not start or reach {where}: {' '.join(str(exc).split())[:200]}") from None

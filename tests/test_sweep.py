@@ -18,9 +18,21 @@ import pytest
 from scenex_drake.cli import main
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim import sweep
-from scenex_drake.sim.run_controls import (PAUSE_BUTTON, RATE_SLIDER, STOP_BUTTON, MeshcatControls, cells_left,
-                                           expected_total)
-from scenex_drake.sim.sweep import SweepSpec, apply_overrides, load_task_scenario, parse_seeds, run_sweep
+from scenex_drake.sim.run_controls import (
+    PAUSE_BUTTON,
+    RATE_SLIDER,
+    STOP_BUTTON,
+    MeshcatControls,
+    cells_left,
+    expected_total,
+)
+from scenex_drake.sim.sweep import (
+    SweepSpec,
+    apply_overrides,
+    load_task_scenario,
+    parse_seeds,
+    run_sweep,
+)
 
 SCENE = Path(__file__).parent / "data" / "small_random_sweep.yaml"
 TIME_KEYS = ("wall_time_s", "real_time_factor")
@@ -164,10 +176,10 @@ def test_resume_keeps_finished_runs_and_reruns_failed_ones(tmp_path):
 
 
 def test_ctrl_c_keeps_the_finished_runs(tmp_path, monkeypatch):
-    import scenex_drake.parallel as parallel
+    from scenex_drake import parallel
 
     def interrupted(fn, payloads, *args, **kwargs):
-        yield fn(list(payloads)[0])
+        yield fn(next(iter(payloads)))
         raise KeyboardInterrupt
 
     monkeypatch.setattr(parallel, "run_unordered", interrupted)

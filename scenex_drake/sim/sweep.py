@@ -18,7 +18,7 @@ import hashlib
 import json
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from scenex_drake import jsonio
@@ -71,7 +71,6 @@ class SweepSpec:
     record: bool = False
     resume: bool = False
     max_sim_time: float | None = None
-    extra: dict = field(default_factory=dict)
 
 
 # ------------------------------------------------------------------ arguments
@@ -114,7 +113,7 @@ def apply_overrides(raw: dict, overrides) -> dict:
             if isinstance(node, list):
                 try:
                     i = int(part)
-                    node[i]  # noqa: B018 (index check)
+                    node[i]
                 except (ValueError, IndexError):
                     raise ScenexError(f"--set {key}: {where} must index the list of {len(node)} "
                                       f"at {'.'.join(parts[:depth]) or 'the top'}") from None
@@ -223,13 +222,13 @@ def run_task(task: SweepTask) -> dict:
         meshcat = None
         if task.record:
             from scenex_drake.sim.meshcat_server import start_meshcat
-            meshcat = start_meshcat(0, "no --record")
+            meshcat = start_meshcat(0)
         with threadpool_limits(limits=1, user_api="blas"):
             metrics = run_exploration(scenario, task.run_dir, strategy=task.strategy, budget=task.budget,
                                       meshcat=meshcat, record=task.record, progress=False,
                                       max_sim_time=task.max_sim_time)
         record.update(record_from_metrics(metrics), status="ok")
-    except Exception as exc:  # a failed run is recorded and the sweep goes on
+    except Exception as exc:  # noqa: BLE001 (a failed run is recorded and the sweep goes on)
         record["error"] = _one_line(exc)
         record["wall_time_s"] = time.perf_counter() - wall0
     return {"record": record, "curve": curve_from_metrics(metrics) if metrics else None,
@@ -306,7 +305,7 @@ def run_sweep(spec: SweepSpec, task_fn=run_task, progress: bool = True) -> dict:
               "seeds": list(spec.seeds), "strategies": list(spec.strategies), "budget": spec.budget,
               "overrides": list(spec.overrides), "max_sim_time": spec.max_sim_time, "record": spec.record,
               "workers": spec.workers, "backend": spec.backend, "ray_address": spec.ray_address,
-              "resume": spec.resume, **spec.extra}
+              "resume": spec.resume}
     keys = [(s, st) for s in spec.seeds for st in spec.strategies]
     runs: dict = {}
     for seed, strategy in keys:

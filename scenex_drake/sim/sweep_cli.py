@@ -12,8 +12,8 @@ HELP = ("Run the closed-loop exploration for every (seed, strategy): the seed se
         "random_objects.seed; each run builds its own diagram in its own process (or Ray task), "
         "headless, and writes OUT/runs/seed_SSSS_STRATEGY/. As runs finish, OUT/results.json, "
         "OUT/runs.csv, OUT/summary.md, OUT/final_auc.png and OUT/auc_vs_measurements.png are "
-        "rewritten; a failed run is recorded with its error and the sweep goes on; --resume skips "
-        "finished runs; Ctrl-C keeps what is done.")
+        "rewritten; a failed run is recorded with its error and the sweep goes on (exit status 1 "
+        "at the end); --resume skips finished runs; Ctrl-C keeps what is done.")
 
 DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_random.yaml"
 STRATEGIES = ("stc", "u1", "u2", "u3", "random")
