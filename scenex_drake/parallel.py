@@ -13,8 +13,10 @@ back as they finish, whatever the backend:
   down afterwards, also on error or Ctrl-C. The cluster's nodes need scenex_drake importable (installed, or on
   their PYTHONPATH).
 
-Ctrl-C stops the parent's loop (workers ignore it); finished results already
-handed out are the caller's to keep.
+Ctrl-C stops the parent's loop and the jobs still running (workers ignore the
+signal itself); finished results already handed out are the caller's to keep.
+A local worker that dies (a crash in native code) ends the loop with a
+one-line ScenexError instead of a hang.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import secrets
+import sys
 from collections.abc import Callable, Iterable, Iterator
 
 from scenex_drake.errors import ScenexError
@@ -87,17 +90,36 @@ def run_unordered(fn: Callable, payloads: Iterable, workers: int = 1, backend: s
 
 
 def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
     # set before the workers start, so their BLAS comes up with that many threads
     saved = {v: os.environ.get(v) for v in _BLAS_VARS}
     for var in _BLAS_VARS:
         os.environ.setdefault(var, str(blas_threads))
+    options = {"max_tasks_per_child": 1} if fresh_process and sys.version_info >= (3, 11) else {}
+    # spawn: fork would copy pydrake's threads and locks. Unlike multiprocessing.Pool, an executor
+    # notices a worker that died (a crash in native code) instead of waiting for it forever.
+    pool = ProcessPoolExecutor(min(workers, len(payloads)), mp_context=mp.get_context("spawn"),
+                               initializer=_ignore_sigint, **options)
+    finished = False
     try:
-        ctx = mp.get_context("spawn")  # fork would copy pydrake's threads and locks
-        with ctx.Pool(min(workers, len(payloads)), initializer=_ignore_sigint,
-                      maxtasksperchild=1 if fresh_process else None) as pool:
-            yield from pool.imap_unordered(fn, payloads)
+        pending = {pool.submit(fn, p) for p in payloads}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield future.result()
+        finished = True
+    except BrokenProcessPool:
+        raise ScenexError("a worker process died (a crash in native code, or killed); the results "
+                          "finished so far are kept, --resume runs the rest") from None
     finally:
         _restore(saved)
+        if not finished:
+            # Ctrl-C, an error or an abandoned loop: do not wait for the jobs still running
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+        pool.shutdown(wait=finished, cancel_futures=True)
 
 
 def _run_ray(fn, payloads, workers, ray_address):

@@ -225,6 +225,23 @@ def test_local_pool_and_inline_give_every_result():
     assert sorted(run_unordered(_square, [3, 4], workers=1, fresh_process=True)) == [9, 16]
 
 
+def _die(x):
+    import os
+    if x == 2:
+        os._exit(3)  # a worker killed outright, as by a crash in native code
+    return x
+
+
+def test_a_dead_local_worker_ends_the_loop_with_one_line_not_a_hang():
+    from scenex_drake.parallel import run_unordered
+
+    got = []
+    with pytest.raises(ScenexError, match="a worker process died"):
+        for r in run_unordered(_die, [2, 1, 3], workers=1, fresh_process=True):
+            got.append(r)
+    assert 2 not in got
+
+
 @pytest.mark.slow
 def test_ray_backend_matches_local_on_the_closed_loop(tmp_path):
     """The same two seeds through Drake: Ray tasks and local processes agree (but for the clock)."""
