@@ -155,7 +155,12 @@ def _run_ray(fn, payloads, workers, ray_address):
         pending = [task.remote(p) for p in payloads]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            try:
+                result = ray.get(done[0])
+            except ray.exceptions.RayError as exc:  # the job raised, or its worker or node died
+                raise ScenexError(f"a Ray task failed ({' '.join(str(exc).split())[:200]}); the results "
+                                  "finished so far are kept, --resume runs the rest") from None
+            yield result
     finally:
         for ref in pending:
             ray.cancel(ref, force=True)

@@ -237,8 +237,7 @@ def test_a_dead_local_worker_ends_the_loop_with_one_line_not_a_hang():
 
     got = []
     with pytest.raises(ScenexError, match="a worker process died"):
-        for r in run_unordered(_die, [2, 1, 3], workers=1, fresh_process=True):
-            got.append(r)
+        got.extend(run_unordered(_die, [2, 1, 3], workers=1, fresh_process=True))
     assert 2 not in got
 
 
@@ -432,3 +431,12 @@ def test_stop_button_ends_the_touch_phase_with_results_written(tmp_path, monkeyp
     assert m["final"]["measurements"] == 1 and not m["final"]["done"]
     assert json.loads((tmp_path / "metrics.json").read_text())["final"]["measurements"] == 1
     assert 0.0 <= m["vision_known_fraction"] <= 1.0
+
+
+@pytest.mark.slow
+def test_a_failed_ray_task_ends_the_loop_with_one_line():
+    pytest.importorskip("ray")
+    from scenex_drake.parallel import run_unordered
+
+    with pytest.raises(ScenexError, match="a Ray task failed"):
+        list(run_unordered(parse_seeds, ["0-1", "bad"], workers=1, backend="ray"))
