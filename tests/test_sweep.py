@@ -28,7 +28,6 @@ from scenex_drake.sim.run_controls import (
 )
 from scenex_drake.sim.sweep import (
     SweepSpec,
-    apply_overrides,
     load_task_scenario,
     parse_seeds,
     run_sweep,
@@ -74,20 +73,6 @@ def test_parse_seeds_ranges_and_lists():
             parse_seeds(bad)
 
 
-def test_apply_overrides_sets_nested_values_as_yaml_and_keeps_the_input():
-    raw = {"exploration": {"delta": 0.9}, "objects": [{"mass": 0.3}, {"mass": 0.4}]}
-    out = apply_overrides(raw, ["exploration.delta=0.5", "objects.1.mass=0.25", "exploration.strategy=u3",
-                                "grid.origin=[0.1, -0.2]", "meshcat.record=true"])
-    assert out["exploration"] == {"delta": 0.5, "strategy": "u3"}
-    assert out["objects"][1]["mass"] == 0.25 and out["objects"][0]["mass"] == 0.3
-    assert out["grid"]["origin"] == [0.1, -0.2] and out["meshcat"]["record"] is True
-    assert raw["exploration"] == {"delta": 0.9}  # not changed in place
-    for bad, msg in (("exploration.delta", "KEY=VALUE"), ("=3", "KEY=VALUE"), ("a..b=1", "KEY=VALUE"),
-                     ("objects.5.mass=1", "objects.5 must index"), ("exploration.delta.x=1", "is a value")):
-        with pytest.raises(ScenexError, match=msg):
-            apply_overrides(raw, [bad])
-
-
 def test_task_scenario_takes_the_seed_and_the_overrides():
     text = SCENE.read_text()
     a = load_task_scenario(text, 3, ["exploration.delta=0.5"], "s.yaml")
@@ -97,7 +82,7 @@ def test_task_scenario_takes_the_seed_and_the_overrides():
     # another seed, another hidden object
     pa, pb = a.all_objects()[-1].position, b.all_objects()[-1].position
     assert not np.allclose(pa, pb)
-    with pytest.raises(ScenexError, match=r"s.yaml with --set exploration.nope=1: .*exploration.nope"):
+    with pytest.raises(ScenexError, match=r"s.yaml: .*--set exploration.nope=1.*exploration.nope"):
         load_task_scenario(text, 0, ["exploration.nope=1"], "s.yaml")
     no_random = text[:text.index("random_objects:")] + text[text.index("head:"):]
     with pytest.raises(ScenexError, match="needs a random_objects section"):

@@ -13,7 +13,6 @@ plots (:mod:`scenex_drake.sim.sweep_report`) as runs come in.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import re
@@ -86,76 +85,22 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(seeds)
 
 
-def apply_overrides(raw: dict, overrides) -> dict:
-    """A copy of the scenario's YAML mapping with dotted ``KEY=VALUE`` overrides set.
-
-    VALUE is read as YAML (``0.5``, ``u3``, ``[0.4, 0.6]``, ``true``); KEY is a
-    dotted path whose missing mappings are created, and whose integer parts
-    index lists (``objects.0.mass=0.2``). Unknown fields are refused later by
-    the scenario's schema check, with their dotted name.
-    """
-    import yaml
-
-    out = copy.deepcopy(raw) if raw is not None else {}
-    for item in overrides:
-        key, sep, text = str(item).partition("=")
-        key = key.strip()
-        if not sep or not key or any(not p for p in key.split(".")):
-            raise ScenexError(f"--set {item!r}: expected KEY=VALUE with a dotted KEY, e.g. exploration.delta=0.8")
-        try:
-            value = yaml.safe_load(text) if text.strip() else ""
-        except yaml.YAMLError:
-            raise ScenexError(f"--set {key}: the value {text!r} is not valid YAML") from None
-        node, parts = out, key.split(".")
-        for depth, part in enumerate(parts):
-            last = depth == len(parts) - 1
-            where = ".".join(parts[:depth + 1])
-            if isinstance(node, list):
-                try:
-                    i = int(part)
-                    node[i]
-                except (ValueError, IndexError):
-                    raise ScenexError(f"--set {key}: {where} must index the list of {len(node)} "
-                                      f"at {'.'.join(parts[:depth]) or 'the top'}") from None
-                if last:
-                    node[i] = value
-                else:
-                    node = node[i]
-            elif isinstance(node, dict):
-                if last:
-                    node[part] = value
-                else:
-                    if node.get(part) is None:
-                        node[part] = {}
-                    node = node[part]
-            else:
-                raise ScenexError(f"--set {key}: {'.'.join(parts[:depth])} is a value "
-                                  f"({node!r}), not a mapping or list")
-    return out
-
-
 def load_task_scenario(text: str, seed: int, overrides=(), where: str = "<scenario>"):
-    """The validated Scenario of one run: the YAML ``text`` with ``overrides`` and ``random_objects.seed``."""
-    import yaml
-
-    from scenex_drake.sim.scenario import yaml_load_scenario_text
+    """The validated Scenario of one run: the YAML ``text`` with the ``--set``
+    ``overrides`` and ``random_objects.seed`` (the scenario's layered loading)."""
+    from scenex_drake.sim.scenario import load_scenario
 
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenexError(f"{where}: not valid YAML ({' '.join(str(exc).split())[:120]})") from None
-    if not isinstance(raw, dict):
-        raise ScenexError(f"{where}: expected a YAML mapping of scenario fields")
-    raw = apply_overrides(raw, overrides)
-    if not isinstance(raw.get("random_objects"), dict):
+        base = load_scenario(data=text, overrides=tuple(overrides))
+    except ScenexError as exc:
+        raise ScenexError(f"{where}: {exc}") from None
+    if base.random_objects is None:
         raise ScenexError(f"{where}: a sweep needs a random_objects section (its seeds set "
                           "random_objects.seed); add one, e.g. --set random_objects.count=3")
-    raw["random_objects"]["seed"] = int(seed)
     try:
-        return yaml_load_scenario_text(yaml.safe_dump(raw, sort_keys=False)).validate()
+        return load_scenario(data=text, overrides=(*overrides, f"random_objects.seed={int(seed)}"))
     except ScenexError as exc:
-        sets = f" with --set {' '.join(overrides)}" if overrides else ""
-        raise ScenexError(f"{where}{sets}: {exc}") from None
+        raise ScenexError(f"{where}: {exc}") from None
 
 
 # ------------------------------------------------------------------ one run

@@ -40,7 +40,7 @@ head:
   base_yaw: 3.141592653589793
   fixations:
     - point: [0.66, -0.13, 0.81]
-camera:
+stereo:
   width: 640
   height: 480
   fx: 540.0
