@@ -24,9 +24,7 @@ random_objects:
 head:
   base_position: [1.3, 0.0, 1.3]
   base_yaw: 3.141592653589793
-  fixations:
-    - point: [0.60, 0.12, 0.78]
-    - point: [0.60, -0.12, 0.78]
+  max_fixations: 4
 grid:
   origin: [-0.10, -0.27]
   extent: [0.30, 0.54]

@@ -215,11 +215,17 @@ class HeadConfig:
     Attributes:
         base_position: head_base origin in W (m). base_yaw: its yaw (rad).
         fixations: head poses to visit in order; the first is the initial pose.
+            Absent from a scenario file (or empty): attention chooses them
+            (a wide look at the grid's centre, then up to ``max_fixations``
+            object candidates, largest first). The Python default keeps one
+            fixed point for code that builds a Scenario() directly.
+        max_fixations: most fixations attention makes.
     """
 
     base_position: List[float] = field(default_factory=lambda: [1.3, 0.0, 1.3])
     base_yaw: float = math.pi
     fixations: List[Fixation] = field(default_factory=lambda: [Fixation(point=[0.5, 0.0, 0.75])])
+    max_fixations: int = 4
 
     def pan_tilt(self, fixation: Fixation) -> np.ndarray:
         """(pan, tilt) in rad that points the head at ``fixation``.
@@ -462,6 +468,17 @@ class Scenario:
         X = self.X_WT()
         return p @ X[:2, :2].T + X[:2, 3]
 
+    def wide_fixation(self) -> Fixation:
+        """The head's wide look: the grid's centre on the table top."""
+        g = self.grid.coarse_spec()
+        c_W = self.to_world(np.array([[g.origin[0] + g.extent[0] / 2, g.origin[1] + g.extent[1] / 2]]))[0]
+        return Fixation(point=[float(c_W[0]), float(c_W[1]), float(self.table.height)])
+
+    def home_pan_tilt(self) -> np.ndarray:
+        """The head's first pose (rad): the first fixation, or the wide look when attention chooses."""
+        h = self.head
+        return h.pan_tilt(h.fixations[0] if h.fixations else self.wide_fixation())
+
     def all_objects(self) -> List[ObjectConfig]:
         """Listed objects followed by the seeded random ones, all named."""
         from scenex_drake.sim.objects import generate_objects
@@ -530,9 +547,12 @@ def yaml_load_scenario_text(text: str) -> Scenario:
         raise ScenexError("the scenario is empty: expected a YAML mapping of scenario fields")
     _check_schema(raw, Scenario, "")
     try:
-        return yaml_load_typed(schema=Scenario, data=text)
+        scenario = yaml_load_typed(schema=Scenario, data=text)
     except Exception as exc:  # pydrake raises RuntimeError/TypeError/ValueError
         raise ScenexError("bad scenario YAML: " + " ".join(str(exc).split())[:300]) from None
+    if "fixations" not in (raw.get("head") or {}):
+        scenario.head.fixations = []  # absent: attention picks them
+    return scenario
 
 
 def _type_name(tp) -> str:
@@ -653,7 +673,7 @@ def _validate(sc: Scenario) -> None:
 
     h = sc.head
     _finite_list(h.base_position, 3, "head.base_position")
-    _need(len(h.fixations) >= 1, "head.fixations must list at least one head pose")
+    _need(int(h.max_fixations) >= 1, f"head.max_fixations must be an integer >= 1, got {h.max_fixations}")
     for i, fx in enumerate(h.fixations):
         if fx.point:
             _finite_list(fx.point, 3, f"head.fixations[{i}].point")

@@ -99,10 +99,13 @@ class Station:
         return self.plant.GetBodyByName(f"{name}_body", self.objects[name])
 
     def fix_default_inputs(self, context) -> None:
-        """Fixes iiwa_position = q0 and head_position = the first fixation."""
+        """Fixes iiwa_position = q0 and head_position = the head's first pose."""
         self.diagram.GetInputPort("iiwa_position").FixValue(context, np.asarray(self.scenario.robot.iiwa_q0))
-        self.diagram.GetInputPort("head_position").FixValue(
-            context, self.scenario.head.pan_tilt(self.scenario.head.fixations[0]))
+        self.diagram.GetInputPort("head_position").FixValue(context, self.scenario.home_pan_tilt())
+
+    def hidden_labels(self) -> list:
+        """Render labels (body indices) of the objects excluded from visual observation."""
+        return [int(self.object_body(o.name).index()) for o in self.object_configs if not o.visible]
 
 
 def X_W_base(position, yaw: float) -> RigidTransform:
@@ -262,20 +265,15 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station
     plant.Finalize()
     plant.SetDefaultPositions(iiwa, np.asarray(scenario.robot.iiwa_q0, dtype=float))
     plant.SetDefaultPositions(hand, hand_positions(scenario.robot.hand_posture))
-    pan_tilt0 = scenario.head.pan_tilt(scenario.head.fixations[0])
-    plant.SetDefaultPositions(head, pan_tilt0)
+    plant.SetDefaultPositions(head, scenario.home_pan_tilt())
 
     # the robot never collides with itself (primitive shapes overlap at the joints)
     robot_bodies = [plant.get_body(b) for inst in (iiwa, hand) for b in plant.GetBodyIndices(inst)]
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(robot_bodies)))
     _assign_pad_properties(plant, scene_graph, hand, scenario)
-    for obj in object_configs:
-        if not obj.visible:
-            body = plant.GetBodyByName(f"{obj.name}_body", objects[obj.name])
-            for gid in plant.GetVisualGeometriesForBody(body):
-                if scene_graph.model_inspector().GetPerceptionProperties(gid) is not None:
-                    scene_graph.RemoveRole(plant.get_source_id(), gid, Role.kPerception)
+    # objects with visible = false stay rendered (they occlude what is behind them);
+    # the vision chain masks their pixels by label (Station.hidden_labels)
 
     # iiwa: inverse dynamics on the arm-only plant, position command -> desired state
     arm_plant = make_arm_plant(scenario)

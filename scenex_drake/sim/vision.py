@@ -1,14 +1,17 @@
 """Vision on the station: the head visits the fixations, the views are captured,
-segmented, merged and projected onto the fine grid ("vision first, then touch").
+segmented and each projected onto the fine grid ("vision first, then touch").
 
-:func:`add_vision` wires StereoDepth → Segmentation → CloudAggregator →
-GridProjection to a station's cameras; :func:`observe_scene` drives an existing
-context through the scenario's fixations; :func:`run_vision` does both on a
-fresh station and returns a :class:`VisionRun`.
+:func:`add_vision` wires StereoDepth → Segmentation → CloudAggregator and
+StereoDepth + Segmentation → GridProjection to a station's cameras;
+:func:`observe_scene` drives an existing context through the fixations (the
+scenario's, or, when it gives none, a wide look at the table followed by the
+candidates attention finds in it); :func:`run_vision` does both on a fresh
+station and returns a :class:`VisionRun`.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -23,10 +26,13 @@ from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.segmentation import Segmentation
 from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
+from scenex_drake.vision.attention import AttentionParams, find_candidates
 from scenex_drake.vision.pipeline import LabelledCloud, VisionParams
 from scenex_drake.vision.projection import ProjectionParams
 from scenex_drake.vision.segmentation import SegmentationParams
 from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams
+
+log = logging.getLogger("scenex_drake.vision")
 
 
 def camera_intrinsics(scenario) -> CameraIntrinsics:
@@ -63,31 +69,39 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
 
     Args:
         builder: the builder that holds (or will hold) ``station``.
-        station: the station Diagram (already added to ``builder``).
+        station: the :class:`~scenex_drake.sim.station.Station` (or its
+            Diagram, then no object is excluded from observation), already
+            added to ``builder``.
         scenario: its Scenario (camera, grid, table pose).
         params: vision settings (default: from ``scenario.vision``).
         period: when given, stereo (at 0, period, ...) and segmentation (half
             a period later) also run periodically; otherwise only on forced
             updates (see :func:`observe_scene`). Aggregation and projection
-            always run on forced updates only.
+            always run on forced updates only: one projection per view.
 
     The Segmentation ``fixation`` input is left unconnected: fix it per view.
     """
     params = params or vision_params(scenario)
     intr, B = camera_intrinsics(scenario), scenario.camera.baseline
-    stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, period=period, max_depth=params.max_depth))
+    hidden = station.hidden_labels() if hasattr(station, "hidden_labels") else []
+    station = getattr(station, "diagram", station)
+    stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, period=period, max_depth=params.max_depth,
+                                           excluded_labels=hidden))
     # half a period later, so each segmentation sees the stereo sample just taken
     segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period,
                                           offset=0.5 * period if period else 0.0))
     agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))
     g = scenario.grid
-    proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), params.projection))
+    proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), intr, params.projection))
     builder.Connect(station.GetOutputPort("left_color_image"), stereo.GetInputPort("left_color_image"))
     builder.Connect(station.GetOutputPort("right_color_image"), stereo.GetInputPort("right_color_image"))
     builder.Connect(station.GetOutputPort("X_WC_left"), stereo.GetInputPort("X_WC_left"))
+    if hidden:
+        builder.Connect(station.GetOutputPort("left_label_image"), stereo.GetInputPort("left_label_image"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
     builder.Connect(segm.GetOutputPort("labelled_points"), agg.GetInputPort("labelled_points"))
-    builder.Connect(agg.GetOutputPort("merged_points"), proj.GetInputPort("labelled_points"))
+    builder.Connect(stereo.GetOutputPort("stereo_view"), proj.GetInputPort("stereo_view"))
+    builder.Connect(segm.GetOutputPort("label_image"), proj.GetInputPort("label_image"))
     return VisionSystems(stereo, segm, agg, proj)
 
 
@@ -95,6 +109,7 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
 class CapturedView:
     """One visited fixation: images (left camera), stereo and segmentation."""
 
+    index: int  # object hypothesis k of the fixation; -1 for the wide look
     pan_tilt: np.ndarray
     p_WFix: np.ndarray  # NaN when the fixation was given as pan/tilt
     left: np.ndarray
@@ -105,6 +120,7 @@ class CapturedView:
     disparity: np.ndarray
     segmentation: np.ndarray  # label image (FIGURE=0, BACKGROUND=1, SURFACE=2, UNSEEN=-1)
     n_points: int
+    found: bool = False  # the segmentation found an object
 
 
 @dataclass
@@ -120,71 +136,142 @@ class VisionRun:
     context: object = None
     station: object = None
     systems: VisionSystems | None = None
+    fixations: list = field(default_factory=list)  # fixation points used (W, m), wide look excluded
+    objects_found: int = 0  # fixations whose segmentation found an object
+    candidates: list = field(default_factory=list)  # attention's Candidates (empty with fixed fixations)
+
+
+@dataclass
+class Look:
+    """One head pose to visit: pan/tilt (rad), fixation point (W, m; NaN = along
+    the optical axis), object index k (-1: the wide look, not segmented) and
+    foveal radius (m; 0 = the default)."""
+
+    pan_tilt: np.ndarray
+    p_WFix: np.ndarray
+    index: int
+    fovea_radius: float = 0.0
+
+
+def attention_region(scenario, margin: float = 0.02) -> tuple:
+    """(xmin, ymin, xmax, ymax) in T where attention looks for objects: the grid plus ``margin`` (m)."""
+    g = scenario.grid.coarse_spec()
+    return (g.origin[0] - margin, g.origin[1] - margin, g.origin[0] + g.extent[0] + margin,
+            g.origin[1] + g.extent[1] + margin)
+
+
+def looks_from_candidates(scenario, candidates, params: VisionParams | None = None) -> list:
+    """Fixations on attention's candidates, most salient first, at most ``head.max_fixations``.
+
+    Candidates the head cannot point at (outside its pan/tilt range) are skipped.
+    """
+    from scenex_drake.sim.scenario import Fixation
+
+    params = params or vision_params(scenario)
+    looks = []
+    for c in candidates:
+        if len(looks) >= scenario.head.max_fixations:
+            break
+        pt = scenario.head.pan_tilt(Fixation(point=[float(v) for v in c.p_W]))
+        if abs(pt[0]) > math.pi / 2 or not -0.5236 <= pt[1] <= 1.3963:
+            continue
+        looks.append(Look(pt, np.asarray(c.p_W, float), len(looks), c.fovea_radius(params.segmentation.roi_radius)))
+    return looks
+
+
+def _look(diagram, context, station, systems: VisionSystems, look: Look, keep_images: bool, times: dict):
+    """Points the head, samples stereo, segments, aggregates and projects one view."""
+    plant = station.plant
+    plant_ctx = plant.GetMyMutableContextFromRoot(context)
+    station_ctx = station.diagram.GetMyMutableContextFromRoot(context)
+    seg_ctx = systems.segmentation.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_ctx, station.head, look.pan_tilt)
+    plant.SetVelocities(plant_ctx, station.head, np.zeros(2))
+    station.diagram.GetInputPort("head_position").FixValue(station_ctx, look.pan_tilt)
+    systems.segmentation.GetInputPort("fixation").FixValue(
+        seg_ctx, np.r_[look.p_WFix if look.index >= 0 else np.full(3, np.nan), look.index, look.fovea_radius])
+    t0 = time.perf_counter()
+    force_discrete_update(systems.stereo, context)
+    t1 = time.perf_counter()
+    force_discrete_update(systems.segmentation, context)
+    t2 = time.perf_counter()
+    force_discrete_update(systems.aggregator, context)
+    force_discrete_update(systems.projection, context)
+    t3 = time.perf_counter()
+    times["render+stereo"].append(t1 - t0)
+    times["segmentation"].append(t2 - t1)
+    times["aggregate+project"].append(t3 - t2)
+    sctx = systems.segmentation.GetMyContextFromRoot(context)
+    found = bool(systems.segmentation.GetOutputPort("found").Eval(sctx)[0] > 0.5)
+    if not keep_images:
+        return None, found
+    sv = systems.stereo.view_from_context(systems.stereo.GetMyContextFromRoot(context))
+    lab = systems.segmentation.GetOutputPort("label_image").Eval(sctx)
+    n = len(systems.segmentation.GetOutputPort("labelled_points").Eval(sctx))
+    out = station.diagram
+    return CapturedView(
+        look.index, look.pan_tilt, look.p_WFix,
+        out.GetOutputPort("left_color_image").Eval(station_ctx).data[:, :, :3].copy(),
+        out.GetOutputPort("right_color_image").Eval(station_ctx).data[:, :, :3].copy(),
+        out.GetOutputPort("left_depth_image").Eval(station_ctx).data[:, :, 0].copy(),
+        out.GetOutputPort("left_label_image").Eval(station_ctx).data[:, :, 0].astype(np.int32),
+        sv.X_WC, sv.disparity, lab.copy(), n, found), found
 
 
 def observe_scene(diagram, context, station, systems: VisionSystems, scenario, progress: bool = True,
-                  keep_images: bool = True) -> VisionRun:
-    """Visits every fixation of ``scenario.head``, then projects onto the grid.
+                  keep_images: bool = True, attention: AttentionParams = AttentionParams()) -> VisionRun:
+    """Visits the fixations, projecting each view onto the grid (one Bayes update per view).
+
+    With ``scenario.head.fixations`` given, the head visits them in order.
+    Without, it first takes a wide look at the grid's centre (evidence for
+    the whole visible table, no segmentation); attention finds the object
+    candidates in that view, and the head fixates up to
+    ``head.max_fixations`` of them, largest first. A fixation that finds
+    nothing logs one warning and the run goes on.
 
     The head joints are set to each fixation's pan/tilt (and the head command
-    to the same values, so the PD keeps them there); the stereo pair is
-    sampled and segmented by forced updates, the labelled cloud appended, and
-    after the last view the merged, cleaned cloud is projected.
+    to the same values, so the PD keeps them there); each system runs by a
+    forced update.
 
     Args:
         diagram, context: the root diagram holding ``station`` and ``systems``
             and its context (modified in place).
         station: the :class:`scenex_drake.sim.station.Station`.
     """
-    plant = station.plant
-    plant_ctx = plant.GetMyMutableContextFromRoot(context)
-    station_ctx = station.diagram.GetMyMutableContextFromRoot(context)
-    seg_ctx = systems.segmentation.GetMyMutableContextFromRoot(context)
-    fixations = scenario.head.fixations
-    if not fixations:
-        raise ScenexError("head.fixations is empty: vision needs at least one head pose to visit")
-    times = {"render+stereo": [], "segmentation": [], "aggregate": []}
-    views = []
-    for k, fix in enumerate(tqdm(fixations, desc="vision: views", disable=not progress)):
-        pan_tilt = np.asarray(scenario.head.pan_tilt(fix), float)
-        plant.SetPositions(plant_ctx, station.head, pan_tilt)
-        plant.SetVelocities(plant_ctx, station.head, np.zeros(2))
-        station.diagram.GetInputPort("head_position").FixValue(station_ctx, pan_tilt)
-        p_WFix = np.asarray(fix.point, float) if fix.point else np.full(3, np.nan)
-        systems.segmentation.GetInputPort("fixation").FixValue(seg_ctx, np.r_[p_WFix, k])
-        t0 = time.perf_counter()
-        force_discrete_update(systems.stereo, context)
-        t1 = time.perf_counter()
-        force_discrete_update(systems.segmentation, context)
-        t2 = time.perf_counter()
-        force_discrete_update(systems.aggregator, context)
-        t3 = time.perf_counter()
-        times["render+stereo"].append(t1 - t0)
-        times["segmentation"].append(t2 - t1)
-        times["aggregate"].append(t3 - t2)
+    times = {"render+stereo": [], "segmentation": [], "aggregate+project": []}
+    views, candidates, found = [], [], []
+    head = scenario.head
+    if head.fixations:
+        looks = [Look(head.pan_tilt(f), np.asarray(f.point, float) if f.point else np.full(3, np.nan), k)
+                 for k, f in enumerate(head.fixations)]
+    else:
+        wide = scenario.wide_fixation()
+        v, _ = _look(diagram, context, station, systems, Look(head.pan_tilt(wide), np.asarray(wide.point), -1),
+                     keep_images, times)
+        if v is not None:
+            views.append(v)
         sv = systems.stereo.view_from_context(systems.stereo.GetMyContextFromRoot(context))
-        lab = systems.segmentation.GetOutputPort("label_image").Eval(systems.segmentation.GetMyContextFromRoot(context))
-        n = len(systems.segmentation.GetOutputPort("labelled_points").Eval(
-            systems.segmentation.GetMyContextFromRoot(context)))
-        if keep_images:
-            out = station.diagram
-            views.append(CapturedView(
-                pan_tilt, p_WFix, out.GetOutputPort("left_color_image").Eval(station_ctx).data[:, :, :3].copy(),
-                out.GetOutputPort("right_color_image").Eval(station_ctx).data[:, :, :3].copy(),
-                out.GetOutputPort("left_depth_image").Eval(station_ctx).data[:, :, 0].copy(),
-                out.GetOutputPort("left_label_image").Eval(station_ctx).data[:, :, 0].astype(np.int32),
-                sv.X_WC, sv.disparity, lab.copy(), n))
+        candidates = find_candidates(sv.p_W[sv.valid], scenario.X_WT(), attention_region(scenario), attention)
+        looks = looks_from_candidates(scenario, candidates)
+        if not looks:
+            log.warning("vision: attention found no object on the table in the wide look; going on")
+    for look in tqdm(looks, desc="vision: fixations", disable=not progress):
+        v, ok = _look(diagram, context, station, systems, look, keep_images, times)
+        found.append(ok)
+        if v is not None:
+            views.append(v)
     t0 = time.perf_counter()
-    force_discrete_update(systems.projection, context)
     proj_ctx = systems.projection.GetMyContextFromRoot(context)
     merged = LabelledCloud.from_array(systems.aggregator.GetOutputPort("merged_points").Eval(
         systems.aggregator.GetMyContextFromRoot(context)))
     fine = systems.projection.fine_grid_from_context(proj_ctx)
-    times["clean+project (all views)"] = [time.perf_counter() - t0]
+    times["clean (all views)"] = [time.perf_counter() - t0]
     two = TwoLevelGrid(systems.projection.coarse_spec, scenario.grid.fine_factor)
     two.fine = fine
     two.coarse_from_fine(systems.projection.rule)
-    return VisionRun(views, merged, fine, two.coarse, times, diagram, context, station, systems)
+    return VisionRun(views, merged, fine, two.coarse, times, diagram, context, station, systems,
+                     fixations=[lk.p_WFix.tolist() for lk in looks], objects_found=int(sum(found)),
+                     candidates=candidates)
 
 
 def run_vision(scenario, params: VisionParams | None = None, progress: bool = True) -> VisionRun:
@@ -195,14 +282,15 @@ def run_vision(scenario, params: VisionParams | None = None, progress: bool = Tr
     station = build_station(scenario)
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
-    systems = add_vision(builder, station.diagram, scenario, params)
+    systems = add_vision(builder, station, scenario, params)
     diagram = builder.Build()
     diagram.set_name("vision_station")
     context = diagram.CreateDefaultContext()
     station.fix_default_inputs(station.diagram.GetMyMutableContextFromRoot(context))
     build = time.perf_counter() - t0
     if progress:
-        print(f"[vision] station built in {build:.1f} s; {len(scenario.head.fixations)} fixations")
+        n = len(scenario.head.fixations)
+        print(f"[vision] station built in {build:.1f} s; " + (f"{n} fixations" if n else "attention picks the fixations"))
     run = observe_scene(diagram, context, station, systems, scenario, progress)
     run.seconds["build"] = [build]
     return run
@@ -236,7 +324,7 @@ def fixated_objects(run: VisionRun, scenario) -> list:
     visible = [o for o in run.station.object_configs if o.visible]
     out = []
     for v in run.views:
-        if not np.all(np.isfinite(v.p_WFix)) or not visible:
+        if v.index < 0 or not np.all(np.isfinite(v.p_WFix)) or not visible:
             out.append(None)
             continue
         d = [math.hypot(o.position[0] - v.p_WFix[0], o.position[1] - v.p_WFix[1]) for o in visible]

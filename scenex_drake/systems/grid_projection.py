@@ -1,4 +1,4 @@
-"""GridProjection: labelled world points → the table-aligned fine occupancy grid."""
+"""GridProjection: each stereo view → one Bayes update of the table-aligned fine grid."""
 
 from __future__ import annotations
 
@@ -7,21 +7,24 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from scenex_drake.core.grid import CoarseFromFine, GridSpec, OccupancyGrid, TwoLevelGrid
-from scenex_drake.vision.projection import ProjectionParams, pack_grid, project_to_grid
+from scenex_drake.vision import segmentation as seg
+from scenex_drake.vision.projection import ProjectionParams, pack_grid, project_view
+from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 
 
 class GridProjection(LeafSystem):
-    """Voxelises object points and projects them (and the seen table) onto the grid.
+    """Adds the evidence of the current view to the fine grid (Fig. 2, Eq. 2).
 
     On each discrete update (forced, and periodic when ``period`` is given)
-    the grid is rebuilt from the prior (P = 0.5 everywhere) and one projection
-    of the input cloud: object voxels give occupied evidence, table points
-    empty evidence, everything else stays unknown. Feed it the merged,
-    cleaned cloud of all views (CloudAggregator).
+    the current stereo view and its segmentation make one Bayes update of the
+    fine grid held in discrete state (see ``vision.projection.view_evidence``):
+    the segmented object's voxels are occupied, every cell whose table
+    surface the view sees is empty, cells in shadows stay as they were.
 
     Input ports:
-        labelled_points: ndarray (N, 8) [x, y, z (m, world), r, g, b, label,
-            view] (label 1 = supporting surface, >= 2 = object).
+        stereo_view: StereoView (abstract), e.g. StereoDepth's output.
+        label_image: ndarray (H, W) int8 segmentation labels of the same view
+            (FIGURE = 0 pixels are the object; UNSEEN elsewhere is fine).
 
     Output ports:
         vision_grid: BasicVector(2 * N_fine + 1): fine-grid log-odds
@@ -30,9 +33,10 @@ class GridProjection(LeafSystem):
         coarse_grid: BasicVector(2 * N_coarse): the coarse planning grid
             derived from the fine one (TwoLevelGrid.coarse_from_fine):
             log-odds, then known mask (0/1).
+        view_count: BasicVector(1), views projected so far.
     """
 
-    def __init__(self, coarse_spec: GridSpec, factor: int, X_WT: np.ndarray,
+    def __init__(self, coarse_spec: GridSpec, factor: int, X_WT: np.ndarray, intrinsics: CameraIntrinsics,
                  params: ProjectionParams = ProjectionParams(), rule: CoarseFromFine = CoarseFromFine(),
                  period: float | None = None, name: str = "grid_projection"):
         super().__init__()
@@ -41,22 +45,31 @@ class GridProjection(LeafSystem):
         self.fine_spec = self._grids.fine.spec
         self.coarse_spec = coarse_spec
         self.X_WT = np.asarray(X_WT, float).copy()
+        self.intrinsics = intrinsics
         self.params, self.rule = params, rule
+        h, w = intrinsics.height, intrinsics.width
         nf = self.fine_spec.size
-        self._in = self.DeclareAbstractInputPort("labelled_points", AbstractValue.Make(np.zeros((0, 8))))
+        self._view = self.DeclareAbstractInputPort("stereo_view", AbstractValue.Make(
+            StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
+                       np.full((h, w, 3), np.nan), np.eye(4))))
+        self._labels = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(np.zeros((h, w), np.int8)))
         self._grid = self.DeclareDiscreteState(np.zeros(2 * nf + 1))
+        self._count = self.DeclareDiscreteState(1)
         self.DeclareForcedDiscreteUpdateEvent(self._project)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._project)
         self.DeclareStateOutputPort("vision_grid", self._grid)
         self.DeclareVectorOutputPort("coarse_grid", 2 * coarse_spec.size, self._calc_coarse,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._grid)})
+        self.DeclareStateOutputPort("view_count", self._count)
 
     def _project(self, context, discrete_state):
-        pts = np.asarray(self._in.Eval(context), float).reshape(-1, 8)
-        grid = OccupancyGrid(self.fine_spec)
-        project_to_grid(grid, pts[:, :3], pts[:, 6].astype(np.int64), self.X_WT, self.params)
+        grid = self.fine_grid_from_context(context)
+        view = self._view.Eval(context)
+        labels = np.asarray(self._labels.Eval(context))
+        project_view(grid, view, labels == seg.FIGURE, self.X_WT, self.intrinsics, self.params)
         discrete_state.set_value(self._grid, np.concatenate([pack_grid(grid), [1.0]]))
+        discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
 
     def fine_grid_from_context(self, context) -> OccupancyGrid:
         """The fine grid held in this system's ``context`` (a copy)."""

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from scenex_drake.errors import ScenexError
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.pipeline import labelled_cloud
 from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
+
+log = logging.getLogger("scenex_drake.vision")
 
 
 class Segmentation(LeafSystem):
@@ -24,9 +30,14 @@ class Segmentation(LeafSystem):
 
     Input ports:
         stereo_view: StereoView (abstract), e.g. StereoDepth's output.
-        fixation: BasicVector(4): the fixation point p_WFix in world (m;
-            NaN = the image centre, i.e. along the optical axis) and the
-            object index k of this fixation's hypothesis.
+        fixation: BasicVector(5): the fixation point p_WFix in world (m;
+            NaN = the image centre, i.e. along the optical axis), the object
+            index k of this fixation's hypothesis (k < 0: a wide view, not
+            segmented) and the foveal radius (m; <= 0 or NaN = the default).
+
+    A fixation that finds nothing to segment (no object near the fixation
+    point, too few stereo points) logs one warning naming the fixation and
+    leaves every pixel UNSEEN; the run goes on.
 
     Output ports:
         label_image: ndarray (H, W) int8 of segmentation labels (FIGURE=0,
@@ -35,6 +46,7 @@ class Segmentation(LeafSystem):
             label, view]: the valid segmented pixels of the current stereo
             view; label = 0 background, 1 supporting surface, 2 + k object k.
         segment_count: BasicVector(1), segmentations run so far.
+        found: BasicVector(1), 1 if the last segmentation found an object.
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
@@ -48,10 +60,10 @@ class Segmentation(LeafSystem):
         self._view = self.DeclareAbstractInputPort("stereo_view", AbstractValue.Make(
             StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
                        np.full((h, w, 3), np.nan), np.eye(4))))
-        self._fix = self.DeclareVectorInputPort("fixation", 4)
-        # [labels (h*w) | object index | count]
+        self._fix = self.DeclareVectorInputPort("fixation", 5)
         self._labels = self.DeclareDiscreteState(np.full(h * w, float(seg.UNSEEN)))
-        self._meta = self.DeclareDiscreteState(np.array([0.0, 0.0]))
+        # [object index, segmentations run, found (0/1)]
+        self._meta = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0]))
         self.DeclareForcedDiscreteUpdateEvent(self._segment)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._segment)
@@ -62,20 +74,42 @@ class Segmentation(LeafSystem):
             "labelled_points", lambda: AbstractValue.Make(np.zeros((0, 8))), self._calc_points,
             prerequisites_of_calc={labels_ticket, self.discrete_state_ticket(self._meta),
                                    self._view.ticket()})
-        self.DeclareVectorOutputPort("segment_count", 1, self._calc_count,
-                                     prerequisites_of_calc={self.discrete_state_ticket(self._meta)})
+        meta_ticket = {self.discrete_state_ticket(self._meta)}
+        self.DeclareVectorOutputPort("segment_count", 1, self._calc_count, prerequisites_of_calc=meta_ticket)
+        self.DeclareVectorOutputPort("found", 1, lambda c, o: o.SetAtIndex(0, self._meta_of(c)[2]),
+                                     prerequisites_of_calc=meta_ticket)
+
+    def _meta_of(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._meta).get_value()
 
     def _segment(self, context, discrete_state):
         view: StereoView = self._view.Eval(context)
-        fix = self._fix.Eval(context)
-        if np.all(np.isfinite(fix[:3])):
-            fix_px = seg.fixation_pixel(fix[:3], view.X_WC, self.intrinsics)
-        else:
-            fix_px = np.array([self.intrinsics.cx, self.intrinsics.cy])
-        result = seg.segment(view.rgb, view.disparity, self.intrinsics, self.baseline, fix_px, self.params)
-        discrete_state.set_value(self._labels, result.labels.ravel().astype(float))
-        count = context.get_discrete_state(self._meta).get_value()[1]
-        discrete_state.set_value(self._meta, np.array([float(fix[3]), count + 1]))
+        fix = np.asarray(self._fix.Eval(context), float)
+        k = int(fix[3])
+        labels = np.full(self._hw, seg.UNSEEN, np.int8)
+        found = False
+        if k >= 0:
+            params = self.params
+            if np.isfinite(fix[4]) and fix[4] > 0:
+                params = dataclasses.replace(params, roi_radius=float(fix[4]),
+                                             init_radius=min(params.init_radius, float(fix[4])))
+            where = (f"fixation {k} at ({fix[0]:.3f}, {fix[1]:.3f}, {fix[2]:.3f}) m"
+                     if np.all(np.isfinite(fix[:3])) else f"fixation {k} (along the optical axis)")
+            try:
+                if np.all(np.isfinite(fix[:3])):
+                    fix_px = seg.fixation_pixel(fix[:3], view.X_WC, self.intrinsics)
+                else:
+                    fix_px = np.array([self.intrinsics.cx, self.intrinsics.cy])
+                labels = seg.segment(view.rgb, view.disparity, self.intrinsics, self.baseline, fix_px,
+                                     params).labels
+                found = bool(np.any(labels == seg.FIGURE))
+                if not found:
+                    log.warning("vision: %s segmented no object; going on", where)
+            except ScenexError as exc:
+                log.warning("vision: %s found nothing to segment (%s); going on", where, exc)
+        discrete_state.set_value(self._labels, labels.ravel().astype(float))
+        count = self._meta_of(context)[1]
+        discrete_state.set_value(self._meta, np.array([float(max(k, 0)), count + 1, float(found)]))
 
     def _label_image(self, context) -> np.ndarray:
         return context.get_discrete_state(self._labels).get_value().reshape(self._hw).astype(np.int8)

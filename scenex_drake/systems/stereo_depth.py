@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.sensors import ImageRgba8U
+from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
 
 from scenex_drake.vision.stereo import (CameraIntrinsics, SgbmParams, StereoView, disparity_to_camera_points,
                                         stereo_view, transform_points)
@@ -39,6 +39,14 @@ class StereoDepth(LeafSystem):
         right_color_image: ImageRgba8U, right camera (at +baseline along the
             left camera's x axis, parallel optical axes).
         X_WC_left: RigidTransform, left camera pose in world (m).
+        left_label_image: ImageLabel16I, the renderer's labels of the left
+            image; only with ``excluded_labels``.
+
+    ``excluded_labels`` (render label values, e.g. body indices) mark objects
+    excluded from visual observation (the paper's hidden object): they are
+    rendered, so they occlude, but their pixels get no disparity and give no
+    evidence. Reading the renderer's label image is a staging device for this
+    one purpose only; nothing else in the vision chain uses ground truth.
 
     Output ports:
         point_cloud: ndarray (N, 6) [x, y, z (m, world), r, g, b (0..1)] of the
@@ -49,7 +57,8 @@ class StereoDepth(LeafSystem):
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float, params: SgbmParams = SgbmParams(),
-                 period: float | None = None, max_depth: float = 2.5, name: str = "stereo_depth"):
+                 period: float | None = None, max_depth: float = 2.5, excluded_labels=(),
+                 name: str = "stereo_depth"):
         super().__init__()
         self.set_name(name)
         self.intrinsics, self.baseline, self.params, self.max_depth = intrinsics, float(baseline), params, max_depth
@@ -58,8 +67,12 @@ class StereoDepth(LeafSystem):
         self._left = self.DeclareAbstractInputPort("left_color_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._right = self.DeclareAbstractInputPort("right_color_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._X_WC = self.DeclareAbstractInputPort("X_WC_left", AbstractValue.Make(RigidTransform()))
-        # [disparity (h*w, NaN invalid) | rgb (h*w*3) | X_WC (16, row-major)]
-        init = np.concatenate([np.full(h * w, np.nan), np.zeros(3 * h * w), np.eye(4).ravel()])
+        self.excluded_labels = np.array(sorted(int(v) for v in excluded_labels), np.int64)
+        self._label = None
+        if len(self.excluded_labels):
+            self._label = self.DeclareAbstractInputPort("left_label_image", AbstractValue.Make(ImageLabel16I(w, h)))
+        # [disparity (h*w, NaN invalid) | rgb (h*w*3) | X_WC (16, row-major) | excluded (h*w, 0/1)]
+        init = np.concatenate([np.full(h * w, np.nan), np.zeros(3 * h * w), np.eye(4).ravel(), np.zeros(h * w)])
         self._view = self.DeclareDiscreteState(init)
         self._count = self.DeclareDiscreteState(1)
         self.DeclareForcedDiscreteUpdateEvent(self._sample)
@@ -75,15 +88,19 @@ class StereoDepth(LeafSystem):
     def _empty_view(self) -> StereoView:
         h, w = self._hw
         return StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
-                          np.full((h, w, 3), np.nan), np.eye(4))
+                          np.full((h, w, 3), np.nan), np.eye(4), np.zeros((h, w), bool))
 
     def _sample(self, context, discrete_state):
         left = self._left.Eval(context).data
         right = self._right.Eval(context).data
         X_WC = self._X_WC.Eval(context).GetAsMatrix4()
-        sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth)
+        excluded = None
+        if self._label is not None:
+            excluded = np.isin(self._label.Eval(context).data[:, :, 0], self.excluded_labels)
+        sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth, excluded)
+        ex = np.zeros(self._hw[0] * self._hw[1]) if excluded is None else excluded.ravel().astype(float)
         discrete_state.set_value(self._view, np.concatenate([sv.disparity.ravel().astype(float),
-                                                              sv.rgb.ravel().astype(float), X_WC.ravel()]))
+                                                              sv.rgb.ravel().astype(float), X_WC.ravel(), ex]))
         discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
 
     def view_from_context(self, context) -> StereoView:
@@ -92,10 +109,11 @@ class StereoDepth(LeafSystem):
         x = context.get_discrete_state(self._view).get_value()
         disp = x[: h * w].reshape(h, w).astype(np.float32)
         rgb = x[h * w: 4 * h * w].reshape(h, w, 3).astype(np.uint8)
-        X_WC = x[4 * h * w:].reshape(4, 4).copy()  # get_value() aliases the context memory
+        X_WC = x[4 * h * w: 4 * h * w + 16].reshape(4, 4).copy()  # get_value() aliases the context memory
+        excluded = x[4 * h * w + 16:].reshape(h, w) > 0.5
         p_W = transform_points(X_WC, disparity_to_camera_points(disp, self.intrinsics, self.baseline))
         p_W[~np.isfinite(disp)] = np.nan
-        return StereoView(rgb, disp, p_W, X_WC)
+        return StereoView(rgb, disp, p_W, X_WC, excluded)
 
     def _calc_view(self, context, output):
         output.set_value(self.view_from_context(context))

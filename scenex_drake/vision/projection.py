@@ -7,6 +7,12 @@ surface were seen (and no object voxel projects) get empty evidence. All
 other cells keep no evidence: they stay unknown at P = 0.5, which is what
 leaves the space occluded behind objects unknown, as in Fig. 2.
 
+:func:`view_evidence` does this for one whole stereo view: every cell whose
+table surface the view sees is empty evidence, not only the fovea's; cells in
+the shadow of anything above the table (where a pixel's ray, continued past
+the point it hit, meets the table) and cells under objects standing on the
+table get none. :func:`project_view` applies one Bayes update (Eq. 2) per view.
+
 Point labels (shared by the whole vision package):
 ``LABEL_BACKGROUND`` = 0, ``LABEL_SURFACE`` = 1, objects ``>= LABEL_OBJECT``
 (= 2 + index of the fixation that segmented them).
@@ -40,6 +46,8 @@ class ProjectionParams:
             table; above, they are not on the table.
         surface_tolerance: surface points farther than this from the table
             plane (m) are not used as empty evidence.
+        min_table_points: table points a fine cell needs in one view to get
+            empty evidence from it.
     """
 
     p_occ_object: float = 0.9
@@ -49,6 +57,7 @@ class ProjectionParams:
     min_height: float = 0.008
     max_height: float = 0.6
     surface_tolerance: float = 0.01
+    min_table_points: int = 3
 
     def __post_init__(self):
         if not (0.5 < self.p_occ_object < 1.0 and 0.0 < self.p_occ_surface < 0.5):
@@ -141,6 +150,102 @@ def project_to_grid(grid: OccupancyGrid, p_W: np.ndarray, labels: np.ndarray, X_
         the (occupied, empty) masks that were applied.
     """
     occupied, empty = projection_evidence(p_W, labels, X_WT, grid.spec, params)
+    grid.update_inverse(occupied, params.p_occ_object)
+    grid.update_inverse(empty, params.p_occ_surface)
+    return occupied, empty
+
+
+def _ray_table_hits(uv: np.ndarray, X_TC: np.ndarray, intrinsics) -> np.ndarray:
+    """Where the camera rays through pixels ``uv`` (N, 2) meet the table plane z_T = 0.
+
+    Returns:
+        (M, 2) xy in T of the rays that go down to the table (m).
+    """
+    d_C = np.column_stack([(uv[:, 0] - intrinsics.cx) / intrinsics.fx, (uv[:, 1] - intrinsics.cy) / intrinsics.fy,
+                           np.ones(len(uv))])
+    d_T = d_C @ X_TC[:3, :3].T
+    o = X_TC[:3, 3]
+    down = d_T[:, 2] < -1e-9
+    t = -o[2] / d_T[down, 2]
+    return o[:2] + t[:, None] * d_T[down, :2]
+
+
+def view_evidence(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridSpec, intrinsics,
+                  params: ProjectionParams = ProjectionParams(), attention=None):
+    """Occupied and empty cells of one stereo view (the whole image, Fig. 2).
+
+    * occupied: voxels of the ``figure`` pixels' points (the segmented object);
+    * empty: cells with at least ``min_table_points`` points on the table
+      plane, except cells shadowed by anything above the table or excluded
+      from observation (the pixel's ray continued down to the table), cells
+      under an object resting on the table, and occupied cells.
+
+    Args:
+        view: a StereoView (``p_W`` per pixel, NaN invalid; ``X_WC``;
+            ``excluded`` pixels give no evidence and cast a shadow).
+        figure: (H, W) bool of the segmented object's pixels, or None.
+        X_WT: table frame in W (4x4). spec: the fine grid (in T).
+        intrinsics: the left camera's CameraIntrinsics.
+        params: inverse sensor model and gates.
+        attention: AttentionParams for the resting-object test (default).
+
+    Returns:
+        (occupied, empty) bool masks of ``spec.shape``, disjoint.
+    """
+    from scenex_drake.vision.attention import AttentionParams, voxel_blobs
+
+    attention = attention or AttentionParams()
+    H, W = view.disparity.shape
+    valid = np.isfinite(view.disparity)
+    excluded = view.excluded if getattr(view, "excluded", None) is not None else np.zeros((H, W), bool)
+    valid &= ~excluded
+    X_TW = np.linalg.inv(np.asarray(X_WT, float))
+    p_T = np.full((H, W, 3), np.nan)
+    p_T[valid] = view.p_W[valid] @ X_TW[:3, :3].T + X_TW[:3, 3]
+    h = p_T[..., 2]
+    occupied = np.zeros(spec.shape, bool)
+    if figure is not None:
+        fig = valid & np.asarray(figure, bool)
+        vox = object_voxels(p_T[fig], spec, params)
+        occupied[vox[:, 0], vox[:, 1]] = True
+    table = valid & (np.abs(h) <= params.surface_tolerance)
+    rows, cols, inside = spec.cell_of(p_T[table][:, :2])
+    counts = np.zeros(spec.shape, np.int64)
+    np.add.at(counts, (rows[inside], cols[inside]), 1)
+    empty = counts >= params.min_table_points
+    # shadows: rays of pixels that hit something above the table, or an excluded object
+    above = valid & (h > params.min_height) & (h <= params.max_height)
+    vv, uu = np.nonzero(above | excluded)
+    X_TC = X_TW @ np.asarray(view.X_WC, float)
+    hits = _ray_table_hits(np.column_stack([uu, vv]).astype(float), X_TC, intrinsics)
+    rows, cols, inside = spec.cell_of(hits)
+    veto = np.zeros(spec.shape, bool)
+    veto[rows[inside], cols[inside]] = True
+    # under objects resting on the table (their lowest points would pass as table)
+    ab = p_T[above]
+    if len(ab):
+        g = spec.extent
+        region = (spec.origin[0], spec.origin[1], spec.origin[0] + g[0], spec.origin[1] + g[1])
+        blob, _, _ = voxel_blobs(ab[:, :2], ab[:, 2], region, attention)
+        resting = np.zeros(int(blob.max()) + 1, bool)
+        for k in range(1, len(resting)):
+            resting[k] = ab[blob == k, 2].min() <= attention.rest_height
+        on = resting[blob] & (blob > 0)
+        rows, cols, inside = spec.cell_of(ab[on, :2])
+        under = np.zeros(spec.shape, bool)
+        under[rows[inside], cols[inside]] = True
+        veto |= under
+    return occupied, empty & ~veto & ~occupied
+
+
+def project_view(grid: OccupancyGrid, view, figure, X_WT, intrinsics,
+                 params: ProjectionParams = ProjectionParams()) -> tuple[np.ndarray, np.ndarray]:
+    """One Bayes update (Eq. 2, inverse sensor model) of ``grid`` with one view's evidence.
+
+    Returns:
+        the (occupied, empty) masks that were applied.
+    """
+    occupied, empty = view_evidence(view, figure, X_WT, grid.spec, intrinsics, params)
     grid.update_inverse(occupied, params.p_occ_object)
     grid.update_inverse(empty, params.p_occ_surface)
     return occupied, empty

@@ -175,12 +175,15 @@ class StereoView:
         disparity: left disparity (H, W) float32 px, NaN invalid.
         p_W: world points (H, W, 3) m, NaN where disparity is invalid.
         X_WC: left camera pose in world, 4x4.
+        excluded: (H, W) bool of pixels excluded from observation (their
+            disparity is NaN; they give no evidence but do occlude), or None.
     """
 
     rgb: np.ndarray
     disparity: np.ndarray
     p_W: np.ndarray
     X_WC: np.ndarray
+    excluded: np.ndarray | None = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -193,7 +196,7 @@ class StereoView:
 
 
 def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC,
-                params: SgbmParams = SgbmParams(), max_depth: float = np.inf) -> StereoView:
+                params: SgbmParams = SgbmParams(), max_depth: float = np.inf, excluded=None) -> StereoView:
     """Disparity, reprojection and transform to world of one stereo pair.
 
     Args:
@@ -204,11 +207,17 @@ def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC
         X_WC: pose of the left camera in world (4x4).
         params: SGBM settings.
         max_depth: points farther than this (m) are dropped as invalid.
+        excluded: (H, W) bool of left pixels excluded from observation
+            (invalid disparity), or None.
     """
     disp = compute_disparity(left, right, params)
+    if excluded is not None:
+        excluded = np.asarray(excluded, bool)
+        disp[excluded] = np.nan
     p_C = disparity_to_camera_points(disp, intrinsics, baseline)
     if np.isfinite(max_depth):
         disp[p_C[:, :, 2] > max_depth] = np.nan
     p_W = transform_points(X_WC, p_C)
     p_W[~np.isfinite(disp)] = np.nan
-    return StereoView(_rgb(left).copy(), disp, p_W, np.asarray(X_WC, dtype=float).copy())
+    return StereoView(_rgb(left).copy(), disp, p_W, np.asarray(X_WC, dtype=float).copy(),
+                      None if excluded is None else excluded.copy())
