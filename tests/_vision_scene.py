@@ -116,8 +116,9 @@ def build_scene(view_specs, objects=DEFAULT_OBJECTS, table_size=(1.0, 0.9)) -> S
     labels = {}
     for o in objects:
         shape = Box(*o.size) if o.shape == "box" else Cylinder(o.size[0], o.size[1])
+        # an invisible object is rendered too (it occludes); users mask its pixels by its label
         labels[o.name] = _add(plant, o.name, shape, RigidTransform([o.xy[0], o.xy[1], TABLE_TOP + o.height / 2]),
-                              o.rgba, SPECKLE_PNG, label=o.visible)
+                              o.rgba, SPECKLE_PNG)
     plant.Finalize()
     core = RenderCameraCore("vtk", CameraInfo(WIDTH, HEIGHT, FOV_Y), ClippingRange(0.05, 5.0), RigidTransform())
     pairs = []

@@ -3,17 +3,19 @@
 import numpy as np
 import pytest
 
-from _vision_scene import DEFAULT_OBJECTS, SceneObject, build_scene, default_views
+from _vision_scene import DEFAULT_OBJECTS, SceneObject, build_scene, default_views, look_at
 from scenex_drake.core.grid import GridSpec, OccupancyGrid, TwoLevelGrid, expit
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.stereo_depth import force_discrete_update
-from scenex_drake.vision.pipeline import merge_views, process_view, vision_grid
+from scenex_drake.vision import segmentation as seg
+from scenex_drake.vision.pipeline import process_view
 from scenex_drake.vision.projection import (LABEL_BACKGROUND, LABEL_OBJECT, LABEL_SURFACE, ProjectionParams,
-                                            pack_grid, project_to_grid, projection_evidence, remove_outliers,
-                                            unpack_grid)
+                                            pack_grid, project_to_grid, project_view, projection_evidence,
+                                            remove_outliers, unpack_grid, view_evidence)
+from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 
 SPEC = GridSpec((10, 10), 0.01, (0.0, 0.0))
 HIDDEN = SceneObject("hidden_box", "box", (0.08, 0.08, 0.10), (0.95, -0.33), (0.9, 0.8, 0.1, 1.0), visible=False)
@@ -83,29 +85,102 @@ def test_pack_unpack_round_trip_and_size_check():
         ProjectionParams(p_occ_object=0.4)
 
 
-def test_grid_projection_system_outputs_fine_and_coarse_grid():
-    p, labels = _synthetic_cloud()
-    coarse = GridSpec((5, 5), 0.02, (0.0, 0.0))
-    sys = GridProjection(coarse, 2, np.eye(4))
+# --- one synthetic view, ray-cast: a table plane z = 0 and a box, no rendering ---------------------
+INTR = CameraIntrinsics(320, 240, 240.0, 240.0, 159.5, 119.5)
+BOX = (0.05, 0.15, -0.05, 0.05, 0.0, 0.20)  # xmin, xmax, ymin, ymax, zmin, zmax (m)
+EYE = np.array([-0.5, 0.0, 0.5])
+
+
+def _ray_cast_view(box=BOX):
+    """StereoView of the table and the box seen from EYE (camera looking at (0.1, 0, 0)), and the box pixels."""
+    X_WC = look_at(EYE, [0.1, 0.0, 0.0]).GetAsMatrix4()
+    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(float)
+    d_C = np.dstack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)])
+    d = d_C @ X_WC[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_table = np.where(d[..., 2] < 0, -EYE[2] / d[..., 2], np.inf)
+        lo = (np.array(box[0::2]) - EYE) / d
+        hi = (np.array(box[1::2]) - EYE) / d
+    t_in = np.nanmax(np.minimum(lo, hi), axis=-1)
+    t_out = np.nanmin(np.maximum(lo, hi), axis=-1)
+    on_box = (t_in <= t_out) & (t_in > 0) & (t_in < t_table)
+    t = np.where(on_box, t_in, t_table)
+    p_W = EYE + t[..., None] * d
+    disp = np.where(np.isfinite(t), 10.0, np.nan).astype(np.float32)  # only finiteness matters here
+    p_W[~np.isfinite(t)] = np.nan
+    return StereoView(np.zeros((INTR.height, INTR.width, 3), np.uint8), disp, p_W, X_WC), on_box
+
+
+VIEW_SPEC = GridSpec((40, 60), 0.01, (-0.2, -0.2))  # x in [-0.2, 0.4], y in [-0.2, 0.2]
+
+
+def _cell(x, y):
+    r, c, _ = VIEW_SPEC.cell_of([[x, y]])
+    return r[0], c[0]
+
+
+def test_view_evidence_table_seen_empty_box_occupied_shadow_unknown():
+    view, on_box = _ray_cast_view()
+    occ, emp = view_evidence(view, on_box, np.eye(4), VIEW_SPEC, INTR)
+    xy = VIEW_SPEC.cell_centers().reshape(VIEW_SPEC.rows, VIEW_SPEC.cols, 2)
+    foot = (np.abs(xy[..., 0] - 0.10) < 0.05) & (np.abs(xy[..., 1]) < 0.05)
+    print(f"box footprint: {foot.sum()} cells, {occ[foot].sum()} occupied; occupied elsewhere {occ[~foot].sum()}; "
+          f"empty {emp.sum()} of {emp.size}")
+    assert occ[foot].mean() > 0.9 and occ[~foot].sum() <= 12  # voxels of the box's edge faces
+    assert not emp[foot].any()
+    # in front of the box (towards the camera) the table is seen empty, over the whole view, not a fovea
+    assert emp[_cell(-0.1, 0.0)] and emp[_cell(0.0, 0.15)] and emp[_cell(0.25, 0.15)]
+    # its shadow (the 20 cm box from 0.5 m up at 0.55 m: 0.2 / (0.5 - 0.2) * 0.65 = 0.43 m long) stays unknown
+    for x in (0.17, 0.25, 0.35):
+        assert not emp[_cell(x, 0.0)] and not occ[_cell(x, 0.0)], x
+    # one Bayes update per view: two views give twice the log-odds
+    grid = OccupancyGrid(VIEW_SPEC)
+    project_view(grid, view, on_box, np.eye(4), INTR)
+    l1 = grid.logodds.copy()
+    project_view(grid, view, on_box, np.eye(4), INTR)
+    assert np.allclose(grid.logodds, np.clip(2 * l1, -grid.l_max, grid.l_max))
+    assert np.isclose(grid.prob()[_cell(-0.1, 0.0)], 0.2**2 / (0.2**2 + 0.8**2))
+
+
+def test_excluded_object_gives_no_evidence_but_shadows():
+    view, on_box = _ray_cast_view()
+    view.excluded = on_box
+    view.disparity[on_box] = np.nan
+    view.p_W[on_box] = np.nan
+    occ, emp = view_evidence(view, on_box, np.eye(4), VIEW_SPEC, INTR)
+    xy = VIEW_SPEC.cell_centers().reshape(VIEW_SPEC.rows, VIEW_SPEC.cols, 2)
+    foot = (np.abs(xy[..., 0] - 0.10) < 0.05) & (np.abs(xy[..., 1]) < 0.05)
+    assert not occ.any()
+    assert not emp[foot].any()  # every cell whose centre is in the footprint stays unknown
+    assert not emp[_cell(0.25, 0.0)] and emp[_cell(-0.1, 0.0)]
+
+
+def test_grid_projection_system_adds_one_update_per_view():
+    view, on_box = _ray_cast_view()
+    coarse = GridSpec((20, 30), 0.02, VIEW_SPEC.origin)
+    sys = GridProjection(coarse, 2, np.eye(4), INTR)
     assert sys.get_name() == "grid_projection"
     ctx = sys.CreateDefaultContext()
-    pts = np.column_stack([p, np.zeros((len(p), 3)), labels, np.zeros(len(p))])
-    sys.GetInputPort("labelled_points").FixValue(ctx, pts)
+    sys.GetInputPort("stereo_view").FixValue(ctx, view)
+    sys.GetInputPort("label_image").FixValue(ctx, np.where(on_box, seg.FIGURE, seg.UNSEEN).astype(np.int8))
     assert sys.GetOutputPort("vision_grid").Eval(ctx)[-1] == 0.0  # not ready before the update
     force_discrete_update(sys, ctx)
     out = sys.GetOutputPort("vision_grid").Eval(ctx)
-    ref = OccupancyGrid(SPEC)
-    project_to_grid(ref, p, labels, np.eye(4))
+    ref = OccupancyGrid(VIEW_SPEC)
+    project_view(ref, view, on_box, np.eye(4), INTR)
     assert np.allclose(out, np.r_[pack_grid(ref), 1.0])
     two = TwoLevelGrid(coarse, 2)
     two.fine = ref
     two.coarse_from_fine()
     c = sys.GetOutputPort("coarse_grid").Eval(ctx)
     assert np.allclose(c, pack_grid(two.coarse))
-    assert np.isclose(expit(c[1 * 5 + 2]), 0.9)  # coarse cell (1, 2) holds object fine cells
-    # a second update rebuilds from the prior, it does not add up
+    r, k, _ = coarse.cell_of([[0.10, 0.0]])
+    assert np.isclose(expit(c[r[0] * coarse.cols + k[0]]), 0.9)  # a coarse cell inside the box
+    # a second view adds its evidence (Eq. 2), it does not overwrite
     force_discrete_update(sys, ctx)
-    assert np.allclose(sys.GetOutputPort("vision_grid").Eval(ctx), out)
+    project_view(ref, view, on_box, np.eye(4), INTR)
+    assert np.allclose(sys.GetOutputPort("vision_grid").Eval(ctx), np.r_[pack_grid(ref), 1.0])
+    assert sys.GetOutputPort("view_count").Eval(ctx)[0] == 2
 
 
 def test_cloud_aggregator_merges_thins_and_cleans():
@@ -135,11 +210,13 @@ def test_cloud_aggregator_merges_thins_and_cleans():
 def rendered_grid():
     objects = DEFAULT_OBJECTS + (HIDDEN,)
     scene = build_scene(default_views(), objects=objects)
-    results = [process_view(v.left, v.right, scene.intrinsics, scene.baseline, v.X_WC, v.target, k, k)
-               for k, v in enumerate(scene.views)]
-    cloud = merge_views([r.cloud for r in results])
     spec = GridSpec((90, 100), 0.01, (0.1, -0.45))  # the whole table top
-    return scene, vision_grid(cloud, np.eye(4), spec)
+    grid = OccupancyGrid(spec)
+    for k, v in enumerate(scene.views):
+        hidden = v.label == scene.labels[HIDDEN.name]  # rendered (it occludes), excluded from evidence
+        r = process_view(v.left, v.right, scene.intrinsics, scene.baseline, v.X_WC, v.target, k, k, excluded=hidden)
+        project_view(grid, r.stereo, r.segmentation.labels == seg.FIGURE, np.eye(4), scene.intrinsics)
+    return scene, grid
 
 
 def test_rendered_scene_grid_auc_and_hidden_object_unknown(rendered_grid):

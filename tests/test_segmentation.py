@@ -107,7 +107,7 @@ def test_segmentation_system_matches_plain_function(scene, segmented):
     assert sys.get_name() == "segmentation"
     ctx = sys.CreateDefaultContext()
     sys.GetInputPort("stereo_view").FixValue(ctx, sv)
-    sys.GetInputPort("fixation").FixValue(ctx, np.r_[v.target, 4.0])
+    sys.GetInputPort("fixation").FixValue(ctx, np.r_[v.target, 4.0, 0.0])
     assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 0
     force_discrete_update(sys, ctx)
     assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 1
@@ -123,6 +123,28 @@ def test_segmentation_system_matches_plain_function(scene, segmented):
     assert np.median(np.hypot(obj[:, 0] - 0.60, obj[:, 1] + 0.12)) < 0.04
 
 
+def test_fixation_on_empty_table_warns_once_and_goes_on(scene, segmented, caplog):
+    sv, _ = segmented[0]
+    sys = Segmentation(scene.intrinsics, scene.baseline)
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("stereo_view").FixValue(ctx, sv)
+    sys.GetInputPort("fixation").FixValue(ctx, np.array([0.40, -0.30, 0.0, 2.0, 0.0]))  # bare table
+    with caplog.at_level("WARNING", logger="scenex_drake.vision"):
+        force_discrete_update(sys, ctx)
+    msgs = [r.getMessage() for r in caplog.records if r.name == "scenex_drake.vision"]
+    print(msgs)
+    assert len(msgs) == 1 and "fixation 2 at (0.400, -0.300, 0.000)" in msgs[0] and "\n" not in msgs[0]
+    assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 1
+    assert sys.GetOutputPort("found").Eval(ctx)[0] == 0
+    assert np.all(sys.GetOutputPort("label_image").Eval(ctx) == seg.UNSEEN)
+    assert len(sys.GetOutputPort("labelled_points").Eval(ctx)) == 0
+    # a wide look (k < 0) is not segmented and does not warn
+    caplog.clear()
+    sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, -1.0, 0.0]))
+    force_discrete_update(sys, ctx)
+    assert not caplog.records and sys.GetOutputPort("segment_count").Eval(ctx)[0] == 2
+
+
 def test_fixation_along_the_optical_axis_uses_the_image_centre(scene, segmented):
     # the test views look straight at their object, so the image centre is on it
     sv, _ = segmented[0]
@@ -130,7 +152,7 @@ def test_fixation_along_the_optical_axis_uses_the_image_centre(scene, segmented)
     sys = Segmentation(scene.intrinsics, scene.baseline)
     ctx = sys.CreateDefaultContext()
     sys.GetInputPort("stereo_view").FixValue(ctx, sv)
-    sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, 0.0]))
+    sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, 0.0, 0.0]))
     force_discrete_update(sys, ctx)
     labels = sys.GetOutputPort("label_image").Eval(ctx)
     iou = _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name])
@@ -160,7 +182,7 @@ def test_periodic_segmentation_follows_the_stereo_sample(scene):
         im.mutable_data[:, :, 3] = 255
         stereo.GetInputPort(port).FixValue(stereo.GetMyMutableContextFromRoot(ctx), im)
     stereo.GetInputPort("X_WC_left").FixValue(stereo.GetMyMutableContextFromRoot(ctx), RigidTransform(v.X_WC))
-    segm.GetInputPort("fixation").FixValue(segm.GetMyMutableContextFromRoot(ctx), np.r_[v.target, 0.0])
+    segm.GetInputPort("fixation").FixValue(segm.GetMyMutableContextFromRoot(ctx), np.r_[v.target, 0.0, 0.0])
     sim.AdvanceTo(0.07)  # stereo at t = 0, segmentation at t = 0.05 on that sample
     sctx = segm.GetMyContextFromRoot(ctx)
     assert segm.GetOutputPort("segment_count").Eval(sctx)[0] == 1

@@ -50,9 +50,24 @@ def test_vision_grid_auc_and_hidden_object_unknown(demo):
     assert np.allclose(run.fine.prob()[fp["hidden_cylinder"]], 0.5)
     for name in ("red_box", "green_cylinder"):
         assert s["objects"][name]["occupied_cells"] >= 0.6 * s["objects"][name]["cells"]
-    # the hidden object never shows up in the label images
+    # the hidden object is rendered (it occludes) but none of its pixels has a stereo point
     body = int(run.station.object_body("hidden_cylinder").index())
-    assert not any(np.any(v.label == body) for v in run.views)
+    assert all(np.count_nonzero(v.label == body) > 100 for v in run.views)
+    assert not any(np.isfinite(v.disparity[v.label == body]).any() for v in run.views)
+
+
+def test_demo_planning_grid_auc_stays_at_least_0_92(demo):
+    from scenex_drake.core.metrics import auc
+
+    scenario, run, _ = demo
+    spec = scenario.grid.coarse_spec()
+    truth = np.zeros(spec.shape, bool)
+    for m in object_footprints(scenario, spec, run.station.object_configs).values():
+        truth |= m
+    a = auc(run.coarse.prob().ravel(), truth.ravel())
+    print(f"demo planning grid after vision: AUC {a:.3f}, known {run.coarse.observed.mean():.3f}")
+    assert a >= 0.92
+    assert run.fixations == [f.point for f in scenario.head.fixations] and run.objects_found == 2
 
 
 def test_grid_outputs_feed_the_grid_estimator(demo):

@@ -105,7 +105,8 @@ def labelled_cloud(view, labels: np.ndarray, object_index: int, view_index: int 
 
 
 def process_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC, p_WFix=None,
-                 object_index: int = 0, view_index: int = 0, params: VisionParams = VisionParams()) -> ViewResult:
+                 object_index: int = 0, view_index: int = 0, params: VisionParams = VisionParams(),
+                 excluded=None) -> ViewResult:
     """Stereo, then segmentation around the fixation, of one view.
 
     Args:
@@ -117,9 +118,10 @@ def process_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_W
         object_index: the object hypothesis this fixation makes (label
             LABEL_OBJECT + object_index).
         view_index: stored with every point.
+        excluded: (H, W) bool of pixels excluded from observation, or None.
     """
     t0 = time.perf_counter()
-    sv = stereo_view(left, right, intrinsics, baseline, X_WC, params.sgbm, params.max_depth)
+    sv = stereo_view(left, right, intrinsics, baseline, X_WC, params.sgbm, params.max_depth, excluded)
     t1 = time.perf_counter()
     if p_WFix is None:
         fix_px = np.array([intrinsics.cx, intrinsics.cy])
