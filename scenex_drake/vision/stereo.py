@@ -208,11 +208,14 @@ def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC
         params: SGBM settings.
         max_depth: points farther than this (m) are dropped as invalid.
         excluded: (H, W) bool of left pixels excluded from observation
-            (invalid disparity), or None.
+            (invalid disparity), or None. It is grown by the matcher's half
+            window: a pixel beside an excluded object can take its disparity.
     """
     disp = compute_disparity(left, right, params)
     if excluded is not None:
-        excluded = np.asarray(excluded, bool)
+        grow = params.block_size // 2 + 1
+        kernel = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
+        excluded = cv2.dilate(np.asarray(excluded, np.uint8), kernel).astype(bool)
         disp[excluded] = np.nan
     p_C = disparity_to_camera_points(disp, intrinsics, baseline)
     if np.isfinite(max_depth):
