@@ -86,14 +86,17 @@ def test_holding_still_for_2s(held):
         assert np.linalg.norm(p[:2] - start["objects"][cfg.name][:2]) < 1e-3, cfg.name
 
 
-def test_hidden_object_absent_from_labels_but_in_the_plant(held):
+def test_hidden_object_rendered_and_listed_for_masking(held):
+    # visible: false = excluded from visual observation: rendered (it occludes), its label
+    # listed so the vision chain masks its pixels (issue 11, item 5)
     st, ctx, _ = held
     ghost = st.object_body("ghost")
     assert ghost.index() in [st.plant.GetBodyByName(f"{n}_body").index() for n in st.objects]
     assert len(st.plant.GetCollisionGeometriesForBody(ghost)) == 1
+    assert st.hidden_labels() == [int(ghost.index())]
     for side in ("left", "right"):
         labels = st.diagram.GetOutputPort(f"{side}_label_image").Eval(ctx).data[..., 0]
-        assert int(np.sum(labels == int(ghost.index()))) == 0
+        assert int(np.sum(labels == int(ghost.index()))) > 100
         for name in ("box", "can"):
             assert int(np.sum(labels == int(st.object_body(name).index()))) > 200, (side, name)
         color = st.diagram.GetOutputPort(f"{side}_color_image").Eval(ctx).data

@@ -102,7 +102,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder = DiagramBuilder()
     station = build_station(scenario, meshcat)
     builder.AddSystem(station.diagram)
-    vision = add_vision(builder, station.diagram, scenario)
+    vision = add_vision(builder, station, scenario)
 
     est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD))
     builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))

@@ -59,6 +59,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     Returns:
         The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
+        ``vision_known_fraction`` (known planning cells / all after vision),
+        ``vision_fixations`` (fixation points used, W, m), ``vision_objects_found``,
         ``measurements`` [{index, sim_time, cell, contact, og_auc, gp_auc,
         max_object_shift_m}],
         ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
@@ -74,10 +76,10 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     diagram = loop.diagram
     context = diagram.CreateDefaultContext()
     station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
-    loop.station.diagram.GetInputPort("head_position").FixValue(
-        station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
+    loop.station.diagram.GetInputPort("head_position").FixValue(station_ctx, scenario.home_pan_tilt())
 
-    say(f"[simulate] vision: {len(scenario.head.fixations)} fixations")
+    n_fix = len(scenario.head.fixations)
+    say(f"[simulate] vision: {n_fix} fixations" if n_fix else "[simulate] vision: attention picks the fixations")
     vis = observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=progress, keep_images=False)
     vision_og_auc = _grid_auc(vis.coarse.prob(), loop.truth)
     vision_fine_auc = _grid_auc(vis.fine.prob(), loop.truth_fine)
@@ -137,6 +139,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "budget": budget,
         "vision_og_auc": vision_og_auc,
         "vision_fine_og_auc": vision_fine_auc,
+        "vision_known_fraction": float(vis.coarse.observed.mean()),
+        "vision_fixations": vis.fixations,
+        "vision_objects_found": vis.objects_found,
         "measurements": rows,
         "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": int(status["n_measurements"]),
                   "contacts": int(status["n_contacts"]), "replans": int(status["n_replans"]),
