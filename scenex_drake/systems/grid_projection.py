@@ -34,11 +34,18 @@ class GridProjection(LeafSystem):
             derived from the fine one (TwoLevelGrid.coarse_from_fine):
             log-odds, then known mask (0/1).
         view_count: BasicVector(1), views projected so far.
+
+    With ``triggered`` = (period, offset), every ``period`` s a view is
+    projected when the input ``segment_count`` (BasicVector(1), the
+    Segmentation's) is ahead of ``view_count``, and the ready flag of
+    ``vision_grid`` is raised only when the input ``vision_done``
+    (BasicVector(1), the FixationSequencer's) is 1: the GridEstimator takes
+    the grid once, when vision is done.
     """
 
     def __init__(self, coarse_spec: GridSpec, factor: int, X_WT: np.ndarray, intrinsics: CameraIntrinsics,
                  params: ProjectionParams = ProjectionParams(), rule: CoarseFromFine = CoarseFromFine(),
-                 period: float | None = None, name: str = "grid_projection"):
+                 period: float | None = None, triggered: tuple | None = None, name: str = "grid_projection"):
         super().__init__()
         self.set_name(name)
         self._grids = TwoLevelGrid(coarse_spec, factor)
@@ -58,7 +65,16 @@ class GridProjection(LeafSystem):
         self.DeclareForcedDiscreteUpdateEvent(self._project)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._project)
-        self.DeclareStateOutputPort("vision_grid", self._grid)
+        self._segments = self._done = None
+        if triggered is None:
+            self.DeclareStateOutputPort("vision_grid", self._grid)
+        else:
+            self._segments = self.DeclareVectorInputPort("segment_count", 1)
+            self._done = self.DeclareVectorInputPort("vision_done", 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(triggered[0], triggered[1], self._project_new_view)
+            self.DeclareVectorOutputPort("vision_grid", 2 * nf + 1, self._calc_gated,
+                                         prerequisites_of_calc={self.discrete_state_ticket(self._grid),
+                                                                self._done.ticket()})
         self.DeclareVectorOutputPort("coarse_grid", 2 * coarse_spec.size, self._calc_coarse,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._grid)})
         self.DeclareStateOutputPort("view_count", self._count)
@@ -70,6 +86,15 @@ class GridProjection(LeafSystem):
         project_view(grid, view, labels == seg.FIGURE, self.X_WT, self.intrinsics, self.params)
         discrete_state.set_value(self._grid, np.concatenate([pack_grid(grid), [1.0]]))
         discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
+
+    def _project_new_view(self, context, discrete_state):
+        if self._segments.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:
+            self._project(context, discrete_state)
+
+    def _calc_gated(self, context, output: BasicVector):
+        x = context.get_discrete_state(self._grid).get_value().copy()
+        x[-1] = float(x[-1] > 0.5 and self._done.Eval(context)[0] > 0.5)
+        output.SetFromVector(x)
 
     def fine_grid_from_context(self, context) -> OccupancyGrid:
         """The fine grid held in this system's ``context`` (a copy)."""

@@ -35,6 +35,10 @@ class Segmentation(LeafSystem):
             index k of this fixation's hypothesis (k < 0: a wide view, not
             segmented) and the foveal radius (m; <= 0 or NaN = the default).
 
+    With ``triggered`` = (period, offset), an input ``stereo_count``
+    (BasicVector(1), StereoDepth's ``sample_count``) is checked every
+    ``period`` s and a new stereo sample is segmented once.
+
     A fixation that finds nothing to segment (no object near the fixation
     point, too few stereo points) logs one warning naming the fixation and
     leaves every pixel UNSEEN; the run goes on.
@@ -51,7 +55,7 @@ class Segmentation(LeafSystem):
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
                  params: seg.SegmentationParams = seg.SegmentationParams(), period: float | None = None,
-                 offset: float = 0.0, name: str = "segmentation"):
+                 offset: float = 0.0, triggered: tuple | None = None, name: str = "segmentation"):
         super().__init__()
         self.set_name(name)
         self.intrinsics, self.baseline, self.params = intrinsics, float(baseline), params
@@ -67,6 +71,10 @@ class Segmentation(LeafSystem):
         self.DeclareForcedDiscreteUpdateEvent(self._segment)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._segment)
+        self._stereo_count = None
+        if triggered is not None:
+            self._stereo_count = self.DeclareVectorInputPort("stereo_count", 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(triggered[0], triggered[1], self._segment_new_sample)
         labels_ticket = self.discrete_state_ticket(self._labels)
         self.DeclareAbstractOutputPort("label_image", lambda: AbstractValue.Make(np.zeros((h, w), np.int8)),
                                        self._calc_labels, prerequisites_of_calc={labels_ticket})
@@ -110,6 +118,10 @@ class Segmentation(LeafSystem):
         discrete_state.set_value(self._labels, labels.ravel().astype(float))
         count = self._meta_of(context)[1]
         discrete_state.set_value(self._meta, np.array([float(max(k, 0)), count + 1, float(found)]))
+
+    def _segment_new_sample(self, context, discrete_state):
+        if self._stereo_count.Eval(context)[0] > self._meta_of(context)[1]:
+            self._segment(context, discrete_state)
 
     def _label_image(self, context) -> np.ndarray:
         return context.get_discrete_state(self._labels).get_value().reshape(self._hw).astype(np.int8)

@@ -39,6 +39,9 @@ class StereoDepth(LeafSystem):
         right_color_image: ImageRgba8U, right camera (at +baseline along the
             left camera's x axis, parallel optical axes).
         X_WC_left: RigidTransform, left camera pose in world (m).
+        capture_request: BasicVector(1), captures requested so far; only with
+            ``triggered`` = (period, offset): every ``period`` s a sample is
+            taken when more captures were requested than samples taken.
         left_label_image: ImageLabel16I, the renderer's labels of the left
             image; only with ``excluded_labels``.
 
@@ -58,7 +61,7 @@ class StereoDepth(LeafSystem):
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float, params: SgbmParams = SgbmParams(),
                  period: float | None = None, max_depth: float = 2.5, excluded_labels=(),
-                 name: str = "stereo_depth"):
+                 triggered: tuple | None = None, name: str = "stereo_depth"):
         super().__init__()
         self.set_name(name)
         self.intrinsics, self.baseline, self.params, self.max_depth = intrinsics, float(baseline), params, max_depth
@@ -78,6 +81,10 @@ class StereoDepth(LeafSystem):
         self.DeclareForcedDiscreteUpdateEvent(self._sample)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self._request = None
+        if triggered is not None:
+            self._request = self.DeclareVectorInputPort("capture_request", 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(triggered[0], triggered[1], self._sample_on_request)
         deps = {self.discrete_state_ticket(self._view)}
         self.DeclareAbstractOutputPort("point_cloud", lambda: AbstractValue.Make(np.zeros((0, 6))),
                                        self._calc_cloud, prerequisites_of_calc=deps)
@@ -102,6 +109,11 @@ class StereoDepth(LeafSystem):
         discrete_state.set_value(self._view, np.concatenate([sv.disparity.ravel().astype(float),
                                                               sv.rgb.ravel().astype(float), X_WC.ravel(), ex]))
         discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
+
+    def _sample_on_request(self, context, discrete_state):
+        # the images are only read (rendered) when a capture was requested
+        if self._request.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:
+            self._sample(context, discrete_state)
 
     def view_from_context(self, context) -> StereoView:
         """The stored sample of this system's ``context`` as a StereoView."""
