@@ -30,6 +30,7 @@ from scenex_drake.vision.attention import AttentionParams, find_candidates
 from scenex_drake.vision.pipeline import LabelledCloud, VisionParams
 from scenex_drake.vision.projection import ProjectionParams
 from scenex_drake.vision.segmentation import SegmentationParams
+from scenex_drake.vision.sequencing import Look
 from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams
 
 log = logging.getLogger("scenex_drake.vision")
@@ -61,6 +62,7 @@ class VisionSystems:
     segmentation: Segmentation
     aggregator: CloudAggregator
     projection: GridProjection
+    sequencer: object = None  # the FixationSequencer when vision runs inside the Simulator
 
 
 def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams | None = None,
@@ -139,18 +141,9 @@ class VisionRun:
     fixations: list = field(default_factory=list)  # fixation points used (W, m), wide look excluded
     objects_found: int = 0  # fixations whose segmentation found an object
     candidates: list = field(default_factory=list)  # attention's Candidates (empty with fixed fixations)
-
-
-@dataclass
-class Look:
-    """One head pose to visit: pan/tilt (rad), fixation point (W, m; NaN = along
-    the optical axis), object index k (-1: the wide look, not segmented) and
-    foveal radius (m; 0 = the default)."""
-
-    pan_tilt: np.ndarray
-    p_WFix: np.ndarray
-    index: int
-    fovea_radius: float = 0.0
+    sequence: object = None  # the SequencerState, when vision ran inside the Simulator
+    sim_time: float = 0.0  # simulated seconds the vision phase took (0 when forced)
+    head_log: tuple | None = None  # (times (N,), head states (4, N)) when logged
 
 
 def attention_region(scenario, margin: float = 0.02) -> tuple:
@@ -175,8 +168,21 @@ def looks_from_candidates(scenario, candidates, params: VisionParams | None = No
         pt = scenario.head.pan_tilt(Fixation(point=[float(v) for v in c.p_W]))
         if abs(pt[0]) > math.pi / 2 or not -0.5236 <= pt[1] <= 1.3963:
             continue
-        looks.append(Look(pt, np.asarray(c.p_W, float), len(looks), c.fovea_radius(params.segmentation.roi_radius)))
+        looks.append(Look(tuple(pt), tuple(float(v) for v in c.p_W), len(looks),
+                          c.fovea_radius(params.segmentation.roi_radius)))
     return looks
+
+
+def fixed_looks(scenario) -> list:
+    """The scenario's own fixations as Looks (object k = the k-th fixation)."""
+    return [Look(tuple(scenario.head.pan_tilt(f)), tuple(f.point) if f.point else (float("nan"),) * 3, k)
+            for k, f in enumerate(scenario.head.fixations)]
+
+
+def wide_look(scenario) -> Look:
+    """The wide look at the grid's centre (not segmented: whole-table evidence, attention's input)."""
+    wide = scenario.wide_fixation()
+    return Look(tuple(scenario.head.pan_tilt(wide)), tuple(wide.point), -1)
 
 
 def _look(diagram, context, station, systems: VisionSystems, look: Look, keep_images: bool, times: dict):
@@ -185,11 +191,11 @@ def _look(diagram, context, station, systems: VisionSystems, look: Look, keep_im
     plant_ctx = plant.GetMyMutableContextFromRoot(context)
     station_ctx = station.diagram.GetMyMutableContextFromRoot(context)
     seg_ctx = systems.segmentation.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(plant_ctx, station.head, look.pan_tilt)
+    pan_tilt = np.asarray(look.pan_tilt, float)
+    plant.SetPositions(plant_ctx, station.head, pan_tilt)
     plant.SetVelocities(plant_ctx, station.head, np.zeros(2))
-    station.diagram.GetInputPort("head_position").FixValue(station_ctx, look.pan_tilt)
-    systems.segmentation.GetInputPort("fixation").FixValue(
-        seg_ctx, np.r_[look.p_WFix if look.index >= 0 else np.full(3, np.nan), look.index, look.fovea_radius])
+    station.diagram.GetInputPort("head_position").FixValue(station_ctx, pan_tilt)
+    systems.segmentation.GetInputPort("fixation").FixValue(seg_ctx, look.fixation_vector())
     t0 = time.perf_counter()
     force_discrete_update(systems.stereo, context)
     t1 = time.perf_counter()
@@ -210,7 +216,7 @@ def _look(diagram, context, station, systems: VisionSystems, look: Look, keep_im
     n = len(systems.segmentation.GetOutputPort("labelled_points").Eval(sctx))
     out = station.diagram
     return CapturedView(
-        look.index, look.pan_tilt, look.p_WFix,
+        look.index, np.asarray(look.pan_tilt, float), np.asarray(look.p_WFix, float),
         out.GetOutputPort("left_color_image").Eval(station_ctx).data[:, :, :3].copy(),
         out.GetOutputPort("right_color_image").Eval(station_ctx).data[:, :, :3].copy(),
         out.GetOutputPort("left_depth_image").Eval(station_ctx).data[:, :, 0].copy(),
@@ -242,12 +248,9 @@ def observe_scene(diagram, context, station, systems: VisionSystems, scenario, p
     views, candidates, found = [], [], []
     head = scenario.head
     if head.fixations:
-        looks = [Look(head.pan_tilt(f), np.asarray(f.point, float) if f.point else np.full(3, np.nan), k)
-                 for k, f in enumerate(head.fixations)]
+        looks = fixed_looks(scenario)
     else:
-        wide = scenario.wide_fixation()
-        v, _ = _look(diagram, context, station, systems, Look(head.pan_tilt(wide), np.asarray(wide.point), -1),
-                     keep_images, times)
+        v, _ = _look(diagram, context, station, systems, wide_look(scenario), keep_images, times)
         if v is not None:
             views.append(v)
         sv = systems.stereo.view_from_context(systems.stereo.GetMyContextFromRoot(context))
@@ -270,7 +273,7 @@ def observe_scene(diagram, context, station, systems: VisionSystems, scenario, p
     two.fine = fine
     two.coarse_from_fine(systems.projection.rule)
     return VisionRun(views, merged, fine, two.coarse, times, diagram, context, station, systems,
-                     fixations=[lk.p_WFix.tolist() for lk in looks], objects_found=int(sum(found)),
+                     fixations=[list(lk.p_WFix) for lk in looks], objects_found=int(sum(found)),
                      candidates=candidates)
 
 

@@ -51,6 +51,7 @@ class Segmentation(LeafSystem):
             view; label = 0 background, 1 supporting surface, 2 + k object k.
         segment_count: BasicVector(1), segmentations run so far.
         found: BasicVector(1), 1 if the last segmentation found an object.
+        objects_found: BasicVector(1), segmentations so far that found one.
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
@@ -66,8 +67,8 @@ class Segmentation(LeafSystem):
                        np.full((h, w, 3), np.nan), np.eye(4))))
         self._fix = self.DeclareVectorInputPort("fixation", 5)
         self._labels = self.DeclareDiscreteState(np.full(h * w, float(seg.UNSEEN)))
-        # [object index, segmentations run, found (0/1)]
-        self._meta = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0]))
+        # [object index, segmentations run, found (0/1), fixations that found an object]
+        self._meta = self.DeclareDiscreteState(np.zeros(4))
         self.DeclareForcedDiscreteUpdateEvent(self._segment)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._segment)
@@ -85,6 +86,8 @@ class Segmentation(LeafSystem):
         meta_ticket = {self.discrete_state_ticket(self._meta)}
         self.DeclareVectorOutputPort("segment_count", 1, self._calc_count, prerequisites_of_calc=meta_ticket)
         self.DeclareVectorOutputPort("found", 1, lambda c, o: o.SetAtIndex(0, self._meta_of(c)[2]),
+                                     prerequisites_of_calc=meta_ticket)
+        self.DeclareVectorOutputPort("objects_found", 1, lambda c, o: o.SetAtIndex(0, self._meta_of(c)[3]),
                                      prerequisites_of_calc=meta_ticket)
 
     def _meta_of(self, context) -> np.ndarray:
@@ -116,8 +119,8 @@ class Segmentation(LeafSystem):
             except ScenexError as exc:
                 log.warning("vision: %s found nothing to segment (%s); going on", where, exc)
         discrete_state.set_value(self._labels, labels.ravel().astype(float))
-        count = self._meta_of(context)[1]
-        discrete_state.set_value(self._meta, np.array([float(max(k, 0)), count + 1, float(found)]))
+        meta = self._meta_of(context)
+        discrete_state.set_value(self._meta, np.array([float(max(k, 0)), meta[1] + 1, float(found), meta[3] + found]))
 
     def _segment_new_sample(self, context, discrete_state):
         if self._stereo_count.Eval(context)[0] > self._meta_of(context)[1]:
