@@ -1,10 +1,12 @@
 #!/usr/bin/env python
 """Acceptance of vision on many tables: seeds of tabletop_random.yaml (vision only, budget 0).
 
-For each seed the station is built, vision runs (attention picks the
-fixations when the scenario gives none), and the planning grid after vision
-is scored against the true object footprints, exactly as ``scenex simulate
---budget 0`` scores it (``vision_og_auc``, known planning cells). Prints one
+For each seed the station is built, vision runs in the Simulator (the
+FixationSequencer drives the head; attention picks the fixations when the
+scenario gives none), and the planning grid after vision is scored against the
+true object footprints, as ``scenex simulate --budget 0`` scores it
+(``vision_og_auc``, ``vision_known_fraction``). ``--forced`` runs the views
+by forced updates with the head set in place instead (about 3x faster). Prints one
 Markdown row per seed and the summary; writes ``results.json``, ``table.md``
 and a picture of every planning grid to ``--out``.
 
@@ -51,6 +53,8 @@ def main(argv=None) -> int:
                         help="scenario YAML with random_objects (default: diagrams/tabletop_random.yaml)")
     parser.add_argument("--seeds", type=str, default="0-19", help="seed range 'a-b' or list 'a,b,c' (default 0-19)")
     parser.add_argument("--out", type=Path, default=Path("out/bench_vision_scenes"), help="output folder")
+    parser.add_argument("--forced", action="store_true",
+                        help="set the head in place and force the updates (no simulated time; faster)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:
@@ -61,6 +65,7 @@ def main(argv=None) -> int:
         from scenex_drake.plots import save_grid_png
         from scenex_drake.sim.scenario import load_scenario
         from scenex_drake.sim.vision import run_vision
+        from scenex_drake.sim.vision_sim import simulate_vision
 
         if "-" in args.seeds:
             a, b = (int(v) for v in args.seeds.split("-"))
@@ -80,19 +85,19 @@ def main(argv=None) -> int:
         scenario = load_scenario(Path(path))
         scenario.random_objects.seed = seed
         t0 = time.perf_counter()
-        run = run_vision(scenario, progress=False)
-        r = {"seed": seed, **score(run, scenario), "wall_s": time.perf_counter() - t0}
+        run = run_vision(scenario, progress=False) if args.forced else simulate_vision(scenario, progress=False)
+        r = {"seed": seed, **score(run, scenario), "sim_s": run.sim_time, "wall_s": time.perf_counter() - t0}
         rows.append(r)
         save_grid_png(args.out / f"seed{seed:02d}_grid.png", run.coarse.prob(), run.coarse.observed,
                       title=f"seed {seed}: planning grid after vision (AUC {r['auc']:.3f})")
     aucs = np.array([r["auc"] for r in rows])
     known = np.array([r["known_fraction"] for r in rows])
-    lines = ["| seed | objects (visible) | fixations | objects found | planning-grid AUC | known fraction |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| seed | objects (visible) | fixations | objects found | planning-grid AUC | known fraction "
+             "| vision simulated (s) |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['seed']} | {r['objects']} ({r['visible_objects']}) | {r['fixations']} | {r['objects_found']} "
-              f"| {r['auc']:.3f} | {r['known_fraction']:.3f} |" for r in rows]
+              f"| {r['auc']:.3f} | {r['known_fraction']:.3f} | {r['sim_s']:.2f} |" for r in rows]
     lines.append(f"| **mean** | | | | **{np.nanmean(aucs):.3f}** (min {np.nanmin(aucs):.3f}) "
-                 f"| **{known.mean():.3f}** (min {known.min():.3f}) |")
+                 f"| **{known.mean():.3f}** (min {known.min():.3f}) | |")
     table = "\n".join(lines)
     print(table)
     ok = np.nanmean(aucs) >= 0.88 and np.nanmin(aucs) >= 0.80 and known.mean() >= 0.6

@@ -46,8 +46,10 @@ def test_closed_loop_measures_contacts_and_replans(run):
     assert rows == m["measurements"]
     assert [r["index"] for r in rows] == list(range(1, 13))
     assert all(a["sim_time"] < b["sim_time"] for a, b in zip(rows, rows[1:]))
-    # the box is hidden from vision: the grid starts all unknown (AUC 0.5) and touch lifts it
-    assert m["vision_og_auc"] == pytest.approx(0.5)
+    # the box is hidden from vision: its cells stay unknown while the table around it is seen
+    # empty (the whole visible table is evidence, issue 11), and touch lifts the grid further
+    assert 0.5 < m["vision_og_auc"] < f["og_auc"]
+    assert m["vision_objects_found"] == 1 and m["vision_known_fraction"] > 0.2
     assert f["og_auc"] > 0.6 and f["gp_auc"] > 0.6
     # every contact cell lies on the hidden box's footprint (dilated by the pad's reach)
     truth = np.zeros((5, 5), bool)

@@ -2,9 +2,9 @@
 
 :func:`build_closed_loop` wires, around the station of ``sim.station``:
 
-* the vision chain of ``sim.vision`` (StereoDepth -> Segmentation ->
-  CloudAggregator -> GridProjection), run once through the head's fixations
-  before the arm moves (:func:`scenex_drake.sim.vision.observe_scene`);
+* the vision chain of ``sim.vision_sim`` (FixationSequencer driving the head,
+  StereoDepth -> Segmentation -> GridProjection), run in simulated time before
+  the arm moves (:func:`scenex_drake.sim.vision_sim.run_vision_phase`);
 * ``grid_estimator`` (coarse planning grid + fine stereo grid, Eq. 2),
 * ``gp_predictor`` (Eqs. 4-7 on the planning grid),
 * ``exploration_planner`` (STC / U1-U3, re-plans on contact),
@@ -31,7 +31,8 @@ from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim import models as M
 from scenex_drake.sim.station import Station, build_station
-from scenex_drake.sim.vision import VisionSystems, add_vision, object_footprints
+from scenex_drake.sim.vision import VisionSystems, object_footprints
+from scenex_drake.sim.vision_sim import add_vision_in_simulator
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.gp_predictor import GpPredictor
 from scenex_drake.systems.grid_estimator import GridEstimator
@@ -102,7 +103,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder = DiagramBuilder()
     station = build_station(scenario, meshcat)
     builder.AddSystem(station.diagram)
-    vision = add_vision(builder, station, scenario)
+    vision = add_vision_in_simulator(builder, station, scenario)
 
     est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD))
     builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))

@@ -26,7 +26,7 @@ from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
 from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
-from scenex_drake.sim.vision import observe_scene
+from scenex_drake.sim.vision_sim import run_vision_phase
 from scenex_drake.systems.planner import STATUS_FIELDS
 
 #: files of a run (removed from the output folder when a new run starts there)
@@ -75,12 +75,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     budget = scenario.exploration.budget if budget is None else int(budget)
     diagram = loop.diagram
     context = diagram.CreateDefaultContext()
-    station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
-    loop.station.diagram.GetInputPort("head_position").FixValue(station_ctx, scenario.home_pan_tilt())
-
     n_fix = len(scenario.head.fixations)
     say(f"[simulate] vision: {n_fix} fixations" if n_fix else "[simulate] vision: attention picks the fixations")
-    vis = observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=progress, keep_images=False)
+    vis = run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=progress)
     vision_og_auc = _grid_auc(vis.coarse.prob(), loop.truth)
     vision_fine_auc = _grid_auc(vis.fine.prob(), loop.truth_fine)
     extent_T = _extent(scenario)
@@ -93,7 +90,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     rows: list[dict] = []
     status = {k: 0 for k in STATUS_FIELDS}
-    sim_time = 0.0
+    sim_time = vis.sim_time
     if budget > 0:
         rows, status, sim_time = _touch(loop, diagram, context, out, budget, meshcat if record else None,
                                         progress, max_sim_time)

@@ -142,21 +142,10 @@ def simulate_vision(scenario, params=None, max_time: float = 30.0, progress: boo
     logger = LogVectorOutput(station.diagram.GetOutputPort("head_state"), builder) if log_head else None
     diagram = builder.Build()
     diagram.set_name("vision_station")
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
+    context = diagram.CreateDefaultContext()
     station.diagram.GetInputPort("iiwa_position").FixValue(
         station.diagram.GetMyMutableContextFromRoot(context), np.asarray(scenario.robot.iiwa_q0, float))
-    seq_ctx = systems.sequencer.GetMyContextFromRoot(context)
-    done_port = systems.sequencer.GetOutputPort("vision_done")
-
-    def monitor(root):
-        if done_port.Eval(seq_ctx)[0] > 0.5:
-            return EventStatus.ReachedTermination(systems.sequencer, "vision done")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
-    simulator.AdvanceTo(max_time)
-    run = vision_run_from_context(systems, scenario, context, diagram, station)
+    run = run_vision_phase(diagram, context, station, systems, scenario, progress=False, max_time=max_time)
     run.seconds["wall"] = [time.perf_counter() - t0]
     if logger is not None:
         log = logger.FindLog(context)
@@ -164,4 +153,42 @@ def simulate_vision(scenario, params=None, max_time: float = 30.0, progress: boo
     if progress:
         print(f"[vision] {len(run.fixations)} fixations in {run.sim_time:.2f} s simulated, "
               f"{run.seconds['wall'][0]:.1f} s wall")
+    return run
+
+
+def run_vision_phase(diagram, context, station, systems: VisionSystems, scenario, progress: bool = True,
+                     max_time: float = 30.0) -> VisionRun:
+    """Simulates ``diagram`` from ``context`` until its sequencer says vision is done.
+
+    For a diagram built with :func:`add_vision_in_simulator` (e.g. the closed
+    loop): touch waits for the grid, so it has not begun when this returns;
+    continue simulating the same ``context`` for it.
+
+    Raises:
+        ScenexError: when vision is not done within ``max_time`` simulated s.
+    """
+    from scenex_drake.errors import ScenexError
+
+    seq_ctx = systems.sequencer.GetMyContextFromRoot(context)
+    done_port = systems.sequencer.GetOutputPort("vision_done")
+    simulator = Simulator(diagram, context)
+
+    def monitor(root):
+        if done_port.Eval(seq_ctx)[0] > 0.5:
+            return EventStatus.ReachedTermination(systems.sequencer, "vision done")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    t0 = time.perf_counter()
+    try:
+        simulator.AdvanceTo(context.get_time() + max_time)
+    except RuntimeError as exc:
+        raise ScenexError(f"the vision phase failed at t = {context.get_time():.3f} s: {exc}") from None
+    if done_port.Eval(seq_ctx)[0] < 0.5:
+        raise ScenexError(f"vision was not done after {max_time:.0f} s simulated")
+    run = vision_run_from_context(systems, scenario, context, diagram, station)
+    run.seconds["wall"] = [time.perf_counter() - t0]
+    if progress:
+        print(f"[vision] {len(run.fixations)} fixations, {run.objects_found} objects found, "
+              f"{run.sim_time:.2f} s simulated in {run.seconds['wall'][0]:.1f} s wall", flush=True)
     return run

@@ -35,6 +35,8 @@ class AttentionParams:
             distance in m).
         max_tilt: largest angle between the fitted plane's normal and the
             table frame's z (rad); beyond it the known table plane is used.
+        merge_distance: a candidate centred within this distance (m) of a
+            larger one is a piece of it: dropped.
         seed: RANSAC seed.
     """
 
@@ -47,6 +49,7 @@ class AttentionParams:
     ransac_iterations: int = 150
     ransac_threshold: float = 0.004
     max_tilt: float = 0.25
+    merge_distance: float = 0.03
     seed: int = 0
 
     def __post_init__(self):
@@ -174,8 +177,9 @@ def voxel_blobs(xy_T: np.ndarray, h: np.ndarray, region, params: AttentionParams
     counts = np.zeros((rows, cols, layers), np.int64)
     np.add.at(counts, (r[inside], c[inside], z[inside]), 1)
     occupied = counts >= params.min_points
-    # closing joins the voxels of one object that stereo holes split
-    occupied = ndimage.binary_closing(occupied, structure=np.ones((3, 3, 3)), border_value=0) | occupied
+    # a vertical closing joins the layers of one object's face that stereo holes split;
+    # not sideways, where it would bridge two objects a few cm apart
+    occupied = ndimage.binary_closing(occupied, structure=np.ones((1, 1, 3)), border_value=0) | occupied
     labels, _ = ndimage.label(occupied, structure=np.ones((3, 3, 3)))
     point_blob = np.zeros(len(h), np.int64)
     point_blob[inside] = labels[r[inside], c[inside], z[inside]]
@@ -218,4 +222,9 @@ def find_candidates(p_W: np.ndarray, X_WT: np.ndarray, region, params: Attention
         p_W_fix = X_WT[:3, :3] @ np.array([cx, cy, 0.5 * top]) + X_WT[:3, 3]
         out.append(Candidate(p_W_fix, np.array([cx, cy]), float(area), top, float(radius), int(pts.sum())))
     out.sort(key=lambda c: -c.area)
-    return out
+    # pieces of one object split by a stereo hole: keep the largest
+    kept = []
+    for c in out:
+        if all(np.hypot(*(c.center_T - k.center_T)) > params.merge_distance for k in kept):
+            kept.append(c)
+    return kept
