@@ -119,3 +119,54 @@ def test_candidates_of_a_synthetic_cloud_are_ranked_by_footprint():
     assert np.allclose(cands[0].center_T, [0.1, 0.1], atol=0.01) and np.isclose(cands[0].height, 0.1, atol=0.005)
     assert np.allclose(cands[1].center_T, [0.15, -0.15], atol=0.01) and cands[1].height < 0.06
     assert np.allclose(cands[2].center_T, [-0.1, -0.1], atol=0.01)
+
+
+def test_touching_footprints_split_at_their_neck():
+    from scenex_drake.vision.attention import split_footprint
+
+    mask = np.zeros((12, 20), bool)
+    mask[2:10, 1:8] = True      # a 7 x 8 cell object
+    mask[3:9, 11:17] = True     # a 6 x 6 one, 3 cells away
+    mask[5:7, 8:11] = True      # joined by a 2-cell neck (stereo bleed)
+    rr, cc = np.nonzero(mask)
+    parts = split_footprint(rr, cc)
+    assert len(parts) == 2
+    sizes = sorted(int(p.sum()) for p in parts)
+    assert abs(sizes[0] - 36) <= 4 and abs(sizes[1] - 56) <= 4
+    rect = np.zeros((8, 16), bool)
+    rect[1:7, 1:15] = True      # one long box: no neck, one part
+    assert len(split_footprint(*np.nonzero(rect))) == 1
+
+
+CLUTTER = """
+name: clutter
+objects:
+  - {name: a, shape: box, size: [0.05, 0.05, 0.12], position: [0.55, 0.00], color: [0.8, 0.2, 0.2, 1]}
+  - {name: b, shape: cylinder, size: [0.025, 0.09], position: [0.55, 0.075], color: [0.2, 0.7, 0.2, 1]}
+  - {name: c, shape: ellipsoid, size: [0.03, 0.025, 0.03], position: [0.63, 0.04], color: [0.8, 0.6, 0.1, 1]}
+  - {name: d, shape: box, size: [0.07, 0.04, 0.05], position: [0.64, -0.07], yaw: 0.7, color: [0.6, 0.2, 0.8, 1]}
+  - {name: e, shape: cylinder, size: [0.02, 0.06], position: [0.50, -0.10], color: [0.1, 0.6, 0.8, 1]}
+  - {name: f, shape: box, size: [0.04, 0.04, 0.20], position: [0.70, 0.17], color: [0.9, 0.5, 0.5, 1]}
+  - {name: g, shape: cylinder, size: [0.02, 0.05], position: [0.60, 0.20], color: [0.3, 0.3, 0.9, 1]}
+  - {name: h, shape: box, size: [0.05, 0.05, 0.05], position: [0.49, 0.16], color: [0.5, 0.8, 0.5, 1], visible: false}
+head: {max_fixations: 7}
+"""
+
+
+def test_clutter_every_unoccluded_object_fixated():
+    # a, b, c stand 2.5 cm apart; g stands in the shadow of the 20 cm box f; h is hidden
+    scenario = load_scenario(CLUTTER)
+    run = run_vision(scenario, progress=False)
+    by_name = {o.name: o for o in run.station.object_configs}
+    for name in "abcdef":
+        d = _dist_to_candidate(run, by_name[name])
+        print(f"{name}: nearest candidate {100 * d:.1f} cm")
+        assert d <= 0.02, name
+    assert len(run.candidates) == 6 and run.objects_found == 6
+    spec = scenario.grid.coarse_spec()
+    truth = np.zeros(spec.shape, bool)
+    for m in object_footprints(scenario, spec, run.station.object_configs).values():
+        truth |= m
+    a = auc(run.coarse.prob().ravel(), truth.ravel())
+    print(f"clutter planning-grid AUC {a:.3f}, known {run.coarse.observed.mean():.3f}")
+    assert a >= 0.88

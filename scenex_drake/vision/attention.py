@@ -186,6 +186,48 @@ def voxel_blobs(xy_T: np.ndarray, h: np.ndarray, region, params: AttentionParams
     return point_blob, np.column_stack([r, c]), (x0, y0)
 
 
+def split_footprint(rr: np.ndarray, cc: np.ndarray, min_core: float = 1.5, min_separation: float = 4.0) -> list:
+    """Splits a blob's footprint cells where it narrows (touching objects in clutter).
+
+    Cores are local maxima of the distance to the footprint's edge at least
+    ``min_core`` cells deep; cores closer than ``min_separation`` cells, or
+    joined without a neck (the distance to the edge on the line between them
+    stays above 0.6 of the shallower core's), are one. With two or more
+    cores every cell goes to its nearest core.
+
+    Args:
+        rr, cc: (n,) row and column of each footprint cell.
+
+    Returns:
+        a list of bool masks over the n cells, one per part.
+    """
+    r0, c0 = rr.min() - 1, cc.min() - 1
+    mask = np.zeros((rr.max() - r0 + 2, cc.max() - c0 + 2), bool)
+    mask[rr - r0, cc - c0] = True
+    dist = ndimage.distance_transform_edt(mask)
+    peaks = mask & (dist >= min_core) & (dist == ndimage.maximum_filter(dist, size=3))
+    plabels, n = ndimage.label(peaks, structure=np.ones((3, 3)))
+    if n < 2:
+        return [np.ones(len(rr), bool)]
+    centres = np.array(ndimage.center_of_mass(peaks, plabels, range(1, n + 1)))
+    depth = np.array(ndimage.maximum(dist, plabels, range(1, n + 1)))
+    def necked(i, j):
+        # the footprint narrows on the way from core i to core j: two objects
+        t = np.linspace(0.0, 1.0, 16)[:, None]
+        line = np.round(centres[i] + t * (centres[j] - centres[i])).astype(int)
+        return dist[line[:, 0], line[:, 1]].min() < 0.6 * min(depth[i], depth[j])
+
+    keep = []  # deepest first; a core near a deeper one, or joined to it without a neck, is part of it
+    for i in np.argsort(-depth):
+        if all(np.hypot(*(centres[i] - centres[j])) >= min_separation and necked(i, j) for j in keep):
+            keep.append(i)
+    if len(keep) < 2:
+        return [np.ones(len(rr), bool)]
+    d = np.stack([np.hypot(rr - r0 - centres[i][0], cc - c0 - centres[i][1]) for i in keep])
+    owner = np.argmin(d, axis=0)
+    return [owner == k for k in range(len(keep))]
+
+
 def find_candidates(p_W: np.ndarray, X_WT: np.ndarray, region, params: AttentionParams = AttentionParams()) -> list:
     """Object candidates on the table, most salient (largest footprint) first.
 
@@ -206,11 +248,18 @@ def find_candidates(p_W: np.ndarray, X_WT: np.ndarray, region, params: Attention
     point_blob, rc, (x0, y0) = voxel_blobs(xy, h, region, params)
     out = []
     X_WT = np.asarray(X_WT, float)
+    parts = []
     for k in range(1, int(point_blob.max()) + 1):
-        pts = point_blob == k
-        if not np.any(pts):
+        pts = np.flatnonzero(point_blob == k)
+        if not len(pts):
             continue
-        rr, cc = np.unique(rc[pts], axis=0).T
+        cells, inverse = np.unique(rc[pts], axis=0, return_inverse=True)
+        for part in split_footprint(cells[:, 0], cells[:, 1]):
+            parts.append((pts[part[inverse.ravel()]], cells[part]))
+    for idx, cells in parts:
+        pts = np.zeros(len(h), bool)
+        pts[idx] = True
+        rr, cc = cells.T
         area = len(rr) * params.cell**2
         if area < params.min_area or h[pts].min() > params.rest_height:
             continue
