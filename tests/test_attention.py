@@ -170,3 +170,20 @@ def test_clutter_every_unoccluded_object_fixated():
     a = auc(run.coarse.prob().ravel(), truth.ravel())
     print(f"clutter planning-grid AUC {a:.3f}, known {run.coarse.observed.mean():.3f}")
     assert a >= 0.88
+
+
+def test_head_fixations_optional_and_max_fixations_checked():
+    from scenex_drake.errors import ScenexError
+
+    given = load_scenario("name: x\nhead:\n  fixations:\n    - point: [0.6, 0.1, 0.8]\n")
+    assert len(given.head.fixations) == 1 and np.allclose(given.home_pan_tilt(), given.head.pan_tilt(
+        given.head.fixations[0]))
+    absent = load_scenario("name: x\nhead:\n  max_fixations: 2\n")
+    assert absent.head.fixations == [] and absent.head.max_fixations == 2
+    # the head starts on the wide look: the grid's centre on the table top
+    g = absent.grid.coarse_spec()
+    centre = absent.to_world(np.array([[g.origin[0] + g.extent[0] / 2, g.origin[1] + g.extent[1] / 2]]))[0]
+    assert np.allclose(absent.wide_fixation().point, [centre[0], centre[1], absent.table.height])
+    assert np.allclose(absent.home_pan_tilt(), absent.head.pan_tilt(absent.wide_fixation()))
+    with pytest.raises(ScenexError, match=r"head.max_fixations must be an integer >= 1, got 0"):
+        load_scenario("name: x\nhead:\n  max_fixations: 0\n")
