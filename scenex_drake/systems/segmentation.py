@@ -116,7 +116,8 @@ class Segmentation(LeafSystem):
                 found = bool(np.any(labels == seg.FIGURE))
                 if not found:
                     log.warning("vision: %s segmented no object; going on", where)
-            except ScenexError as exc:
+            except (ScenexError, np.linalg.LinAlgError, ValueError) as exc:
+                # a degenerate window (too few points, a singular covariance) is not worth a crash
                 log.warning("vision: %s found nothing to segment (%s); going on", where, exc)
         discrete_state.set_value(self._labels, labels.ravel().astype(float))
         meta = self._meta_of(context)
