@@ -85,23 +85,31 @@ def main(argv=None) -> int:
         scenario = load_scenario(Path(path))
         scenario.random_objects.seed = seed
         t0 = time.perf_counter()
-        run = run_vision(scenario, progress=False) if args.forced else simulate_vision(scenario, progress=False)
+        try:
+            run = run_vision(scenario, progress=False) if args.forced else simulate_vision(scenario, progress=False)
+        except ScenexError as e:  # recorded and reported: one seed must not hide the others
+            print(f"seed {seed}: error: {e}", file=sys.stderr)
+            rows.append({"seed": seed, "error": str(e)})
+            continue
         r = {"seed": seed, **score(run, scenario), "sim_s": run.sim_time, "wall_s": time.perf_counter() - t0}
         rows.append(r)
         save_grid_png(args.out / f"seed{seed:02d}_grid.png", run.coarse.prob(), run.coarse.observed,
                       title=f"seed {seed}: planning grid after vision (AUC {r['auc']:.3f})")
-    aucs = np.array([r["auc"] for r in rows])
-    known = np.array([r["known_fraction"] for r in rows])
+    ok_rows = [r for r in rows if "error" not in r]
+    aucs = np.array([r["auc"] for r in ok_rows] or [np.nan])
+    known = np.array([r["known_fraction"] for r in ok_rows] or [np.nan])
     lines = ["| seed | objects (visible) | fixations | objects found | planning-grid AUC | known fraction "
              "| vision simulated (s) |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['seed']} | {r['objects']} ({r['visible_objects']}) | {r['fixations']} | {r['objects_found']} "
+    lines += [f"| {r['seed']} | failed: {r['error'][:90]} | | | | | |" if "error" in r else
+              f"| {r['seed']} | {r['objects']} ({r['visible_objects']}) | {r['fixations']} | {r['objects_found']} "
               f"| {r['auc']:.3f} | {r['known_fraction']:.3f} | {r['sim_s']:.2f} |" for r in rows]
     lines.append(f"| **mean** | | | | **{np.nanmean(aucs):.3f}** (min {np.nanmin(aucs):.3f}) "
                  f"| **{known.mean():.3f}** (min {known.min():.3f}) | |")
     table = "\n".join(lines)
     print(table)
-    ok = np.nanmean(aucs) >= 0.88 and np.nanmin(aucs) >= 0.80 and known.mean() >= 0.6
-    print(f"acceptance (AUC mean >= 0.88, min >= 0.80, known mean >= 0.6): {'PASS' if ok else 'FAIL'}")
+    ok = len(ok_rows) == len(rows) and np.nanmean(aucs) >= 0.88 and np.nanmin(aucs) >= 0.80 and known.mean() >= 0.6
+    print(f"acceptance (no failure, AUC mean >= 0.88, min >= 0.80, known mean >= 0.6): {'PASS' if ok else 'FAIL'} "
+          f"({len(rows) - len(ok_rows)} of {len(rows)} seeds failed)")
     (args.out / "table.md").write_text(table + "\n")
     (args.out / "results.json").write_text(json.dumps(rows, indent=1))
     return 0
