@@ -80,7 +80,7 @@ def _sim_bench(n_moves: int):
         builder = DiagramBuilder()
         station = build_station(sc)
         builder.AddSystem(station.diagram)
-        head = builder.AddSystem(ConstantVectorSource(sc.head.pan_tilt(sc.head.fixations[0])))
+        head = builder.AddSystem(ConstantVectorSource(sc.home_pan_tilt()))
         builder.Connect(head.get_output_port(), station.diagram.GetInputPort("head_position"))
         ctrl = None
         if with_ik:

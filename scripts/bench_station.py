@@ -49,7 +49,7 @@ def main() -> int:
         build_s = time.perf_counter() - t0
         builder = DiagramBuilder()
         station = builder.AddSystem(st.diagram)
-        head = builder.AddSystem(ConstantVectorSource(sc.head.pan_tilt(sc.head.fixations[0])))
+        head = builder.AddSystem(ConstantVectorSource(sc.home_pan_tilt()))
         builder.Connect(head.get_output_port(), station.GetInputPort("head_position"))
         if sweep:
             box = next(o for o in st.object_configs if o.shape == "box")

@@ -61,7 +61,7 @@ def _run(with_touch: bool, with_block: bool, args) -> tuple[float, float, int]:
     sim = Simulator(builder.Build())
     ctx = sim.get_mutable_context()
     sctx = station.diagram.GetMyMutableContextFromRoot(ctx)
-    station.diagram.GetInputPort("head_position").FixValue(sctx, sc.head.pan_tilt(sc.head.fixations[0]))
+    station.diagram.GetInputPort("head_position").FixValue(sctx, sc.home_pan_tilt())
     station.plant.SetPositions(station.plant.GetMyMutableContextFromRoot(ctx), station.iiwa, q_start)
     desired = station.diagram.GetSubsystemByName("iiwa_desired_state")
     desired.set_initial_position(desired.GetMyMutableContextFromRoot(ctx), q_start)
