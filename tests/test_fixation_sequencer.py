@@ -77,6 +77,12 @@ def test_sequencer_system_commands_and_requests_captures():
     seq.GetInputPort("view_count").FixValue(ctx, [2.0])
     sim.AdvanceTo(1.6)
     assert seq.GetOutputPort("vision_done").Eval(ctx)[0] == 1
+    # a re-look: the same system serves it, vision is not done until it is made
+    seq.request_looks(ctx, [sq.Look((-0.1, 0.6), (0.5, 0.0, 0.8), 2)])
+    assert seq.GetOutputPort("vision_done").Eval(ctx)[0] == 0
+    sim.AdvanceTo(1.9)
+    assert seq.GetOutputPort("capture_request").Eval(ctx)[0] == 3
+    assert np.allclose(seq.GetOutputPort("fixation").Eval(ctx), [0.5, 0.0, 0.8, 2, 0])
 
 
 @pytest.mark.slow

@@ -21,7 +21,6 @@ from pydrake.systems.framework import DiagramBuilder
 from tqdm import tqdm
 
 from scenex_drake.core.grid import OccupancyGrid, TwoLevelGrid
-from scenex_drake.errors import ScenexError
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.segmentation import Segmentation

@@ -70,6 +70,14 @@ class FixationSequencer(LeafSystem):
         """The SequencerState held in this system's ``context``."""
         return context.get_abstract_state(self._state).get_value()
 
+    def request_looks(self, context, looks) -> None:
+        """Appends ``looks`` (sequencing.Look) to the sequence in ``context``: re-looks.
+
+        ``vision_done`` drops to 0 until they are made. The GridEstimator took
+        the vision grid once; feeding re-looks to it is the touch issue's part.
+        """
+        context.get_mutable_abstract_state(int(self._state)).set_value(sq.add_looks(self.state_of(context), looks))
+
     def _tick(self, context, state):
         s = self.state_of(context)
         if s.done:
