@@ -9,7 +9,7 @@ from pydrake.systems.analysis import InitializeParams, Simulator
 
 from scenex_drake.sim.closed_loop import build_closed_loop
 from scenex_drake.sim.scenario import load_scenario
-from scenex_drake.sim.vision import observe_scene
+from scenex_drake.sim.vision_sim import run_vision_phase
 
 SCENE = Path(__file__).parent / "data" / "small_closed_loop.yaml"
 
@@ -35,20 +35,18 @@ def test_a_cloned_context_runs_the_same_exploration():
     loop = build_closed_loop(scenario, None, strategy="stc", budget=12)
     diagram = loop.diagram
     context = diagram.CreateDefaultContext()
-    station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
-    loop.station.diagram.GetInputPort("head_position").FixValue(
-        station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
-    observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=False, keep_images=False)
+    run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=False)
     original = Simulator(diagram, context)
     original.Initialize()
-    original.AdvanceTo(6.0)
+    original.AdvanceTo(context.get_time() + 6.0)
     mid = _snapshot(loop, context)
     assert mid["status"].n_measurements >= 2   # the clone is taken in the middle of the touch phase
     clone_ctx = context.Clone()
     clone = Simulator(diagram, clone_ctx)
     clone.Initialize(InitializeParams(suppress_initialization_events=True))  # it is mid-run, not a new start
-    original.AdvanceTo(9.0)
-    clone.AdvanceTo(9.0)
+    t_end = context.get_time() + 3.0
+    original.AdvanceTo(t_end)
+    clone.AdvanceTo(t_end)
     a, b = _snapshot(loop, context), _snapshot(loop, clone_ctx)
     assert a["status"].n_measurements > mid["status"].n_measurements   # both went on measuring ...
     assert a["measurement"] == b["measurement"] and a["status"] == b["status"]   # ... identically

@@ -30,7 +30,7 @@ from scenex_drake.plots import save_grid_png
 from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
 from scenex_drake.sim.run_controls import MeshcatControls, cells_left, expected_total
-from scenex_drake.sim.vision import observe_scene
+from scenex_drake.sim.vision_sim import run_vision_phase
 from scenex_drake.systems.messages import PlannerStatus
 
 #: files of a run (removed from the output folder when a new run starts there)
@@ -69,6 +69,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     Returns:
         The metrics dict also written to ``metrics.json``: ``vision_og_auc``,
+        ``vision_known_fraction`` (known planning cells / all after vision),
+        ``vision_fixations`` (fixation points used, W, m), ``vision_objects_found``,
         ``measurements`` [{index, sim_time, cell, contact, log_p_occ,
         log_p_emp (the sensor model of Eq. 2), og_auc, gp_auc, max_object_shift_m}],
         ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
@@ -83,12 +85,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     budget = scenario.exploration.budget if budget is None else int(budget)
     diagram = loop.diagram
     context = diagram.CreateDefaultContext()
-    station_ctx = loop.station.diagram.GetMyMutableContextFromRoot(context)
-    loop.station.diagram.GetInputPort("head_position").FixValue(
-        station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
-
-    say(f"[simulate] vision: {len(scenario.head.fixations)} fixations")
-    vis = observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=progress, keep_images=False)
+    n_fix = len(scenario.head.fixations)
+    say(f"[simulate] vision: {n_fix} fixations" if n_fix else "[simulate] vision: attention picks the fixations")
+    vis = run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=progress)
     vision_og_auc = _grid_auc(vis.coarse.prob(), loop.truth)
     vision_fine_auc = _grid_auc(vis.fine.prob(), loop.truth_fine)
     extent_T = _extent(scenario)
@@ -101,7 +100,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
 
     rows: list[dict] = []
     status = PlannerStatus()
-    sim_time = 0.0
+    sim_time = vis.sim_time
     if budget > 0:
         rows, status, sim_time = _touch(loop, diagram, context, out, budget, meshcat if record else None,
                                         progress, max_sim_time, meshcat if controls else None)
@@ -148,7 +147,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "budget": budget,
         "vision_og_auc": vision_og_auc,
         "vision_fine_og_auc": vision_fine_auc,
-        "vision_known_fraction": float(np.mean(vis.coarse.observed)),
+        "vision_known_fraction": float(vis.coarse.observed.mean()),
+        "vision_fixations": vis.fixations,
+        "vision_objects_found": vis.objects_found,
         "measurements": rows,
         "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": status.n_measurements,
                   "contacts": status.n_contacts, "replans": status.n_replans,

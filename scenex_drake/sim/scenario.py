@@ -139,11 +139,17 @@ class HeadConfig:
     Attributes:
         base_position: head_base origin in W (m). base_yaw: its yaw (rad).
         fixations: head poses to visit in order; the first is the initial pose.
+            Absent from a scenario file (or empty): attention chooses them
+            (a wide look at the grid's centre, then up to ``max_fixations``
+            object candidates, largest first). The Python default keeps one
+            fixed point for code that builds a Scenario() directly.
+        max_fixations: most fixations attention makes.
     """
 
     base_position: List[float] = field(default_factory=lambda: [1.3, 0.0, 1.3])
     base_yaw: float = math.pi
     fixations: List[Fixation] = field(default_factory=lambda: [Fixation(point=[0.5, 0.0, 0.75])])
+    max_fixations: int = 4
 
     def pan_tilt(self, fixation: Fixation) -> np.ndarray:
         """(pan, tilt) in rad that points the head at ``fixation``.
@@ -422,6 +428,17 @@ class Scenario:
                              to_table=self.to_table, robot_base=tuple(self.robot.base_position[:2]),
                              reach_radius=self.exploration.reach_radius)
 
+    def wide_fixation(self) -> Fixation:
+        """The head's wide look: the grid's centre on the table top."""
+        g = self.grid.coarse_spec()
+        c_W = self.to_world(np.array([[g.origin[0] + g.extent[0] / 2, g.origin[1] + g.extent[1] / 2]]))[0]
+        return Fixation(point=[float(c_W[0]), float(c_W[1]), float(self.table.height)])
+
+    def home_pan_tilt(self) -> np.ndarray:
+        """The head's first pose (rad): the first fixation, or the wide look when attention chooses."""
+        h = self.head
+        return h.pan_tilt(h.fixations[0] if h.fixations else self.wide_fixation())
+
     def all_objects(self) -> List[ObjectConfig]:
         """Listed objects followed by the seeded random ones, all named."""
         listed = [named(o, i) for i, o in enumerate(self.objects)]
@@ -445,6 +462,18 @@ def _unresolved_defaults() -> "Scenario":
 
 
 # ---------------------------------------------------------------------- loading
+def _sets_fixations(text: str) -> bool:
+    """Does this YAML layer give ``head.fixations``?"""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return False
+    head = raw.get("head") if isinstance(raw, dict) else None
+    return isinstance(head, dict) and "fixations" in head
+
+
 def load_scenario(filename=None, *, data: Optional[str] = None, overrides: Sequence[str] = (),
                   defaults: Optional["Scenario"] = None) -> "Scenario":
     """Loads and checks a scenario in layers, like manipulation's ``LoadScenario``.
@@ -483,6 +512,8 @@ def load_scenario(filename=None, *, data: Optional[str] = None, overrides: Seque
             result = scenario_checks.load_layer(Scenario, text, result, required)
         except ScenexError as exc:
             raise ScenexError(f"{where}: {exc}") from None
+    if layers and not any(_sets_fixations(text) for _, text, _ in layers):
+        result.head.fixations = []  # no file lists them: attention picks them (Sec. IX, ref. [8])
     where = layers[0][0] if layers else "the default scenario"
     if overrides:
         where += " with " + " ".join(f"--set {item}" for item in overrides)

@@ -246,7 +246,7 @@ def validate(sc) -> None:
 
     h = sc.head
     _finite_list(h.base_position, 3, "head.base_position")
-    _need(len(h.fixations) >= 1, "head.fixations must list at least one head pose")
+    _need(int(h.max_fixations) >= 1, f"head.max_fixations must be an integer >= 1, got {h.max_fixations}")
     for i, fx in enumerate(h.fixations):
         if fx.point:
             _finite_list(fx.point, 3, f"head.fixations[{i}].point")
