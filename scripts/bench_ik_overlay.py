@@ -25,8 +25,8 @@ from tqdm import tqdm
 
 
 def _ik_bench(n_moves: int, seed: int):
-    from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.closed_loop import make_fingertip_ik
+    from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.station import make_arm_plant
 
     sc = Scenario()
@@ -68,8 +68,8 @@ def _sim_bench(n_moves: int):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.closed_loop import make_fingertip_ik
+    from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.station import build_station, make_arm_plant
     from scenex_drake.systems.fingertip_controller import FingertipController
     from scenex_drake.systems.messages import FingertipTarget, MotionStatus

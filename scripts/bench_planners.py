@@ -23,8 +23,7 @@ import time
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from scenex_drake.core.coverage import (SpanningTreeCoverage, block_graph, prim_spanning_forest,
-                                        scipy_spanning_forest)
+from scenex_drake.core.coverage import SpanningTreeCoverage, block_graph, prim_spanning_forest, scipy_spanning_forest
 from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.core.scenes import SceneConfig, make_scene
 

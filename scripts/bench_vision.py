@@ -45,8 +45,13 @@ def main(argv=None) -> int:
     from scenex_drake.sim.vision import camera_intrinsics, fixated_objects, run_vision, vision_params
     from scenex_drake.vision import segmentation as seg
     from scenex_drake.vision.pipeline import labelled_cloud, merge_views, vision_grid
-    from scenex_drake.vision.stereo import (compute_disparity, depth_of_disparity, disparity_to_camera_points,
-                                            transform_points, StereoView)
+    from scenex_drake.vision.stereo import (
+        StereoView,
+        compute_disparity,
+        depth_of_disparity,
+        disparity_to_camera_points,
+        transform_points,
+    )
 
     try:
         scenario = load_scenario(Path(args.scenario))

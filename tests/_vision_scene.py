@@ -11,9 +11,23 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import (Box, ClippingRange, ColorRenderCamera, Cylinder, DepthRange, DepthRenderCamera,
-                              GeometryInstance, IllustrationProperties, MakeRenderEngineVtk, PerceptionProperties,
-                              RenderCameraCore, RenderEngineVtkParams, RenderLabel, Rgba, SceneGraph)
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    ColorRenderCamera,
+    Cylinder,
+    DepthRange,
+    DepthRenderCamera,
+    GeometryInstance,
+    IllustrationProperties,
+    MakeRenderEngineVtk,
+    PerceptionProperties,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia

@@ -3,14 +3,20 @@ joint above a box, with a compliant 'distal' pad on its underside (13 x 6
 taxels) and a 'proximal' pad on its +x side (14 x 6). No gravity: the finger
 stays where it is put until the actuation force (N, +z up) moves it."""
 
-from pydrake.geometry import Box, ProximityProperties, Sphere
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    ProximityProperties,
+    Sphere,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
     MultibodyPlantConfig,
 )
-from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, AddRigidHydroelasticProperties
 from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import CHROMIUM, colour_masks, screenshot
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from browser import CHROMIUM, colour_masks, screenshot
 from scenex_drake.sim.exploration_run import run_exploration
 from scenex_drake.sim.scenario import load_scenario
 

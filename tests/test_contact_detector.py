@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import LogVectorOutput
+from tactile_rig import build_rig
 
 from scenex_drake.core.haptic import HapticConfig, NoiseProfile, mahalanobis, threshold
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.contact_detector import ContactDetector
-
-from tactile_rig import build_rig
 
 
 def _out(det, ctx, name):

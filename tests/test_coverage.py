@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 from scipy.ndimage import label
 
-from scenex_drake.core.coverage import (SpanningTreeCoverage, block_graph, prim_spanning_forest,
-                                        scipy_spanning_forest, signed_area)
+from scenex_drake.core.coverage import (
+    SpanningTreeCoverage,
+    block_graph,
+    prim_spanning_forest,
+    scipy_spanning_forest,
+    signed_area,
+)
 from scenex_drake.core.gridpaths import grid_graph, stitch
 from scenex_drake.errors import ScenexError
 

@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.exploration import (ExplorationConfig, GpTracker, SyntheticTouch, explore,
-                                           gp_map_probability, start_cell)
+from scenex_drake.core.exploration import (
+    ExplorationConfig,
+    GpTracker,
+    SyntheticTouch,
+    explore,
+    gp_map_probability,
+    start_cell,
+)
 from scenex_drake.core.gp import GpConfig, GridGP, targets_from_probabilities
 from scenex_drake.core.grid import GridSpec, OccupancyGrid
 from scenex_drake.core.planners import PlannerConfig, make_planner

@@ -9,10 +9,15 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from scenex_drake.core.motion import (cartesian_waypoints, min_jerk, phase_timing, within_reach, wrap_angle,
-                                      yaw_from_direction)
-from scenex_drake.planning.fingertip_ik import (FingertipIk, finger_down_rotation, pointing_error,
-                                                solve_fingertip_ik)
+from scenex_drake.core.motion import (
+    cartesian_waypoints,
+    min_jerk,
+    phase_timing,
+    within_reach,
+    wrap_angle,
+    yaw_from_direction,
+)
+from scenex_drake.planning.fingertip_ik import FingertipIk, finger_down_rotation, pointing_error, solve_fingertip_ik
 from scenex_drake.planning.trajectory import reference_from_phases
 from scenex_drake.sim import models as M
 from scenex_drake.sim.closed_loop import make_fingertip_ik

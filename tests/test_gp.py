@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.gp import (GpConfig, GridGP, learn_hyperparameters, log_marginal_likelihood, probit,
-                                  targets_from_probabilities)
+from scenex_drake.core.gp import (
+    GpConfig,
+    GridGP,
+    learn_hyperparameters,
+    log_marginal_likelihood,
+    probit,
+    targets_from_probabilities,
+)
 from scenex_drake.errors import ScenexError
 
 

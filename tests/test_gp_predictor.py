@@ -1,9 +1,9 @@
 import numpy as np
+from ticks import Ticker
 
 from scenex_drake.core.gp import GpConfig, GridGP
 from scenex_drake.systems.gp_predictor import GpPredictor
 from scenex_drake.systems.messages import GridBelief
-from ticks import Ticker
 
 SHAPE = (6, 7)
 CFG = GpConfig(length_scale=2.0, signal_var=1.0, noise_var=0.05)

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.grid import (L_MAX, CoarseFromFine, GridSpec, OccupancyGrid, TwoLevelGrid,
-                                    expit, logit)
+from scenex_drake.core.grid import L_MAX, CoarseFromFine, GridSpec, OccupancyGrid, TwoLevelGrid, expit, logit
 from scenex_drake.errors import ScenexError
 
 

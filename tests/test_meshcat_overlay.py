@@ -9,9 +9,16 @@ from pydrake.systems.framework import DiagramBuilder
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.errors import ScenexError
+from scenex_drake.systems.meshcat_overlay import (
+    MeshcatOverlay,
+    bar_steps,
+    grey_rgba,
+    grid_visibility,
+    path_cells,
+    quantize,
+    segment_pose,
+)
 from scenex_drake.systems.messages import GridBelief, HapticMeasurement, PlannedPath
-from scenex_drake.systems.meshcat_overlay import (MeshcatOverlay, bar_steps, grey_rgba, grid_visibility,
-                                                  path_cells, quantize, segment_pose)
 
 
 def test_quantize_bins_clip_and_nan():

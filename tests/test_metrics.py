@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from sklearn.metrics import roc_auc_score, roc_curve as sk_roc_curve
+from sklearn.metrics import roc_auc_score
+from sklearn.metrics import roc_curve as sk_roc_curve
 
 from scenex_drake.core.metrics import auc, roc_curve, roc_on_grid
 from scenex_drake.errors import ScenexError

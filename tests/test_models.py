@@ -5,9 +5,16 @@ import time
 
 import numpy as np
 import pytest
-from pydrake.geometry import (AddRigidHydroelasticProperties, Box, FramePoseVector, GeometryFrame,
-                              GeometryInstance, HydroelasticContactRepresentation, ProximityProperties,
-                              SceneGraph)
+from pydrake.geometry import (
+    AddRigidHydroelasticProperties,
+    Box,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    HydroelasticContactRepresentation,
+    ProximityProperties,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator

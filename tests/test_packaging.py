@@ -5,11 +5,11 @@ import os
 import shutil
 import subprocess
 import sys
-import tomllib
 import venv
 from pathlib import Path
 
 import pytest
+import tomllib
 
 import scenex_drake
 from scenex_drake import DIAGRAMS_DIR, MODELS_DIR

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from ticks import Ticker
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.planners import PlannerConfig, make_planner
@@ -11,7 +12,6 @@ from scenex_drake.systems.messages import (
     MotionStatus,
 )
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
-from ticks import Ticker
 
 SPEC = GridSpec((3, 4), 0.03, origin=(0.4, -0.06))
 QUIET = HapticReading(calibrated=True, contact=False, log_p_occ=np.log(0.01), log_p_emp=np.log(0.9), frame=0)

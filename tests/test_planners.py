@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from planner_walk import explore_by_touch
 from scipy.ndimage import label
 
 from scenex_drake.core.coverage import SpanningTreeCoverage
@@ -9,8 +10,6 @@ from scenex_drake.core.infogain import InfoGainPlanner
 from scenex_drake.core.planners import STRATEGIES, PlannerConfig, RandomWalkPlanner, make_planner
 from scenex_drake.core.roadmap import RoadmapPlanner
 from scenex_drake.errors import ScenexError
-
-from planner_walk import explore_by_touch
 
 
 @pytest.mark.parametrize("kw,field", [

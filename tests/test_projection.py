@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from _vision_scene import DEFAULT_OBJECTS, SceneObject, build_scene, default_views, look_at
+
 from scenex_drake.core.grid import GridSpec, OccupancyGrid, TwoLevelGrid, expit
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
@@ -12,9 +12,19 @@ from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.stereo_depth import force_discrete_update
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.pipeline import process_view
-from scenex_drake.vision.projection import (LABEL_BACKGROUND, LABEL_OBJECT, LABEL_SURFACE, ProjectionParams,
-                                            pack_grid, project_to_grid, project_view, projection_evidence,
-                                            remove_outliers, unpack_grid, view_evidence)
+from scenex_drake.vision.projection import (
+    LABEL_BACKGROUND,
+    LABEL_OBJECT,
+    LABEL_SURFACE,
+    ProjectionParams,
+    pack_grid,
+    project_to_grid,
+    project_view,
+    projection_evidence,
+    remove_outliers,
+    unpack_grid,
+    view_evidence,
+)
 from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 
 SPEC = GridSpec((10, 10), 0.01, (0.0, 0.0))

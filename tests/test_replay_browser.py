@@ -9,6 +9,7 @@ recorded keyframes), and not be one flat colour.
 
 import numpy as np
 import pytest
+from browser import CHROMIUM, colour_masks, screenshot
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -18,7 +19,6 @@ from scenex_drake.core.grid import GridSpec
 from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import build_station
 from scenex_drake.systems.meshcat_overlay import MeshcatOverlay
-from browser import CHROMIUM, colour_masks, screenshot
 
 
 def _world_grid(scenario: Scenario) -> GridSpec:

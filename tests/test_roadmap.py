@@ -2,14 +2,20 @@
 
 import numpy as np
 import pytest
+from planner_walk import explore_by_touch
 from scipy.ndimage import label
 
 from scenex_drake.core.gridpaths import grid_graph, reachable_from
-from scenex_drake.core.roadmap import (RoadmapPlanner, build_roadmap, discounted_utility, sample_nodes,
-                                       supercover, supercover_paths, utilities)
+from scenex_drake.core.roadmap import (
+    RoadmapPlanner,
+    build_roadmap,
+    discounted_utility,
+    sample_nodes,
+    supercover,
+    supercover_paths,
+    utilities,
+)
 from scenex_drake.errors import ScenexError
-
-from planner_walk import explore_by_touch
 
 
 def _check_sweep(path, start, blocked):

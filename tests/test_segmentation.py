@@ -4,8 +4,8 @@ import itertools
 
 import numpy as np
 import pytest
-
 from _vision_scene import build_scene, default_views
+
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.segmentation import Segmentation
 from scenex_drake.systems.stereo_depth import force_discrete_update

@@ -2,15 +2,22 @@
 
 import numpy as np
 import pytest
+from _vision_scene import build_scene, default_views
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from _vision_scene import build_scene, default_views
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
-from scenex_drake.vision.stereo import (CameraIntrinsics, SgbmParams, compute_disparity, depth_of_disparity,
-                                        disparity_to_camera_points, stereo_view, transform_points)
+from scenex_drake.vision.stereo import (
+    CameraIntrinsics,
+    SgbmParams,
+    compute_disparity,
+    depth_of_disparity,
+    disparity_to_camera_points,
+    stereo_view,
+    transform_points,
+)
 
 
 @pytest.fixture(scope="module")

@@ -2,16 +2,15 @@
 
 import numpy as np
 import pytest
+from pydrake.geometry import Box, Ellipsoid
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.geometry import Box, Ellipsoid
-
-from scenex_drake.systems.tactile_array import TactileArray, _shape_pad_frame, finger_pads
-from scenex_drake.errors import ScenexError
-
 from tactile_rig import PADS, build_rig
+
+from scenex_drake.errors import ScenexError
+from scenex_drake.systems.tactile_array import TactileArray, _shape_pad_frame, finger_pads
 
 PITCH = 3.4e-3
 

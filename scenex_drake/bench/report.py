@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from scenex_drake import jsonio
-
 from scenex_drake.bench.runner import PAPER_GP_AUC, PAPER_OG_AUC
 from scenex_drake.core.planners import REGISTRY, strategy_label
 

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from scenex_drake import jsonio
-
 from scenex_drake.core.exploration import ExplorationConfig, GpTracker, explore, gp_map_probability
 from scenex_drake.core.metrics import auc, crossings, roc_on_grid
 from scenex_drake.core.planners import STRATEGIES, strategy_label

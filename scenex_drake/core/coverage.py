@@ -55,8 +55,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order, minimum_spanning_tree
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, bfs, check_plan_inputs, reachable_targets, stitch,
-                                         to_cells)
+from scenex_drake.core.gridpaths import EMPTY_PATH, bfs, check_plan_inputs, reachable_targets, stitch, to_cells
 from scenex_drake.errors import ScenexError
 
 MST_METHODS = ("prim", "scipy")

@@ -103,7 +103,7 @@ class GridSpec:
         inside = (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
         return np.clip(row, 0, self.rows - 1), np.clip(col, 0, self.cols - 1), inside
 
-    def refined(self, factor: int) -> "GridSpec":
+    def refined(self, factor: int) -> GridSpec:
         """The grid covering the same area with cells ``factor`` times smaller."""
         factor = int(factor)
         if factor < 1:
@@ -127,14 +127,14 @@ class OccupancyGrid:
         self.logodds = np.zeros(spec.shape)
         self.observed = np.zeros(spec.shape, dtype=bool)
 
-    def copy(self) -> "OccupancyGrid":
+    def copy(self) -> OccupancyGrid:
         g = OccupancyGrid(self.spec, self.l_max)
         g.logodds = self.logodds.copy()
         g.observed = self.observed.copy()
         return g
 
     @classmethod
-    def from_probabilities(cls, spec: GridSpec, prob, observed, l_max: float = L_MAX) -> "OccupancyGrid":
+    def from_probabilities(cls, spec: GridSpec, prob, observed, l_max: float = L_MAX) -> OccupancyGrid:
         g = cls(spec, l_max)
         g.logodds = np.clip(logit(np.clip(prob, 1e-12, 1 - 1e-12)), -g.l_max, g.l_max).reshape(spec.shape)
         g.observed = np.asarray(observed, dtype=bool).reshape(spec.shape).copy()

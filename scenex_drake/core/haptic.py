@@ -132,7 +132,7 @@ class NoiseProfile:
         return self.shrinkage >= 1.0
 
     @classmethod
-    def fit(cls, frames, config: HapticConfig | None = None) -> "NoiseProfile":
+    def fit(cls, frames, config: HapticConfig | None = None) -> NoiseProfile:
         """Estimates the profile from no-contact frames, shape (N, k), N >= 2."""
         cfg = config or HapticConfig()
         x = np.asarray(frames, dtype=float)
@@ -162,7 +162,7 @@ class NoiseProfile:
         return cls(mean=mu, cov=cov, chol=chol, n_frames=n, shrinkage=float(lam))
 
     @classmethod
-    def from_cholesky(cls, mean, chol, n_frames: int, shrinkage: float = 1.0) -> "NoiseProfile":
+    def from_cholesky(cls, mean, chol, n_frames: int, shrinkage: float = 1.0) -> NoiseProfile:
         """Rebuilds a profile from its mean and Cholesky factor (e.g. from state)."""
         mean = np.asarray(mean, dtype=float).ravel()
         chol = np.asarray(chol, dtype=float).reshape(mean.size, mean.size)

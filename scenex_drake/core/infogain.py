@@ -43,8 +43,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.ndimage
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, NEIGHBOURS, check_plan_inputs, nearest, reachable_targets,
-                                         to_cells)
+from scenex_drake.core.gridpaths import EMPTY_PATH, NEIGHBOURS, check_plan_inputs, nearest, reachable_targets, to_cells
 from scenex_drake.core.roadmap import Roadmap, build_roadmap
 from scenex_drake.errors import ScenexError
 

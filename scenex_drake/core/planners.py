@@ -30,8 +30,8 @@ one list of them (name -> label, plot colour, factory); everything else
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np

@@ -54,8 +54,15 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from scenex_drake.core.gridpaths import (EMPTY_PATH, check_plan_inputs, grid_graph, nearest,
-                                         path_from_predecessors, reachable_targets, to_cells)
+from scenex_drake.core.gridpaths import (
+    EMPTY_PATH,
+    check_plan_inputs,
+    grid_graph,
+    nearest,
+    path_from_predecessors,
+    reachable_targets,
+    to_cells,
+)
 from scenex_drake.errors import ScenexError
 
 UTILITIES = ("u1", "u2", "u3")

@@ -84,7 +84,7 @@ class ExplorationSession:
         scalars = np.array([getattr(self, k) for k in _SCALARS], dtype=float)
         return np.concatenate([scalars, self.path.ravel().astype(float), self.unreachable.ravel().astype(float)])
 
-    def from_vector(self, v) -> "ExplorationSession":
+    def from_vector(self, v) -> ExplorationSession:
         v = np.asarray(v, dtype=float)
         ns = len(_SCALARS)
         for k, x in zip(_SCALARS, v[:ns]):

@@ -129,7 +129,7 @@ class FingertipIk:
 
     @classmethod
     def on_plant(cls, plant, fingertip_frame: str, arm_joints, base_frame: str, q_nominal=None,
-                 **kwargs) -> "FingertipIk":
+                 **kwargs) -> FingertipIk:
         """IK on a controller plant, its frames and joints given by name."""
         joints = [plant.GetJointByName(name) for name in arm_joints]
         return cls(plant, plant.GetFrameByName(fingertip_frame), joints,

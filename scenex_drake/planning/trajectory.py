@@ -42,7 +42,7 @@ class JointReference:
                       else self.q_start.copy())
 
     @classmethod
-    def hold(cls, q, t: float) -> "JointReference":
+    def hold(cls, q, t: float) -> JointReference:
         return cls(q, t, None)
 
     @property

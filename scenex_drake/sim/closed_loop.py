@@ -26,19 +26,18 @@ from pydrake.systems.framework import DiagramBuilder
 
 from scenex_drake.core.gp import GpConfig
 from scenex_drake.core.grid import GridSpec
-from scenex_drake.core.haptic import HapticConfig
 from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
+from scenex_drake.planning.fingertip_ik import FingertipIk
 from scenex_drake.sim import models as M
 from scenex_drake.sim.station import Station, build_station
 from scenex_drake.sim.touch import add_collision_sensing, add_touch
 from scenex_drake.sim.vision import VisionSystems, object_footprints
 from scenex_drake.sim.vision_sim import add_vision_in_simulator
 from scenex_drake.systems.contact_detector import ContactDetector
+from scenex_drake.systems.fingertip_controller import FingertipController
 from scenex_drake.systems.gp_predictor import GpPredictor
 from scenex_drake.systems.grid_estimator import GridEstimator
-from scenex_drake.planning.fingertip_ik import FingertipIk
-from scenex_drake.systems.fingertip_controller import FingertipController
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
 from scenex_drake.systems.tactile_array import TactileArray
 

@@ -28,10 +28,9 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim import scenario_checks
+from scenex_drake.sim.head_config import Fixation, HeadConfig, StereoCameraConfig  # noqa: F401 (re-exported)
+from scenex_drake.sim.objects import ObjectConfig, PlacementArea, RandomObjectsConfig, generate_objects, named
 from scenex_drake.sim.seeds import SEED_STREAMS, derived_seed, resolve_seeds  # noqa: F401 (re-exported)
-from scenex_drake.sim.objects import (ObjectConfig, PlacementArea, RandomObjectsConfig, generate_objects,
-                                      named)
-
 
 
 def _plant_defaults() -> MultibodyPlantConfig:
@@ -116,85 +115,6 @@ class TableConfig:
     height: float = 0.75
     center: List[float] = field(default_factory=lambda: [0.55, 0.0])
     yaw: float = 0.0
-
-
-@dataclass
-class Fixation:
-    """One head pose to visit: either pan/tilt, or a point to look at.
-
-    Attributes:
-        pan, tilt: joint angles (rad); used when ``point`` is empty.
-        point: (x, y, z) in W to centre between the cameras (m).
-    """
-
-    pan: float = 0.0
-    tilt: float = 0.0
-    point: List[float] = field(default_factory=list)
-
-
-@dataclass
-class HeadConfig:
-    """The pan-tilt stereo head.
-
-    Attributes:
-        base_position: head_base origin in W (m). base_yaw: its yaw (rad).
-        fixations: head poses to visit in order; the first is the initial pose.
-            Absent from a scenario file (or empty): attention chooses them
-            (a wide look at the grid's centre, then up to ``max_fixations``
-            object candidates, largest first). The Python default keeps one
-            fixed point for code that builds a Scenario() directly.
-        max_fixations: most fixations attention makes.
-    """
-
-    base_position: List[float] = field(default_factory=lambda: [1.3, 0.0, 1.3])
-    base_yaw: float = math.pi
-    fixations: List[Fixation] = field(default_factory=lambda: [Fixation(point=[0.5, 0.0, 0.75])])
-    max_fixations: int = 4
-
-    def pan_tilt(self, fixation: Fixation) -> np.ndarray:
-        """(pan, tilt) in rad that points the head at ``fixation``.
-
-        For a point, pan turns +x of head_base towards it and tilt drops the
-        optical axes onto it from the tilt axis (0.08 m above head_base); the 3 cm
-        camera offset in front of the axis is neglected.
-        """
-        if not fixation.point:
-            return np.array([fixation.pan, fixation.tilt], dtype=float)
-        d = np.asarray(fixation.point, dtype=float) - np.asarray(self.base_position, dtype=float)
-        c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)
-        x, y = c * d[0] + s * d[1], -s * d[0] + c * d[1]
-        return np.array([math.atan2(y, x), math.atan2(0.08 - d[2], math.hypot(x, y))])
-
-
-@dataclass
-class StereoCameraConfig:
-    """The stereo pair on the head: intrinsics of both cameras (identical,
-    parallel optical axes) and their baseline. Named so that it does not shadow
-    ``pydrake.systems.sensors.CameraConfig``, which describes one camera.
-
-    Attributes:
-        width, height: image size (px).
-        fx: focal length (px); 0 = derive it from ``fov_y``.
-        fov_y: vertical field of view (rad), used when ``fx`` is 0.
-        near, far: clipping and depth range (m); depth outside is inf.
-        baseline: left to right camera distance (m).
-    """
-
-    width: int = 640
-    height: int = 480
-    fx: float = 540.0
-    fov_y: float = 0.0
-    near: float = 0.1
-    far: float = 3.0
-    baseline: float = 0.093
-
-    def focal_length(self) -> float:
-        """fx = fy in px."""
-        return self.fx if self.fx > 0 else 0.5 * self.height / math.tan(0.5 * self.fov_y)
-
-    def vertical_fov(self) -> float:
-        """fov_y in rad."""
-        return self.fov_y if self.fx <= 0 else 2 * math.atan(0.5 * self.height / self.fx)
 
 
 @dataclass
@@ -462,18 +382,6 @@ def _unresolved_defaults() -> "Scenario":
 
 
 # ---------------------------------------------------------------------- loading
-def _sets_fixations(text: str) -> bool:
-    """Does this YAML layer give ``head.fixations``?"""
-    import yaml
-
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return False
-    head = raw.get("head") if isinstance(raw, dict) else None
-    return isinstance(head, dict) and "fixations" in head
-
-
 def load_scenario(filename=None, *, data: Optional[str] = None, overrides: Sequence[str] = (),
                   defaults: Optional["Scenario"] = None) -> "Scenario":
     """Loads and checks a scenario in layers, like manipulation's ``LoadScenario``.
@@ -512,7 +420,7 @@ def load_scenario(filename=None, *, data: Optional[str] = None, overrides: Seque
             result = scenario_checks.load_layer(Scenario, text, result, required)
         except ScenexError as exc:
             raise ScenexError(f"{where}: {exc}") from None
-    if layers and not any(_sets_fixations(text) for _, text, _ in layers):
+    if layers and not any(scenario_checks.sets_fixations(text) for _, text, _ in layers):
         result.head.fixations = []  # no file lists them: attention picks them (Sec. IX, ref. [8])
     where = layers[0][0] if layers else "the default scenario"
     if overrides:

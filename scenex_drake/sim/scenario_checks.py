@@ -71,6 +71,16 @@ def parse_set(item: str) -> str:
     return yaml.safe_dump(tree, default_flow_style=True)
 
 
+def sets_fixations(text: str) -> bool:
+    """Does this YAML layer give ``head.fixations``?"""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return False
+    head = raw.get("head") if isinstance(raw, dict) else None
+    return isinstance(head, dict) and "fixations" in head
+
+
 def load_layer(schema, text: str, target, required: bool):
     """Merges YAML ``text`` over ``target`` (a ``schema`` instance) with yaml_load_typed.
 
@@ -136,7 +146,7 @@ def _locate(schema, raw: Mapping, path: str):
         tp = _strip_optional(hints[key])
         if _is_schema(tp) and isinstance(value, Mapping):
             return _locate(tp, value, where) or f"{where}: bad value {value!r}"
-        elem = typing.get_args(tp)[0] if typing.get_origin(tp) in (list, typing.List) else None
+        elem = typing.get_args(tp)[0] if typing.get_origin(tp) in (list, list) else None
         if elem is not None and _is_schema(elem) and isinstance(value, list):
             for i, item in enumerate(value):
                 if not isinstance(item, Mapping):
@@ -150,7 +160,7 @@ def _locate(schema, raw: Mapping, path: str):
 
 def _type_name(tp) -> str:
     origin = typing.get_origin(tp)
-    if origin in (list, typing.List):
+    if origin in (list, list):
         return f"a list (each {_type_name(typing.get_args(tp)[0])})"
     if origin is typing.Union:
         return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None)) + " (or null)"

@@ -45,15 +45,31 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import (
-    ClippingRange, CollisionFilterDeclaration, ColorRenderCamera, DepthRange,
-    DepthRenderCamera, MakeRenderEngineVtk, Meshcat, MeshcatVisualizer,
-    MeshcatVisualizerParams, ProximityProperties, RenderCameraCore, RenderEngineVtkParams,
-    Role, RoleAssign, AddCompliantHydroelasticProperties, AddContactMaterial, Box,
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    Box,
+    ClippingRange,
+    CollisionFilterDeclaration,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    ProximityProperties,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+    RoleAssign,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import (
-    AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig,
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import JointActuatorIndex
 from pydrake.systems.controllers import InverseDynamicsController

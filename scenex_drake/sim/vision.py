@@ -381,8 +381,9 @@ def save_run(run: VisionRun, out_dir) -> dict:
     Returns:
         name -> path of every file written.
     """
-    import cv2
     from pathlib import Path
+
+    import cv2
 
     from scenex_drake.vision.report import grid_image, segmentation_overlay, top_view_png, write_ply, write_png
 

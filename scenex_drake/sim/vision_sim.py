@@ -24,8 +24,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
 from scenex_drake.core.grid import TwoLevelGrid
-from scenex_drake.sim.vision import (VisionRun, VisionSystems, attention_region, camera_intrinsics, fixed_looks,
-                                     looks_from_candidates, vision_params, wide_look)
+from scenex_drake.sim.vision import (
+    VisionRun,
+    VisionSystems,
+    attention_region,
+    camera_intrinsics,
+    fixed_looks,
+    looks_from_candidates,
+    vision_params,
+    wide_look,
+)
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.fixation_sequencer import FixationSequencer
 from scenex_drake.systems.grid_projection import GridProjection

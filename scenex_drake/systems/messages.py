@@ -160,7 +160,7 @@ class FingertipTarget:
     def is_set(self) -> bool:
         return all(math.isfinite(v) for v in self.p_WF)
 
-    def same_as(self, other: "FingertipTarget", tol: float = 1e-6, yaw_tol: float = 1e-3) -> bool:
+    def same_as(self, other: FingertipTarget, tol: float = 1e-6, yaw_tol: float = 1e-3) -> bool:
         if not (self.is_set() and other.is_set()):
             return False
         d = float(np.max(np.abs(np.subtract(self.p_WF, other.p_WF))))

@@ -8,8 +8,14 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
 
-from scenex_drake.vision.stereo import (CameraIntrinsics, SgbmParams, StereoView, disparity_to_camera_points,
-                                        stereo_view, transform_points)
+from scenex_drake.vision.stereo import (
+    CameraIntrinsics,
+    SgbmParams,
+    StereoView,
+    disparity_to_camera_points,
+    stereo_view,
+    transform_points,
+)
 
 
 def force_discrete_update(system: LeafSystem, root_context) -> None:

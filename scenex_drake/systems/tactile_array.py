@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Ellipsoid, Role, SceneGraphInspector
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from scenex_drake.core.tactile import TaxelGrid, bin_faces, fan_triangulate, pressure_image

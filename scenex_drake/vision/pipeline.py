@@ -15,8 +15,14 @@ import numpy as np
 
 from scenex_drake.core.grid import GridSpec, OccupancyGrid
 from scenex_drake.vision import segmentation as seg
-from scenex_drake.vision.projection import (LABEL_BACKGROUND, LABEL_OBJECT, LABEL_SURFACE, ProjectionParams,
-                                            project_to_grid, remove_outliers)
+from scenex_drake.vision.projection import (
+    LABEL_BACKGROUND,
+    LABEL_OBJECT,
+    LABEL_SURFACE,
+    ProjectionParams,
+    project_to_grid,
+    remove_outliers,
+)
 from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams, stereo_view
 
 
@@ -68,12 +74,12 @@ class LabelledCloud:
         return np.column_stack([self.p_W, self.rgb / 255.0, self.labels, self.view]).astype(float)
 
     @classmethod
-    def from_array(cls, a: np.ndarray) -> "LabelledCloud":
+    def from_array(cls, a: np.ndarray) -> LabelledCloud:
         a = np.asarray(a, float).reshape(-1, 8)
         return cls(a[:, :3].copy(), np.round(a[:, 3:6] * 255).astype(np.uint8), a[:, 6].astype(np.int64),
                    a[:, 7].astype(np.int64))
 
-    def subset(self, mask) -> "LabelledCloud":
+    def subset(self, mask) -> LabelledCloud:
         return LabelledCloud(self.p_W[mask], self.rgb[mask], self.labels[mask], self.view[mask])
 
 

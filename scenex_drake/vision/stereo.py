@@ -37,7 +37,7 @@ class CameraIntrinsics:
     cy: float
 
     @classmethod
-    def from_fov_y(cls, width: int, height: int, fov_y: float) -> "CameraIntrinsics":
+    def from_fov_y(cls, width: int, height: int, fov_y: float) -> CameraIntrinsics:
         """Square pixels, centred principal point (Drake's CameraInfo(w, h, fov_y))."""
         if not 0 < fov_y < np.pi:
             raise ScenexError(f"camera fov_y must be in (0, pi) rad, got {fov_y}")

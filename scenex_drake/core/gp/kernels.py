@@ -20,6 +20,7 @@ import numpy as np
 
 from scenex_drake.core.gp.config import GpConfig
 
+
 class Kernel:
     """Kernel values between flat cell indices of a (rows, cols) grid."""
 
