@@ -60,6 +60,8 @@ def test_closed_loop_measures_contacts_and_replans(run):
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("vision_og_auc", "measurements", "final", "wall_time_s", "sim_time_s", "real_time_factor"):
         assert key in metrics
+    # scored against where the objects are now as well: the box was barely pushed, so nearly the same
+    assert abs(f["og_auc_now"] - f["og_auc"]) < 0.05 and all("og_auc_now" in r for r in rows)
     for name in ("grid_vision", "grid_final", "grid_gp_mean", "grid_gp_variance"):
         assert (out / f"{name}.png").stat().st_size > 5000
 

@@ -14,10 +14,12 @@ Files written to the output folder:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
@@ -30,6 +32,7 @@ from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
 from scenex_drake.sim.run_controls import MeshcatControls, cells_left, expected_total
+from scenex_drake.sim.vision import object_footprints
 from scenex_drake.sim.vision_sim import run_vision_phase
 from scenex_drake.systems.messages import PlannerStatus
 
@@ -73,7 +76,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         ``vision_fixations`` (fixation points used, W, m), ``vision_objects_found``,
         ``measurements`` [{index, sim_time, cell, contact, log_p_occ,
         log_p_emp (the sensor model of Eq. 2), og_auc, gp_auc, max_object_shift_m}],
-        ``final`` {og_auc, gp_auc, measurements, contacts, replans, ...},
+        ``final`` {og_auc, gp_auc (against the footprints the scenario put the
+        objects at), og_auc_now, gp_auc_now (against where they are at the end:
+        touch can move them), measurements, contacts, replans, ...},
         ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
     """
     out = prepare_out_dir(out_dir)
@@ -127,6 +132,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     np.savez_compressed(out / "grids.npz", **_grid_arrays("vision", vis), **_grid_arrays("final", grids))
     final_og = _grid_auc(grids.coarse.prob(), loop.truth)
     final_gp = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), loop.truth)
+    truth_now = _truth_now(loop, context)
+    final_og_now = _grid_auc(grids.coarse.prob(), truth_now)
+    final_gp_now = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), truth_now)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
                   title=f"planning grid, final ({status.n_measurements} measurements, AUC {final_og:.3f})",
                   extent=extent_T)
@@ -151,7 +159,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "vision_fixations": vis.fixations,
         "vision_objects_found": vis.objects_found,
         "measurements": rows,
-        "final": {"og_auc": final_og, "gp_auc": final_gp, "measurements": status.n_measurements,
+        "final": {"og_auc": final_og, "gp_auc": final_gp, "og_auc_now": final_og_now, "gp_auc_now": final_gp_now,
+                  "measurements": status.n_measurements,
                   "contacts": status.n_contacts, "replans": status.n_replans,
                   "unreachable": status.n_unreachable, "blocked": status.n_blocked,
                   "done": status.done,
@@ -202,6 +211,24 @@ def _object_displacements(loop, context) -> dict:
     return out
 
 
+def _truth_now(loop, context) -> np.ndarray:
+    """The objects' footprints on the planning grid where they are now (for a
+    scene the hand has moved): each object at its current x, y and yaw."""
+    station = loop.station
+    plant_ctx = station.plant.GetMyContextFromRoot(context)
+    moved = []
+    for obj in station.object_configs:
+        X = station.object_body(obj.name).EvalPoseInWorld(plant_ctx)
+        yaw = float(RollPitchYaw(X.rotation()).yaw_angle())
+        moved.append(dataclasses.replace(obj, position=[float(X.translation()[0]), float(X.translation()[1])],
+                                         yaw=yaw))
+    spec = loop.station.scenario.grid.coarse_spec()
+    out = np.zeros(spec.shape, dtype=bool)
+    for mask in object_footprints(loop.station.scenario, spec, moved).values():
+        out |= mask
+    return out
+
+
 def _extent(scenario):
     spec = scenario.grid.coarse_spec()
     x0, y0 = spec.origin
@@ -215,7 +242,6 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
     p_ctx = planner.GetMyContextFromRoot(context)
     g_ctx = gp.GetMyContextFromRoot(context)
     e_ctx = est.GetMyContextFromRoot(context)
-    n = loop.world_spec.size
     log = (out / "measurements.jsonl").open("w")
     rows: list[dict] = []
     pending: dict[int, dict] = {}
@@ -248,8 +274,10 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
                 og = _grid_auc(grid.prob, loop.truth)
                 gpa = _grid_auc(gp_map_from(pred.probability, grid.prob, grid.known, GP_MAP), loop.truth)
                 shift = max(_object_displacements(loop, root_context).values(), default=0.0)
+                og_now = _grid_auc(grid.prob, _truth_now(loop, root_context))
                 for s in sorted(ready):
-                    row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa, "max_object_shift_m": shift}
+                    row = {**pending.pop(s), "og_auc": og, "gp_auc": gpa, "og_auc_now": og_now,
+                           "max_object_shift_m": shift}
                     rows.append(row)
                     log.write(jsonio.dumps(row) + "\n")
                     log.flush()
