@@ -125,7 +125,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", default=",".join(CASES),
                         help=f"comma-separated subset of {','.join(CASES)} (default: all)")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per case; medians are reported (default 3)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object per case per line instead of a table")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object per case per line instead of a table")
     parser.add_argument("--scene-seed", type=int, default=4,
                         help="seed of the synthetic scene (default 4: 2523 known cells after the camera)")
     parser.add_argument("--n-new", type=int, default=100, help="measurements in the incremental case (default 100)")

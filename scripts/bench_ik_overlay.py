@@ -25,16 +25,16 @@ from tqdm import tqdm
 
 
 def _ik_bench(n_moves: int, seed: int):
-    from scenex_drake.sim.closed_loop import make_fingertip_ik
+    from scenex_drake.sim.params import fingertip_ik
     from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.station import make_arm_plant
 
     sc = Scenario()
-    ik = make_fingertip_ik(make_arm_plant(sc), sc)
+    ik = fingertip_ik(make_arm_plant(sc), sc)
     rng = np.random.default_rng(seed)
     z = sc.table.height + sc.exploration.fingertip_height
     q = ik.solve([0.55, 0.0, z], 0.0, ik.q_nominal).q
-    p, yaw = np.array([0.55, 0.0, z]), 0.0
+    p = np.array([0.55, 0.0, z])
     t_plan, t_global, n_phases = [], [], []
     steps = [(0.03, 0.0, 0.0), (-0.03, 0.0, math.pi), (0.0, 0.03, math.pi / 2), (0.0, -0.03, -math.pi / 2)]
     for _ in tqdm(range(n_moves), desc="ik moves"):
@@ -50,7 +50,7 @@ def _ik_bench(n_moves: int, seed: int):
         ik.solve(target, new_yaw, q)
         t_global.append(time.perf_counter() - t0)
         if ok:
-            q, p, yaw = phases[-1][0][-1], target, new_yaw
+            q, p = phases[-1][0][-1], target
             n_phases.append(len(phases))
     mp, mg = np.median(t_plan), np.median(t_global)
     print(f"IK: {n_moves} cell moves (3 cm, yaw following the move); "
@@ -68,7 +68,7 @@ def _sim_bench(n_moves: int):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from scenex_drake.sim.closed_loop import make_fingertip_ik
+    from scenex_drake.sim.params import fingertip_ik
     from scenex_drake.sim.scenario import Scenario
     from scenex_drake.sim.station import build_station, make_arm_plant
     from scenex_drake.systems.fingertip_controller import FingertipController
@@ -86,14 +86,14 @@ def _sim_bench(n_moves: int):
         builder.Connect(head.get_output_port(), station.diagram.GetInputPort("head_position"))
         ctrl = None
         if with_ik:
-            ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(station.arm_plant, sc),
+            ctrl = builder.AddSystem(FingertipController(fingertip_ik(station.arm_plant, sc),
                                                          tip_speed=sc.exploration.speed))
             for name in ("iiwa_state_desired", "iiwa_acceleration_desired"):
                 builder.Connect(ctrl.GetOutputPort(name), station.diagram.GetInputPort(name))
             builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
             builder.ExportInput(ctrl.GetInputPort("fingertip_target"), "fingertip_target")
         else:  # hold the arm where the sweep starts: the same contact queries near the table
-            ik = make_fingertip_ik(station.arm_plant, sc)
+            ik = fingertip_ik(station.arm_plant, sc)
             q_start = ik.solve(cells[0], 0.0, ik.q_nominal).q
             q0 = builder.AddSystem(ConstantVectorSource(q_start))
             builder.Connect(q0.get_output_port(), station.diagram.GetInputPort("iiwa_position"))
@@ -123,15 +123,16 @@ def _sim_bench(n_moves: int):
     sim2 = Simulator(diagram2)
     station2 = diagram2.GetSubsystemByName("station")
     plant2 = station2.GetSubsystemByName("plant")
-    ik2 = make_fingertip_ik(make_arm_plant(sc), sc)
+    ik2 = fingertip_ik(make_arm_plant(sc), sc)
     plant2.SetPositions(plant2.GetMyMutableContextFromRoot(sim2.get_mutable_context()),
                         plant2.GetModelInstanceByName("iiwa14"), ik2.solve(cells[0], 0.0, ik2.q_nominal).q)
     t0 = time.perf_counter()
     sim2.AdvanceTo(sim_t)
     wall_hold = time.perf_counter() - t0
     print(f"simulation: {n_moves} cell moves at {sc.exploration.speed} m/s peak, {sim_t:.2f} s simulated; "
-          f"with FingertipIkController {wall_ik:.2f} s wall (real-time factor {sim_t / wall_ik:.2f}); "
-          f"holding the first cell's pose (constant command) {wall_hold:.2f} s (real-time factor {sim_t / wall_hold:.2f}); "
+          f"with FingertipController {wall_ik:.2f} s wall (real-time factor {sim_t / wall_ik:.2f}); "
+          f"holding the first cell's pose (constant command) {wall_hold:.2f} s "
+          f"(real-time factor {sim_t / wall_hold:.2f}); "
           f"ratio {wall_ik / wall_hold:.2f}x")
 
 

@@ -41,8 +41,9 @@ def main(argv=None) -> int:
         return 2
 
     from scenex_drake.errors import ScenexError
+    from scenex_drake.sim.params import camera_intrinsics, vision_params
     from scenex_drake.sim.scenario import load_scenario
-    from scenex_drake.sim.vision import camera_intrinsics, fixated_objects, run_vision, vision_params
+    from scenex_drake.sim.vision import fixated_objects, run_vision
     from scenex_drake.vision import segmentation as seg
     from scenex_drake.vision.pipeline import labelled_cloud, merge_views, vision_grid
     from scenex_drake.vision.stereo import (

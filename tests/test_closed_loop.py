@@ -89,7 +89,7 @@ def test_the_final_grids_are_vision_plus_every_logged_measurement(run):
     left behind fails here."""
     out, m = run
     from scenex_drake.core.grid import TwoLevelGrid
-    from scenex_drake.sim.closed_loop import world_grid_spec
+    from scenex_drake.sim.params import world_grid_spec
 
     sc = load_scenario(SCENE)
     saved = np.load(out / "grids.npz")

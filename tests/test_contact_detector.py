@@ -124,8 +124,8 @@ def test_half_newton_press_detected_within_20_ms_on_the_pressed_pad():
 
 def test_station_sweep_into_a_block_fires_the_pad_facing_the_motion():
     """The exploring finger (f3, pads facing +x) sweeps +x at 2 cm over the
-    table, inside the sweepable band of the default scenario, into a 10 cm block: no contact before its pads touch, then the distal
-    pad fires (the proximal pad is above the block)."""
+    table, inside the sweepable band of the default scenario, into a 10 cm
+    block: no contact before its pads touch, then the distal pad fires (the proximal pad is above the block)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
 

@@ -108,7 +108,8 @@ def test_gp_is_updated_incrementally_and_matches_a_refit():
     fresh.fit(tracker.gp.train_idx, tracker.gp.train_y)
     np.testing.assert_allclose(tracker.gp.predict()[0], fresh.predict()[0], atol=1e-9)
     np.testing.assert_allclose(tracker.gp.predict()[1], fresh.predict()[1], atol=1e-9)
-    np.testing.assert_array_equal(tracker.gp.train_y, targets_from_probabilities(final.prob().ravel()[tracker.gp.train_idx], gcfg))
+    np.testing.assert_array_equal(
+        tracker.gp.train_y, targets_from_probabilities(final.prob().ravel()[tracker.gp.train_idx], gcfg))
     assert np.all(np.isfinite(res.gp_auc)) and res.gp_auc[-1] > 0.5
     # fill_unknown keeps OG values where known
     m = gp_map_probability(tracker.gp.prob(), final, "fill_unknown")

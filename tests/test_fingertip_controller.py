@@ -20,7 +20,7 @@ from scenex_drake.core.motion import (
 from scenex_drake.planning.fingertip_ik import FingertipIk, finger_down_rotation, pointing_error, solve_fingertip_ik
 from scenex_drake.planning.trajectory import reference_from_phases
 from scenex_drake.sim import models as M
-from scenex_drake.sim.closed_loop import make_fingertip_ik
+from scenex_drake.sim.params import fingertip_ik
 from scenex_drake.sim.scenario import ObjectConfig, Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
 from scenex_drake.systems.fingertip_controller import FingertipController
@@ -119,7 +119,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def ik(scenario):
-    return make_fingertip_ik(make_arm_plant(scenario), scenario)
+    return fingertip_ik(make_arm_plant(scenario), scenario)
 
 
 # ---------------------------------------------------------------------- IK
@@ -230,7 +230,7 @@ def _station_with_controller(scenario):
     builder = DiagramBuilder()
     station = build_station(scenario, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
-    ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(make_arm_plant(scenario), scenario), tip_speed=0.2))
+    ctrl = builder.AddSystem(FingertipController(fingertip_ik(make_arm_plant(scenario), scenario), tip_speed=0.2))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
     builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
                     station.diagram.GetInputPort("iiwa_acceleration_desired"))

@@ -102,7 +102,7 @@ def test_vision_phase_in_the_simulator_moves_the_head_continuously():
     assert dq < 2e-3  # no teleport: at most ~1 rad/s over one 1 ms plant step
     assert run.sim_time > 0.3  # vision costs simulated time
     # both captures happened at the looks' pan/tilt, settled
-    for (_, k, pan, tilt), f in zip(run.sequence.log, scenario.head.fixations):
+    for (_, _k, pan, tilt), f in zip(run.sequence.log, scenario.head.fixations):
         assert np.allclose([pan, tilt], scenario.head.pan_tilt(f), atol=0.01)
     spec = scenario.grid.coarse_spec()
     truth = np.zeros(spec.shape, bool)

@@ -19,9 +19,9 @@ def cells(shape):
     return np.column_stack([r, c]).astype(float)
 
 
-def se_formula(pa, pb, l, s2):
+def se_formula(pa, pb, ell, s2):
     d2 = ((pa[:, None, :] - pb[None, :, :]) ** 2).sum(-1)
-    return s2 * np.exp(-d2 / (2 * l * l))
+    return s2 * np.exp(-d2 / (2 * ell * ell))
 
 
 def nn_formula(pa, pb, shape, b, w, s2):

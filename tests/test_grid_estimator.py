@@ -22,7 +22,6 @@ def _step(est, ctx):
 def test_waits_for_vision_then_initialises_both_grids(system):
     est = system
     ctx = est.CreateDefaultContext()
-    nf = est.fine_spec.size
     lo = np.zeros(est.fine_spec.shape)
     known = np.zeros(est.fine_spec.shape, bool)
     known[:, :2] = True                       # fine columns 0-1 = coarse column 0 seen

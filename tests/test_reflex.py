@@ -14,7 +14,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from scenex_drake.sim.closed_loop import make_fingertip_ik
+from scenex_drake.sim.params import fingertip_ik
 from scenex_drake.sim.scenario import ObjectConfig, Scenario
 from scenex_drake.sim.station import build_station, make_arm_plant
 from scenex_drake.sim.touch import add_collision_sensing, add_touch
@@ -31,7 +31,7 @@ def _rig(mass: float):
     builder = DiagramBuilder()
     station = build_station(scenario, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
-    ctrl = builder.AddSystem(FingertipController(make_fingertip_ik(make_arm_plant(scenario), scenario),
+    ctrl = builder.AddSystem(FingertipController(fingertip_ik(make_arm_plant(scenario), scenario),
                                                  tip_speed=0.15))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
     builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),

@@ -43,7 +43,8 @@ def test_objects_are_ten_shapes_of_plausible_size():
     full = draw_objects(np.random.default_rng(1), (70, 70), SceneConfig())
     assert 0.05 < full.mean() < 0.5
     # non-square maps work
-    assert make_scene(3, truth=np.eye(30, 50, dtype=bool) | np.eye(30, 50, 5, dtype=bool)).camera_grid.spec.shape == (30, 50)
+    truth = np.eye(30, 50, dtype=bool) | np.eye(30, 50, 5, dtype=bool)
+    assert make_scene(3, truth=truth).camera_grid.spec.shape == (30, 50)
 
 
 def test_load_maps_png_and_npy(tmp_path):

@@ -71,10 +71,10 @@ def test_bp_on_a_chain_gives_exact_marginals():
     got = seg.loopy_bp(data, lam, iterations=8)[0]
     exact = np.zeros((5, 3))
     for labels in itertools.product(range(3), repeat=5):
-        w = np.prod([data[0, i, l] for i, l in enumerate(labels)])
+        w = np.prod([data[0, i, lab] for i, lab in enumerate(labels)])
         w *= np.exp(-lam * sum(a != b for a, b in zip(labels, labels[1:])))
-        for i, l in enumerate(labels):
-            exact[i, l] += w
+        for i, lab in enumerate(labels):
+            exact[i, lab] += w
     exact /= exact.sum(axis=1, keepdims=True)
     assert np.allclose(got, exact, atol=1e-10)
 

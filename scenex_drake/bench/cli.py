@@ -38,8 +38,8 @@ def add_arguments(parser) -> None:
                              "exploration uses se when listed, else the first")
     parser.add_argument("--scenes", type=int, default=50, help="number of synthetic scenes (ignored with --maps)")
     parser.add_argument("--budget", type=int, default=None,
-                        help="haptic measurements per scene; when not given, %g x the number of map cells "
-                             "(enough for STC to finish)" % BUDGET_PER_CELL)
+                        help=f"haptic measurements per scene; when not given, {BUDGET_PER_CELL:g} x the number of map cells "
+                             "(enough for STC to finish)")
     parser.add_argument("--record-every", type=int, default=None,
                         help="measurements between two AUC checkpoints; when not given, budget/50, "
                              f"at most {RECORD_EVERY_MAX} (fine enough to read the touches to an AUC level)")

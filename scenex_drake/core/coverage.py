@@ -186,10 +186,14 @@ def circumnavigation_graph(vertex: np.ndarray, h_tree: np.ndarray, v_tree: np.nd
     R, C = np.nonzero(vertex)
     r0, c0 = 2 * R, 2 * C
     # which sides of each vertex block face a tree edge
-    tree_lo_r = np.zeros_like(vertex); tree_lo_r[1:, :] = v_tree   # edge to (R-1, C)
-    tree_hi_r = np.zeros_like(vertex); tree_hi_r[:-1, :] = v_tree  # edge to (R+1, C)
-    tree_lo_c = np.zeros_like(vertex); tree_lo_c[:, 1:] = h_tree   # edge to (R, C-1)
-    tree_hi_c = np.zeros_like(vertex); tree_hi_c[:, :-1] = h_tree  # edge to (R, C+1)
+    tree_lo_r = np.zeros_like(vertex)
+    tree_lo_r[1:, :] = v_tree   # edge to (R-1, C)
+    tree_hi_r = np.zeros_like(vertex)
+    tree_hi_r[:-1, :] = v_tree  # edge to (R+1, C)
+    tree_lo_c = np.zeros_like(vertex)
+    tree_lo_c[:, 1:] = h_tree   # edge to (R, C-1)
+    tree_hi_c = np.zeros_like(vertex)
+    tree_hi_c[:, :-1] = h_tree  # edge to (R, C+1)
     a_parts, b_parts = [], []
 
     def side(mask, ra, ca, rb, cb):

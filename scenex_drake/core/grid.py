@@ -30,9 +30,9 @@ def logit(p):
     return np.log(p) - np.log1p(-p)
 
 
-def expit(l):
+def expit(lo):
     """Probability of a log-odds value (array or scalar)."""
-    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(l, dtype=float)))
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(lo, dtype=float)))
 
 
 @dataclass(frozen=True)

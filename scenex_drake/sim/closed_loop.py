@@ -24,12 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from scenex_drake.core.gp import GpConfig
 from scenex_drake.core.grid import GridSpec
-from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.core.planners import make_planner
 from scenex_drake.errors import ScenexError
-from scenex_drake.planning.fingertip_ik import FingertipIk
 from scenex_drake.sim import models as M
+from scenex_drake.sim.params import fingertip_ik, gp_config, planner_config, world_grid_spec
 from scenex_drake.sim.station import Station, build_station
 from scenex_drake.sim.touch import add_collision_sensing, add_touch
 from scenex_drake.sim.vision import VisionSystems, object_footprints
@@ -63,28 +62,6 @@ class ClosedLoop:
     truth: np.ndarray          # true footprints on the planning grid (bool)
     truth_fine: np.ndarray     # true footprints on the fine grid (bool)
     start_cell: tuple
-
-
-def gp_config(scenario) -> GpConfig:
-    """The GP settings of a scenario: metres -> planning cells."""
-    e, cell = scenario.exploration, scenario.grid.coarse_cell
-    return GpConfig(kernel="se", length_scale=e.gp_length_scale / cell, signal_var=e.gp_signal_std ** 2,
-                    noise_var=e.gp_noise_std ** 2, seed=e.seed)
-
-
-def planner_config(scenario, strategy: str | None = None) -> PlannerConfig:
-    e = scenario.exploration
-    return PlannerConfig(strategy=strategy or e.strategy, alpha=e.alpha, delta=e.delta, n_samples=e.n_samples)
-
-
-def world_grid_spec(scenario) -> GridSpec:
-    """The planning grid with its origin moved from the table frame to world xy."""
-    if abs(scenario.table.yaw) > 1e-12:
-        raise ScenexError(f"table.yaw must be 0 for the closed loop (an axis-aligned table), "
-                          f"got {scenario.table.yaw}")
-    spec_T = scenario.grid.coarse_spec()
-    origin_W = scenario.to_world(np.array([spec_T.origin]))[0]
-    return GridSpec(spec_T.shape, spec_T.resolution, (float(origin_W[0]), float(origin_W[1])))
 
 
 def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budget: int | None = None) -> ClosedLoop:
@@ -128,7 +105,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.Connect(gp.GetOutputPort("prediction"), planner.GetInputPort("gp_prediction"))
     builder.Connect(planner.GetOutputPort("measurement"), est.GetInputPort("measurement"))
 
-    ik = make_fingertip_ik(arm, scenario, ik_ctx)
+    ik = fingertip_ik(arm, scenario, ik_ctx)
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
                                                  block_distance=e.block_distance))
     builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))
@@ -164,14 +141,6 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     truth_fine = _union(object_footprints(scenario, fine_T, station.object_configs), fine_T.shape)
     return ClosedLoop(diagram, station, vision, est, gp, planner, ctrl, tactile, detector, overlay,
                       spec_W, truth, truth_fine, start)
-
-
-def make_fingertip_ik(arm_plant, scenario, plant_context=None) -> FingertipIk:
-    """The fingertip IK on the station's controller plant (iiwa + welded hand)."""
-    e = scenario.exploration
-    return FingertipIk.on_plant(arm_plant, M.FINGERTIP_FRAME, M.IIWA_JOINTS, M.IIWA_BASE_FRAME,
-                              q_nominal=np.asarray(scenario.robot.iiwa_q0, float), reach_radius=e.reach_radius,
-                              plant_context=plant_context)
 
 
 def _union(masks: dict, shape) -> np.ndarray:

@@ -30,7 +30,8 @@ from scenex_drake.core.gp import GridGP
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 from scenex_drake.plots import save_grid_png
-from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
+from scenex_drake.sim.closed_loop import build_closed_loop
+from scenex_drake.sim.params import gp_config
 from scenex_drake.sim.run_controls import MeshcatControls, cells_left, expected_total
 from scenex_drake.sim.vision import object_footprints
 from scenex_drake.sim.vision_sim import run_vision_phase

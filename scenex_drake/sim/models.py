@@ -11,7 +11,8 @@ Model files (``package://scenex/<file>``):
   its child link's +z), frame ``flange`` on ``iiwa_link_7``, 1.306 m above
   ``iiwa_link_0`` at q = 0 and with the same orientation as the base.
 * ``sdh2_hand.sdf`` (model ``sdh2_hand``), welded by the station with frame
-  ``palm`` on ``flange``, yawed by pi about the flange's +z (``station.X_FLANGE_PALM``). Bodies: ``sdh_palm``; per finger ``fN``
+  ``palm`` on ``flange``, yawed by pi about the flange's +z (``station.X_FLANGE_PALM``).
+  Bodies: ``sdh_palm``; per finger ``fN``
   (N = 1, 2, 3): ``fN_knuckle``, ``fN_proximal``, ``fN_distal`` and the tactile pad
   bodies ``fN_proximal_pad`` (6 x 14 taxels) and ``fN_distal_pad`` (6 x 13 taxels),
   3.4 mm pitch; each pad body carries one compliant-hydroelastic ellipsoid collision
@@ -66,7 +67,6 @@ HAND_ACTUATED_JOINTS = ("f1_base", "f1_proximal_joint", "f1_distal_joint",
                         "f2_proximal_joint", "f2_distal_joint",
                         "f3_proximal_joint", "f3_distal_joint")
 PAD_BODIES = tuple(f"{f}_{seg}_pad" for f in FINGERS for seg in ("proximal", "distal"))
-PAD_TAXELS = {"proximal": (6, 14), "distal": (6, 13)}  # (across, along)
 TAXEL_PITCH = 0.0034  # m
 HEAD_BASE_FRAME = "head_base"
 HEAD_JOINTS = ("head_pan", "head_tilt")

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from scenex_drake import DIAGRAMS_DIR
+from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
 
 HELP = ("Run the closed-loop exploration for every (seed, strategy): the seed sets the scenario's "
@@ -16,7 +17,6 @@ HELP = ("Run the closed-loop exploration for every (seed, strategy): the seed se
         "at the end); --resume skips finished runs; Ctrl-C keeps what is done.")
 
 DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_random.yaml"
-STRATEGIES = ("stc", "u1", "u2", "u3", "random")
 
 
 def add_arguments(parser) -> None:

@@ -8,6 +8,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from scenex_drake.core.haptic import HapticConfig
 from scenex_drake.sim import models as M
+from scenex_drake.sim.params import haptic_config
 from scenex_drake.sim.scenario import TouchConfig
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.tactile_array import TactileArray, finger_pads
@@ -18,11 +19,6 @@ from scenex_drake.systems.torque_sensor import JointTorqueSensor
 #: of 0.1-0.5 N m when its load model is right
 TORQUE_PERIOD = 0.005
 TORQUE_NOISE_STD = 0.05
-
-
-def haptic_config(touch: TouchConfig) -> HapticConfig:
-    """The haptic model choices a TouchConfig sets (the rest keep defaults)."""
-    return HapticConfig(quantile=touch.phi_quantile)
 
 
 def add_touch(builder: DiagramBuilder, station, touch: TouchConfig | None = None,

@@ -21,36 +21,16 @@ from pydrake.systems.framework import DiagramBuilder
 from tqdm import tqdm
 
 from scenex_drake.core.grid import OccupancyGrid, TwoLevelGrid
+from scenex_drake.sim.params import camera_intrinsics, vision_params
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.segmentation import Segmentation
 from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
 from scenex_drake.vision.attention import AttentionParams, find_candidates
 from scenex_drake.vision.pipeline import LabelledCloud, VisionParams
-from scenex_drake.vision.projection import ProjectionParams
-from scenex_drake.vision.segmentation import SegmentationParams
 from scenex_drake.vision.sequencing import Look
-from scenex_drake.vision.stereo import CameraIntrinsics, SgbmParams
 
 log = logging.getLogger("scenex_drake.vision")
-
-
-def camera_intrinsics(scenario) -> CameraIntrinsics:
-    """Intrinsics of the station's cameras (Drake's CameraInfo(w, h, fov_y) convention)."""
-    c = scenario.stereo
-    return CameraIntrinsics.from_fov_y(c.width, c.height, c.vertical_fov())
-
-
-def vision_params(scenario) -> VisionParams:
-    """VisionParams from ``scenario.vision`` and ``scenario.stereo``; the rest default."""
-    v = scenario.vision
-    return VisionParams(
-        sgbm=SgbmParams(num_disparities=v.num_disparities, block_size=v.block_size),
-        segmentation=SegmentationParams(roi_radius=v.fovea_radius, init_radius=v.figure_init_radius,
-                                        potts=v.potts),
-        projection=ProjectionParams(p_occ_object=v.p_occ_object, p_occ_surface=v.p_occ_surface),
-        max_depth=min(VisionParams().max_depth, scenario.stereo.far),
-    )
 
 
 @dataclass
@@ -292,7 +272,8 @@ def run_vision(scenario, params: VisionParams | None = None, progress: bool = Tr
     build = time.perf_counter() - t0
     if progress:
         n = len(scenario.head.fixations)
-        print(f"[vision] station built in {build:.1f} s; " + (f"{n} fixations" if n else "attention picks the fixations"))
+        looks = f"{n} fixations" if n else "attention picks the fixations"
+        print(f"[vision] station built in {build:.1f} s; {looks}")
     run = observe_scene(diagram, context, station, systems, scenario, progress)
     run.seconds["build"] = [build]
     return run

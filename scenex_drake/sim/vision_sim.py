@@ -24,14 +24,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
 from scenex_drake.core.grid import TwoLevelGrid
+from scenex_drake.sim.params import camera_intrinsics, vision_params
 from scenex_drake.sim.vision import (
     VisionRun,
     VisionSystems,
     attention_region,
-    camera_intrinsics,
     fixed_looks,
     looks_from_candidates,
-    vision_params,
     wide_look,
 )
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
