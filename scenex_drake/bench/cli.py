@@ -10,6 +10,7 @@ from pathlib import Path
 
 from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
+from scenex_drake.outdir import make_out_dir
 
 HELP = (
     "Run the synthetic benchmark of Sec. VIII-A: scenes of random objects (or your own maps), "
@@ -38,8 +39,8 @@ def add_arguments(parser) -> None:
                              "exploration uses se when listed, else the first")
     parser.add_argument("--scenes", type=int, default=50, help="number of synthetic scenes (ignored with --maps)")
     parser.add_argument("--budget", type=int, default=None,
-                        help=f"haptic measurements per scene; when not given, {BUDGET_PER_CELL:g} x the number of map cells "
-                             "(enough for STC to finish)")
+                        help=f"haptic measurements per scene; when not given, {BUDGET_PER_CELL:g} x the number "
+                             "of map cells (enough for STC to finish)")
     parser.add_argument("--record-every", type=int, default=None,
                         help="measurements between two AUC checkpoints; when not given, budget/50, "
                              f"at most {RECORD_EVERY_MAX} (fine enough to read the touches to an AUC level)")
@@ -121,13 +122,7 @@ def run(args) -> int:
 
     config, jobs = build_config(args)
     check_backend(args.backend, args.workers, args.ray_address)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ScenexError(f"--out {str(out)!r} exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenexError(f"--out {str(out)!r} cannot be created: {exc.strerror or exc}") from None
+    out = make_out_dir(args.out)
     digest = config.digest()
     if args.resume:
         done = done_scenes(out, digest)

@@ -29,6 +29,7 @@ from scenex_drake.core.exploration import ExplorationConfig, gp_map_from, gp_map
 from scenex_drake.core.gp import GridGP
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
+from scenex_drake.outdir import make_out_dir
 from scenex_drake.plots import save_grid_png
 from scenex_drake.sim.closed_loop import build_closed_loop
 from scenex_drake.sim.params import gp_config
@@ -183,11 +184,7 @@ def _grid_arrays(prefix: str, grids) -> dict:
 
 def prepare_out_dir(out_dir) -> Path:
     """Creates the output folder (or checks it is one) and removes the files of an earlier run."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenexError(f"--out {out} cannot be created: {exc.strerror or exc}") from None
+    out = make_out_dir(out_dir)
     for name in RESULT_FILES:
         (out / name).unlink(missing_ok=True)
     for old in out.glob("grid_*.png"):

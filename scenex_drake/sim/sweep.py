@@ -22,6 +22,7 @@ from pathlib import Path
 
 from scenex_drake import jsonio
 from scenex_drake.errors import ScenexError
+from scenex_drake.outdir import make_out_dir
 from scenex_drake.sim.sweep_report import RUN_KEYS, write_report
 
 RUN_FILE = "run.json"
@@ -238,13 +239,7 @@ def run_sweep(spec: SweepSpec, task_fn=run_task, progress: bool = True) -> dict:
     if spec.budget is not None and spec.budget < 0:
         raise ScenexError(f"--budget must be >= 0 measurements, got {spec.budget}")
     scenario = load_task_scenario(text, spec.seeds[0], spec.overrides, str(path))  # bad input fails here, once
-    out = Path(spec.out)
-    if out.exists() and not out.is_dir():
-        raise ScenexError(f"--out {str(out)!r} exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenexError(f"--out {str(out)!r} cannot be created: {exc.strerror or exc}") from None
+    out = make_out_dir(spec.out)
     digest = sweep_digest(spec, text)
     config = {"scenario": str(path.resolve()), "scenario_name": scenario.name, "config_digest": digest,
               "seeds": list(spec.seeds), "strategies": list(spec.strategies), "budget": spec.budget,
