@@ -39,8 +39,9 @@ def _rig(mass: float):
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
     _, pads = add_touch(builder, station, scenario.touch)
     builder.Connect(pads.GetOutputPort("haptic"), ctrl.GetInputPort("haptic"))
-    _, collision = add_collision_sensing(builder, station, scenario.touch)
+    torque, collision = add_collision_sensing(builder, station, scenario.touch)
     builder.Connect(collision.GetOutputPort("haptic"), ctrl.GetInputPort("collision"))
+    builder.Connect(torque.GetOutputPort("torque_external"), ctrl.GetInputPort("torque_external"))
     builder.ExportInput(ctrl.GetInputPort("fingertip_target"), "fingertip_target")
     builder.ExportInput(station.diagram.GetInputPort("head_position"), "head_position")
     diagram = builder.Build()
@@ -93,7 +94,8 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.26, TIP_Z), 0.0))
     t_contact = None
     t_give_up = root.get_time() + 2.0
-    while root.get_time() < t_give_up and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED):
+    while root.get_time() < t_give_up and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED,
+                                                            MotionStatus.TORQUE_CONTACT):
         sim.AdvanceTo(root.get_time() + 0.001)
         if t_contact is None and _box_contact_with_hand(station, root):
             t_contact = root.get_time()
@@ -101,7 +103,9 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     assert t_contact is not None, f"the finger never met the box ({status()} at {t_stop:.3f} s)"
     assert t_stop - t_contact <= 0.020 + 1e-9, f"stopped {1e3 * (t_stop - t_contact):.0f} ms after the contact"
     sim.AdvanceTo(root.get_time() + 0.3)
-    assert status() == MotionStatus.BLOCKED   # no pad felt it
-    assert "off the pads" in ctrl.GetOutputPort("status").Eval(ctx).reason
+    report = ctrl.GetOutputPort("status").Eval(ctx)
+    # no pad felt it; the joint torques place it beside the finger, on the box's side (+y), not ahead
+    assert report.status == MotionStatus.TORQUE_CONTACT, report.reason
+    assert report.p_WC[1] > 0.20 + 0.015 and abs(report.p_WC[0] - 0.55) < 0.01
     moved = np.linalg.norm((station.object_body("box").EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"

@@ -171,6 +171,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "sim_time_s": sim_time,
         "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
         "object_displacement_m": moved,
+        "object_cells_known_occupied": _cells_known_occupied(loop, grids.coarse),
         "grid": {"shape": list(shape), "cell": scenario.grid.coarse_cell, "fine_factor": scenario.grid.fine_factor},
     }
     (out / "metrics.json").write_text(jsonio.dumps(metrics, indent=1))
@@ -206,6 +207,18 @@ def _object_displacements(loop, context) -> dict:
     for obj in station.object_configs:
         p = station.object_body(obj.name).EvalPoseInWorld(plant_ctx).translation()
         out[obj.name] = float(np.hypot(p[0] - obj.position[0], p[1] - obj.position[1]))
+    return out
+
+
+def _cells_known_occupied(loop, grid) -> dict:
+    """Per object: the share of its planning cells (at its start footprint)
+    that the final grid knows and holds occupied (P > 0.5)."""
+    scenario = loop.station.scenario
+    spec = scenario.grid.coarse_spec()
+    occupied = grid.observed & (grid.prob() > 0.5)
+    out = {}
+    for name, mask in object_footprints(scenario, spec, loop.station.object_configs).items():
+        out[name] = float(occupied[mask].mean()) if mask.any() else None
     return out
 
 

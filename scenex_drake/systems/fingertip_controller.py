@@ -26,6 +26,10 @@ from scenex_drake.systems.messages import (
     abstract_port_model,
 )
 
+#: how far from the fingertip's axis (m) a contact located by the joint torques is put:
+#: the finger's half-width (15 mm) and a little
+LOCATE_DISTANCE = 0.02
+
 
 @dataclass(frozen=True)
 class _State:
@@ -56,10 +60,12 @@ class FingertipController(LeafSystem):
     The reflex: a contact that starts during a move (a new confirmed pad
     contact, or a new collision on the joint torques) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
-    within ``grace`` s is located by the external torques at the stop: a
-    force at the fingertip against the motion (``tau = J^T f`` explains the
-    torques) is an obstacle ahead that missed the taxels: CONTACT_AHEAD;
-    anything else (the finger's side, the arm) is BLOCKED.
+    within ``grace`` s is located by the external torques at the stop: when
+    a force at the fingertip explains them (``tau = J^T f``), the obstacle is
+    beside the fingertip, where the force came from (a contact on the
+    finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
+    anything else (the arm, the hand) is BLOCKED. Every stop's report carries
+    that location, which the planner uses to charge the right cell.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
@@ -158,7 +164,7 @@ class FingertipController(LeafSystem):
             return EventStatus.DidNothing()
         report = x.report
         same = report.about(target)
-        if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.CONTACT_AHEAD):
+        if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.TORQUE_CONTACT):
             return EventStatus.DidNothing()
         t = context.get_time()
         contacts = self._contacts(context)
@@ -168,13 +174,22 @@ class FingertipController(LeafSystem):
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
                 return EventStatus.DidNothing()
-            return self._set(state, replace(x, report=self._locate_stop(x, target, q_raw)))
+            where = np.round(target.p_WF, 3).tolist()
+            if all(math.isfinite(v) for v in report.p_WC):
+                felt = ControllerStatus(MotionStatus.TORQUE_CONTACT, target,
+                                        f"contact beside the taxels, placed by the joint torques at "
+                                        f"{np.round(report.p_WC, 3).tolist()}, on the way to {where}", report.p_WC)
+            else:
+                felt = ControllerStatus(MotionStatus.BLOCKED, target, "blocked: contact off the pads "
+                                        f"(external joint torques), on the way to {where}")
+            return self._set(state, replace(x, report=felt))
         if same and self._new_contact(x.contacts_at_plan, contacts):
             # the reflex: stop where the arm is, now
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
-            return self._set(state, replace(x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact"),
-                                            reference=Shared(JointReference.hold(q_raw, t)), stopped_at=t,
-                                            tau_at_stop=tau))
+            p_WC = self._locate(q_raw, tau)
+            return self._set(state, replace(
+                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC),
+                reference=Shared(JointReference.hold(q_raw, t)), stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -207,19 +222,17 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts))
 
-    def _locate_stop(self, x: _State, target: FingertipTarget, q) -> ControllerStatus:
-        """What a reflex stop the pads did not feel ran into, from the torques at the stop."""
-        where = np.round(target.p_WF, 3).tolist()
-        if len(x.tau_at_stop) == self._n:
-            f, unexplained = self.ik.tip_force_from_torques(q, x.tau_at_stop)
-            ahead = np.array([math.cos(target.yaw), math.sin(target.yaw), 0.0])
-            f_h = float(np.linalg.norm(f[:2]))
-            if unexplained < 0.5 and -float(f @ ahead) >= 0.7 * max(f_h, 1e-9):
-                return ControllerStatus(MotionStatus.CONTACT_AHEAD, target,
-                                        f"contact ahead of the pads ({f_h:.1f} N at the fingertip, from the joint "
-                                        f"torques), on the way to {where}")
-        return ControllerStatus(MotionStatus.BLOCKED, target,
-                                f"blocked: contact off the pads (external joint torques), on the way to {where}")
+    def _locate(self, q, tau) -> tuple:
+        """Where the joint torques place the obstacle: 2 cm from the fingertip against the
+        horizontal contact force, if tau = J^T f at the fingertip explains them; else NaN."""
+        if len(tau) != self._n:
+            return (math.nan,) * 3
+        f, unexplained = self.ik.tip_force_from_torques(q, tau)
+        f_h = np.array([f[0], f[1], 0.0])
+        if unexplained > 0.5 or np.linalg.norm(f_h) < 1e-6:
+            return (math.nan,) * 3
+        p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
+        return tuple(float(v) for v in p_WF - LOCATE_DISTANCE * f_h / np.linalg.norm(f_h))
 
     def _contacts(self, context) -> tuple:
         """(pad contacts confirmed so far, pad contact now, arm collisions so far, collision now)."""

@@ -176,8 +176,8 @@ class MotionStatus(enum.Enum):
     AT_TARGET = "at_target"    # the move is over and the tip is within tolerance
     IK_FAILED = "ik_failed"    # no plan reaches the target
     STOPPED = "stopped"        # the reflex stopped the arm at a new contact (pads or arm)
-    CONTACT_AHEAD = "contact_ahead"  # stopped by a contact the pads missed but the joint torques place
-                                     # at the fingertip, against the motion: an obstacle in the target cell
+    TORQUE_CONTACT = "torque_contact"  # stopped by a contact the pads missed, which the joint torques
+                                       # place at the fingertip: an obstacle where the force came from
     BLOCKED = "blocked"        # stopped on the way: something the pads do not face
 
 
@@ -189,11 +189,16 @@ class ControllerStatus:
         status: see :class:`MotionStatus`.
         target: the target this report is about.
         reason: one line saying why, for IK_FAILED and BLOCKED; else empty.
+        p_WC: for a reflex stop (STOPPED, TORQUE_CONTACT), where the joint
+            torques place the obstacle (m, world): the fingertip plus 2 cm
+            against the contact force, NaN when the torques do not point at
+            the fingertip.
     """
 
     status: MotionStatus = MotionStatus.IDLE
     target: FingertipTarget = FingertipTarget()
     reason: str = ""
+    p_WC: tuple = (math.nan, math.nan, math.nan)
 
     def about(self, target: FingertipTarget) -> bool:
         """Is this report about ``target``?"""

@@ -136,7 +136,9 @@ class ExplorationPlanner(LeafSystem):
         at_target = about and ctrl.status == MotionStatus.AT_TARGET
         ik_failed = about and ctrl.status == MotionStatus.IK_FAILED
         blocked = about and ctrl.status == MotionStatus.BLOCKED
-        felt_ahead = about and ctrl.status == MotionStatus.CONTACT_AHEAD
+        felt = about and ctrl.status == MotionStatus.TORQUE_CONTACT
+        # where the contact was: the joint torques' estimate, else the fired taxels' centroid
+        located = self._cell_of(ctrl.p_WC) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
         if s.needs_plan and settled and ik_failed:
@@ -147,22 +149,21 @@ class ExplorationPlanner(LeafSystem):
                 ready = ready and self._gp.Eval(context).version >= s.seq
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
-            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt_ahead)
+            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt)
             if ready and quiet:
                 var = self._gp.Eval(context).variance if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
                 s.plan(self._planner, grid.prob, grid.known, var, rng)
         elif s.moving() and settled:
             if new_touch:
-                m = s.on_measured(True, 1.0, 1.0, cell=self._cell_of(touch.p_WC))
+                m = s.on_measured(True, 1.0, 1.0, cell=located or self._cell_of(touch.p_WC))
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
-                last = self._measurement(s.on_measured(True, 1.0, 1.0), h, context)
-            elif felt_ahead:
-                # the joint torques placed it ahead of the pads: the target cell, with
-                # the collision detector's sensor model
+                last = self._measurement(s.on_measured(True, 1.0, 1.0, cell=located), h, context)
+            elif felt:
+                # the joint torques placed it, with the collision detector's sensor model
                 c: HapticReading = self._collision.Eval(context)
-                m = s.on_measured(True, 1.0, 1.0)
+                m = s.on_measured(True, 1.0, 1.0, cell=located)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
                                          c.last_touch.log_p_emp, context.get_time())
             elif ik_failed:
