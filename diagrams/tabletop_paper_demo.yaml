@@ -8,6 +8,7 @@
 name: tabletop_paper_demo
 description: three objects, one hidden from vision (Bohg et al. 2010, Sec. VIII-B)
 duration: 2.0
+random_seed: 0
 plant:
   time_step: 0.001
   contact_model: hydroelastic_with_fallback
@@ -50,6 +51,8 @@ head:
   fixations:
     - point: [0.56, 0.13, 0.80]
     - point: [0.66, -0.13, 0.81]
+touch:
+  seed: 0  # pinned, see exploration.seed
 stereo:
   width: 640
   height: 480
@@ -64,6 +67,9 @@ grid:
   fine_factor: 3
 exploration:
   strategy: stc
+  # pinned, with touch.seed, to the seeds the README's demo figures were measured
+  # with; delete both to derive them from random_seed (sim/seeds.py)
+  seed: 0
   budget: 300
   fingertip_height: 0.02
   reach_radius: 0.78
