@@ -39,7 +39,7 @@ from scenex_drake.core.scenes import make_scene  # noqa: E402
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, default=2, help="synthetic scenes per strategy")
-    parser.add_argument("--strategies", default=",".join(STRATEGIES), help="comma list from stc,u1,u2,u3,random")
+    parser.add_argument("--strategies", default=",".join(STRATEGIES), help="comma list from " + ",".join(STRATEGIES))
     parser.add_argument("--budget", type=int, default=5880, help="measurements per run (benchmark default)")
     parser.add_argument("--intervals", type=int, default=20, help="checkpoint intervals per run")
     parser.add_argument("--seed", type=int, default=0, help="master seed")
