@@ -10,4 +10,6 @@ if ! command -v chromium >/dev/null 2>&1 || ! command -v dot >/dev/null 2>&1; th
       || echo "[setup] warning: could not install chromium/graphviz"
   fi
 fi
+# the house style first (pyproject.toml [tool.ruff]): a lint error fails the run like a test
+ruff check --quiet . || { echo "[test] ruff check failed (run: ruff check .)"; exit 1; }
 exec python -m pytest "$@"

@@ -69,12 +69,12 @@ def write_table(out: Path, res: dict) -> Path:
     lines += ["", "| kernel | GP map AUC (all cells) | AUC on the camera's unknown cells only |", "|---|---|---|"]
     for kernel, k in res["kernels"].items():
         lines.append(f"| {kernel.upper()} | {k['auc']:.4f} ± {k['auc_std']:.4f} | {k['auc_unknown_cells']:.4f} |")
-    lines += ["", "| strategy | measurements made (mean) | stopped: unknown set empty / no reachable unknown cell left / budget | "
-              "OG AUC at end | GP AUC at end |", "|---|---|---|---|---|"]
+    lines += ["", "| strategy | measurements made (mean) | stopped: unknown set empty / no reachable unknown cell "
+              "left / budget | OG AUC at end | GP AUC at end |", "|---|---|---|---|---|"]
     for name, s in res["strategies"].items():
         r = s["stop_reasons"]
-        lines.append(f"| {name} | {s['n_measurements_mean']:.0f} | {r['explored']} / {r['unreachable']} / {r['budget']} | "
-                     f"{s['og_auc_mean'][-1]:.4f} | {s['gp_auc_mean'][-1]:.4f} |")
+        lines.append(f"| {name} | {s['n_measurements_mean']:.0f} | {r['explored']} / {r['unreachable']} / "
+                     f"{r['budget']} | {s['og_auc_mean'][-1]:.4f} | {s['gp_auc_mean'][-1]:.4f} |")
     for key, what in (("gp", "GP-predicted map"), ("og", "occupancy grid")):
         name0 = next(iter(res["strategies"].values()), {}).get(f"measurements_to_{key}_auc")
         if not name0:
@@ -100,12 +100,13 @@ def _band(ax, s, key, label, color, style="-"):
 
 
 def _touches_plot(plt, out: Path, strat: dict) -> Path:
-    """touches_to_gp_auc.png: per strategy and threshold, each scene's first crossing (dots) and the mean-curve one (bar)."""
+    """touches_to_gp_auc.png: per strategy and threshold, each scene's first
+    crossing (dots) and the mean-curve one (bar)."""
     fig, ax = plt.subplots(figsize=(7, 4))
     names = [n for n in strat if strat[n].get("measurements_to_gp_auc")]
     width = 0.8 / max(len(names), 1)
     for i, name in enumerate(names):
-        for j, (thr, c) in enumerate(strat[name]["measurements_to_gp_auc"].items()):
+        for j, c in enumerate(strat[name]["measurements_to_gp_auc"].values()):
             x = j + (i - (len(names) - 1) / 2) * width
             if c["mean_curve"] is not None:
                 ax.bar(x, c["mean_curve"], width * 0.9, color=_colour(name), alpha=0.5,

@@ -276,7 +276,8 @@ def aggregate(config: BenchmarkConfig, scenes: list[dict], wall_s: float | None 
             "gp_auc_mean": gp_mean, "gp_auc_var": gp_var,
             "n_measurements_mean": float(np.mean([r["n_measurements"] for r in runs])),
             "n_plans_mean": float(np.mean([r["n_plans"] for r in runs])),
-            "stop_reasons": {k: sum(r["stop_reason"] == k for r in runs) for k in ("explored", "unreachable", "budget")},
+            "stop_reasons": {k: sum(r["stop_reason"] == k for r in runs)
+                             for k in ("explored", "unreachable", "budget")},
             "unknown_left_mean": float(np.mean([r["unknown_left"] for r in runs])),
             "predict_plan_s_per_measurement": [None if not np.isfinite(x) else float(x) for x in per],
             # first checkpoint at which each scene's curve (and the mean curve) reaches 0.90 / 0.95 / 0.97

@@ -184,7 +184,8 @@ def subdivide_triangles(triangles, corner_pressures, max_edge: float):
         ab = _split_pattern(int(k))  # (k*k, 2)
         c = t[sel, 0][:, None, :] + ab[None, :, :1] * e1[sel][:, None, :] + ab[None, :, 1:] * e2[sel][:, None, :]
         p0 = pr[sel, 0][:, None]
-        p = p0 + ab[None, :, 0] * (pr[sel, 1] - pr[sel, 0])[:, None] + ab[None, :, 1] * (pr[sel, 2] - pr[sel, 0])[:, None]
+        p = (p0 + ab[None, :, 0] * (pr[sel, 1] - pr[sel, 0])[:, None]
+             + ab[None, :, 1] * (pr[sel, 2] - pr[sel, 0])[:, None])
         out_c.append(c.reshape(-1, 3))
         out_p.append(p.ravel())
         out_a.append(np.repeat(area[sel] / (k * k), k * k))

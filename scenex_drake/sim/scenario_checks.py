@@ -355,7 +355,8 @@ def _validate_random(r) -> None:
     _need(r.shapes and not bad, f"random_objects.shapes must be from {', '.join(SHAPES)}, got {r.shapes}")
     for name in ("footprint", "height"):
         lo, hi = _finite_list(getattr(r, name), 2, f"random_objects.{name}")
-        _need(0 < lo <= hi, f"random_objects.{name} must be [min, max] with 0 < min <= max, got {[float(lo), float(hi)]}")
+        _need(0 < lo <= hi,
+              f"random_objects.{name} must be [min, max] with 0 < min <= max, got {[float(lo), float(hi)]}")
     if r.region:
         x0, y0, x1, y1 = _finite_list(r.region, 4, "random_objects.region")
         _need(x1 > x0 and y1 > y0, "random_objects.region must be [xmin, ymin, xmax, ymax] with max > min")

@@ -126,7 +126,8 @@ class GpConfig:
             raise ScenexError(f"GpConfig.squash must be one of {', '.join(SQUASH)}, got {self.squash!r}")
         if self.blas_threads is not None:
             if not _is_int(self.blas_threads) or self.blas_threads < 1:
-                raise ScenexError(f"GpConfig.blas_threads must be a positive integer or None, got {self.blas_threads!r}")
+                raise ScenexError(
+                    f"GpConfig.blas_threads must be a positive integer or None, got {self.blas_threads!r}")
             object.__setattr__(self, "blas_threads", int(self.blas_threads))
         if not isinstance(self.bounds, dict):
             raise ScenexError(f"GpConfig.bounds must be a dict name -> (lo, hi), got {self.bounds!r}")
