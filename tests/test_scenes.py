@@ -82,3 +82,19 @@ def test_load_maps_errors_name_the_problem(tmp_path, case):
     expected = {"missing": "does not exist", "empty": "no .png or .npy", "unreadable": "bad.png",
                 "three_d": "2-D", "all_occupied": "no free cell", "all_free": "no occupied cell"}[case]
     assert expected in msg
+
+
+def test_random_cylinders_keep_their_height_off_their_diameter():
+    """Drake's compliant cylinder mesh degenerates when height = diameter (seed 17
+    of tabletop_random threw in the contact engine); random draws keep clear."""
+    import numpy as np
+
+    from scenex_drake.sim.objects import CYLINDER_DEGENERATE_GAP, _draw_shape
+
+    rng = np.random.default_rng(0)
+    gaps = []
+    for _ in range(3000):
+        r, h = _draw_shape(rng, "cylinder", (0.04, 0.09), (0.03, 0.12))
+        gaps.append(abs(h - 2 * r))
+        assert 0.03 - 1e-12 <= h <= 0.12 + CYLINDER_DEGENERATE_GAP
+    assert min(gaps) >= CYLINDER_DEGENERATE_GAP - 1e-12

@@ -198,13 +198,23 @@ def _random_color(rng: np.random.Generator) -> List[float]:
     return [round(r, 4), round(g, 4), round(b, 4), 1.0]
 
 
+#: random cylinders keep at least this (m) between their height and their diameter
+CYLINDER_DEGENERATE_GAP = 0.004
+
+
 def _draw_shape(rng: np.random.Generator, shape: str, footprint, height) -> List[float]:
     lo, hi = footprint
     h = rng.uniform(*height)
     if shape == "box":
         return [rng.uniform(lo, hi), rng.uniform(lo, hi), h]
     if shape == "cylinder":
-        return [rng.uniform(lo, hi) / 2, h]
+        r = rng.uniform(lo, hi) / 2
+        if abs(h - 2 * r) < CYLINDER_DEGENERATE_GAP:
+            # height = diameter: the medial axis of Drake's compliant cylinder mesh degenerates and the
+            # contact with the table throws ("Cannot instantiate plane from normal"); move the height off it
+            h = 2 * r + CYLINDER_DEGENERATE_GAP if 2 * r + CYLINDER_DEGENERATE_GAP <= height[1] \
+                else 2 * r - CYLINDER_DEGENERATE_GAP
+        return [r, h]
     a, b = rng.uniform(lo, hi) / 2, rng.uniform(lo, hi) / 2
     # c <= min(a, b) keeps the ellipsoid stable on its pole
     return [a, b, min(h / 2, a, b)]
