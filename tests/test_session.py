@@ -85,3 +85,26 @@ def test_unreachable_cells_are_blocked_and_nothing_left_means_done():
     prob[0, 0] = 0.1
     path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
     assert len(path) == 0 and s.done == 1
+
+
+def test_a_contact_beside_the_target_is_charged_there_and_gives_the_target_up():
+    import numpy as np
+
+    from scenex_drake.core.planners import PlannerConfig, make_planner
+    from scenex_drake.core.session import ExplorationSession
+
+    s = ExplorationSession((3, 3), (0, 0), np.ones((3, 3), bool), budget=20)
+    s.plan(make_planner(PlannerConfig("stc")), np.full((3, 3), 0.5), np.zeros((3, 3), bool), None,
+           np.random.default_rng(0))
+    target = s.target_cell()
+    beside = (1, 1) if target != (1, 1) else (1, 0)
+    m = s.on_measured(True, 0.9, 0.1, cell=beside)
+    assert (m.row, m.col) == beside and m.contact
+    assert s.unreachable[target] and not s.unreachable[beside]
+    assert (s.row, s.col) == (0, 0) and s.needs_plan
+    # located in the target itself: the target is the occupied one, nothing given up
+    s2 = ExplorationSession((3, 3), (0, 0), np.ones((3, 3), bool), budget=20)
+    s2.plan(make_planner(PlannerConfig("stc")), np.full((3, 3), 0.5), np.zeros((3, 3), bool), None,
+            np.random.default_rng(0))
+    m2 = s2.on_measured(True, 0.9, 0.1, cell=s2.target_cell())
+    assert not s2.unreachable[m2.row, m2.col]

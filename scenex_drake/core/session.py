@@ -139,14 +139,18 @@ class ExplorationSession:
 
         ``cell`` is where a contact was located (the cell holding the contact
         point), when that is known and is not the arm's own cell; default the
-        target cell.
+        target cell. A contact located beside the target leaves the target
+        unmeasured and excluded (the same way in would meet it again).
         """
         if not self.moving():
             raise RuntimeError("on_measured called with no target cell")
         r, c = self.target_cell()
         if contact and cell is not None:
             cr, cc = int(cell[0]), int(cell[1])
-            if 0 <= cr < self.shape[0] and 0 <= cc < self.shape[1] and (cr, cc) != (self.row, self.col):
+            if 0 <= cr < self.shape[0] and 0 <= cc < self.shape[1] and (cr, cc) not in ((self.row, self.col), (r, c)):
+                # the obstacle is beside the way into the target, not in it: the target stays
+                # unmeasured and is given up, or the same path would meet the same obstacle again
+                self.unreachable[r, c] = True
                 r, c = cr, cc
         self.seq += 1
         self.n_measurements += 1
