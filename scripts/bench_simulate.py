@@ -7,12 +7,23 @@ no perception, planning or touch). Prints wall time, simulated time and
 real-time factor of each, and the cost ratio per simulated second, i.e. what
 the exploration systems add to the physics.
 
+With ``--record`` the closed loop runs as ``scenex simulate`` does by
+default (headless, a localhost Meshcat recording the replay) and the size of
+``recording.html`` is reported; ``--profile FILE`` writes a cProfile of the
+closed loop (view it with ``python -m pstats FILE`` or snakeviz) and prints
+its top entries; ``--repeat N`` times the bare station N times and quotes the
+median (the machine may be shared).
+
 Example:
     python scripts/bench_simulate.py --budget 30
+    python scripts/bench_simulate.py --budget 20 --record --profile out/loop.prof
 """
 
 import argparse
+import cProfile
 import json
+import pstats
+import statistics
 import sys
 import tempfile
 import time
@@ -27,10 +38,18 @@ def main(argv=None) -> int:
                         help="scenario YAML")
     parser.add_argument("--strategy", default="stc", help="exploration strategy")
     parser.add_argument("--budget", type=int, default=30, help="haptic measurements of the closed-loop run")
+    parser.add_argument("--record", action="store_true",
+                        help="record the replay as `scenex simulate` does by default (a localhost Meshcat)")
+    parser.add_argument("--out", default=None, help="keep the closed loop's results in this folder")
+    parser.add_argument("--profile", default=None, metavar="FILE", help="write a cProfile of the closed loop")
+    parser.add_argument("--top", type=int, default=40, help="profile entries printed (by cumulative time)")
+    parser.add_argument("--repeat", type=int, default=1, help="bare-station runs (the median is quoted)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     args = parser.parse_args(argv)
     if args.budget < 1:
         parser.error(f"--budget must be >= 1, got {args.budget}")
+    if args.repeat < 1:
+        parser.error(f"--repeat must be >= 1, got {args.repeat}")
 
     from pydrake.systems.analysis import Simulator
 
@@ -39,31 +58,55 @@ def main(argv=None) -> int:
     from scenex_drake.sim.scenario import load_scenario
     from scenex_drake.sim.station import build_station
 
+    from scenex_drake.sim.meshcat_server import start_meshcat
+
+    profiler = cProfile.Profile() if args.profile else None
+    replay_mb = None
     try:
         scenario = load_scenario(Path(args.scenario))
+        meshcat = start_meshcat(0, "no --record") if args.record else None
         with tempfile.TemporaryDirectory() as tmp:
+            out = args.out or tmp
             print(f"[bench] closed loop, {args.strategy}, budget {args.budget}", file=sys.stderr, flush=True)
-            m = run_exploration(scenario, tmp, strategy=args.strategy, budget=args.budget, meshcat=None,
-                                record=False, progress=False)
+            if profiler is not None:
+                profiler.enable()
+            m = run_exploration(scenario, out, strategy=args.strategy, budget=args.budget, meshcat=meshcat,
+                                record=args.record, progress=False)
+            if profiler is not None:
+                profiler.disable()
+            if args.record:
+                replay_mb = (Path(out) / "recording.html").stat().st_size / 1e6
+        del meshcat
     except ScenexError as exc:
         print(f"bench_simulate: error: {exc}", file=sys.stderr)
         return 2
+    if profiler is not None:
+        profiler.dump_stats(args.profile)
+        if not args.json:
+            pstats.Stats(profiler, stream=sys.stdout).sort_stats("cumulative").print_stats(args.top)
     sim_s = m["sim_time_s"]
-    print(f"[bench] station alone, {sim_s:.1f} s simulated", file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    station = build_station(scenario)
-    context = station.diagram.CreateDefaultContext()
-    station.fix_default_inputs(context)
-    simulator = Simulator(station.diagram, context)
-    simulator.Initialize()
-    t1 = time.perf_counter()
-    simulator.AdvanceTo(sim_s)
-    station_wall = time.perf_counter() - t1
+    walls = []
+    for i in range(args.repeat):
+        print(f"[bench] station alone, {sim_s:.1f} s simulated ({i + 1}/{args.repeat})", file=sys.stderr,
+              flush=True)
+        t0 = time.perf_counter()
+        station = build_station(scenario)
+        context = station.diagram.CreateDefaultContext()
+        station.fix_default_inputs(context)
+        simulator = Simulator(station.diagram, context)
+        simulator.Initialize()
+        t1 = time.perf_counter()
+        simulator.AdvanceTo(sim_s)
+        walls.append(time.perf_counter() - t1)
+    station_wall = statistics.median(walls)
+    n_meas = m["final"]["measurements"]
     rows = {
         "closed_loop": {"wall_s": m["wall_time_s"], "sim_s": sim_s, "rtf": m["real_time_factor"],
-                        "measurements": m["final"]["measurements"], "contacts": m["final"]["contacts"]},
+                        "measurements": n_meas, "contacts": m["final"]["contacts"],
+                        "sim_s_per_measurement": sim_s / n_meas if n_meas else float("nan"),
+                        "replay_mb": replay_mb},
         "station_only": {"wall_s": station_wall, "build_s": t1 - t0, "sim_s": sim_s,
-                         "rtf": sim_s / station_wall if station_wall > 0 else float("nan")},
+                         "rtf": sim_s / station_wall if station_wall > 0 else float("nan"), "runs": walls},
     }
     ratio = (m["wall_time_s"] / sim_s) / (station_wall / sim_s) if sim_s > 0 and station_wall > 0 else float("nan")
     if args.json:
@@ -72,6 +115,8 @@ def main(argv=None) -> int:
     print(f"{'case':<14}{'wall [s]':>10}{'sim [s]':>10}{'RTF':>8}")
     for name, r in rows.items():
         print(f"{name:<14}{r['wall_s']:>10.1f}{r['sim_s']:>10.1f}{r['rtf']:>8.2f}")
+    print(f"simulated seconds per measurement: {rows['closed_loop']['sim_s_per_measurement']:.2f}"
+          + (f"; recording.html {replay_mb:.1f} MB" if replay_mb is not None else ""))
     print(f"closed loop / station-only wall time per simulated second: {ratio:.2f}x "
           f"({rows['closed_loop']['measurements']} measurements, {rows['closed_loop']['contacts']} contacts; "
           "the closed loop's wall time includes building and vision)")

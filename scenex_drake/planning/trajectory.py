@@ -40,6 +40,54 @@ class JointReference:
         self.end_time = float(trajectory.end_time()) if trajectory is not None else self.t_start
         self.q_end = (np.asarray(trajectory.value(self.end_time)).ravel() if trajectory is not None
                       else self.q_start.copy())
+        # sample() is called several times per 1 ms plant step (both controller outputs, the
+        # integrator's stages): the cubic coefficients of each segment are read from the
+        # PiecewisePolynomial once and evaluated in numpy, and the last sample is kept
+        self._zero = np.zeros_like(self.q_start)
+        self._segments: dict[int, tuple[float, np.ndarray]] = {}
+        self._last: tuple[float, tuple] | None = None
+
+    def __deepcopy__(self, memo):
+        return self  # immutable: shared by every copy of a context
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q (rad), v (rad/s), a (rad/s^2)) at time ``t`` (s); the same numbers as
+        :meth:`value`, :meth:`velocity` and :meth:`acceleration`. Do not modify them."""
+        t = float(t)
+        last = self._last
+        if last is not None and last[0] == t:
+            return last[1]
+        if self._traj is None or t <= self.t_start:
+            out = (self.q_start, self._zero, self._zero)
+        elif t >= self.end_time:
+            out = (self.q_end, self._zero, self._zero)
+        else:
+            k = self._traj.get_segment_index(t)
+            seg = self._segments.get(k)
+            if seg is None:
+                seg = self._segments[k] = self._coefficients(k)
+            t0, W = seg
+            h = t - t0
+            qva = np.dot((1.0, h, h * h, h * h * h), W)
+            n = self.q_start.size
+            out = (qva[:n], qva[n: 2 * n], qva[2 * n:])
+        self._last = (t, out)
+        return out
+
+    def _coefficients(self, k: int) -> tuple[float, np.ndarray]:
+        """(start time, W (4, 3n)) of segment k: [1, h, h^2, h^3] @ W = [q, v, a] at
+        h = t - start, from the cubic's coefficients c0..c3."""
+        traj = self._traj
+        n = traj.rows()
+        c = np.zeros((4, n))
+        for i in range(n):
+            coeffs = np.asarray(traj.getPolynomial(k, i, 0).GetCoefficients(), dtype=float)[:4]
+            c[: coeffs.size, i] = coeffs
+        W = np.zeros((4, 3 * n))
+        W[:, :n] = c
+        W[:3, n: 2 * n] = c[1:] * np.array([[1.0], [2.0], [3.0]])
+        W[:2, 2 * n:] = c[2:] * np.array([[2.0], [6.0]])
+        return float(traj.start_time(k)), W
 
     @classmethod
     def hold(cls, q, t: float) -> "JointReference":

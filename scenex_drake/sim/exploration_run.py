@@ -30,6 +30,7 @@ from scenex_drake.plots import save_grid_png
 from scenex_drake.core.gp import GridGP
 from scenex_drake.sim.closed_loop import build_closed_loop, gp_config
 from scenex_drake.sim.run_controls import MeshcatControls, cells_left, expected_total
+from scenex_drake.sim.station import start_recording
 from scenex_drake.sim.vision import observe_scene
 from scenex_drake.systems.messages import PlannerStatus
 
@@ -271,7 +272,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
     ctl = MeshcatControls(live_meshcat, simulator) if live_meshcat is not None else None
     visualizer = _visualizer(loop)
     if meshcat is not None and visualizer is not None:
-        visualizer.StartRecording(False)
+        start_recording(meshcat, live=live_meshcat is not None)  # at a lower frame rate than the live view
     simulator.Initialize()
     if progress:
         follow_cells_left()
@@ -286,8 +287,8 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
         if ctl is not None:
             ctl.close()
     if meshcat is not None and visualizer is not None:
-        visualizer.StopRecording()
-        visualizer.PublishRecording()
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
         if loop.overlay is not None:
             loop.overlay.frame_camera()  # open the replay looking at the table, not from afar
         (out / "recording.html").write_text(meshcat.StaticHtml())

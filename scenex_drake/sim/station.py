@@ -72,6 +72,11 @@ OBJECT_DROP = 0.0005  # m, objects start this far above the table and settle
 # q5 = q7 = 0) the pads then face away from the robot, so facing any direction of
 # motion keeps joint 7 near the middle of its +/-175 deg range
 X_FLANGE_PALM = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+#: frame rate of a recorded replay (frames/s). Drake's visualizer keyframes every
+#: body at every frame, moving or not, so a replay grows with fps x simulated time:
+#: at the live view's 25 Hz the demo's replay was 42 MB; 10 frames/s still shows
+#: a 3 cm sweep in several frames
+RECORD_FPS = 10.0
 
 
 @dataclass
@@ -350,6 +355,14 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, scenario=scenario,
                    iiwa=iiwa, hand=hand, head=head, table=table, objects=objects,
                    object_configs=object_configs, arm_plant=arm_plant)
+
+
+def start_recording(meshcat: Meshcat, live: bool = False, fps: float = RECORD_FPS) -> None:
+    """Starts recording everything published with a time into ``meshcat``
+    (robot, contact forces, overlay) at ``fps`` frames/s, independently of the
+    visualizers' publish period; ``live`` keeps a connected browser updating
+    too. Finish with ``meshcat.StopRecording(); meshcat.PublishRecording()``."""
+    meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=live)
 
 
 def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:

@@ -39,6 +39,11 @@ class _State:
     stopped_at: float = 0.0
     tau_at_stop: tuple = ()
 
+    def __deepcopy__(self, memo):
+        # never changed in place (a change is a new _State), so the copies Drake makes of
+        # the abstract state at every unrestricted update (two per tick) can share it
+        return self
+
 
 class FingertipController(LeafSystem):
     """Drives the arm so that the fingertip reaches the commanded target.
@@ -234,16 +239,18 @@ class FingertipController(LeafSystem):
         """A pad contact or an arm collision that began after the move was planned."""
         return any(now[i] > at_plan[i] or (now[i + 1] and not at_plan[i + 1]) for i in (0, 2))
 
-    # -- outputs
+    # -- outputs (evaluated several times per plant step: one sample serves them all)
     def _calc_desired_state(self, context, output):
-        ref, t = self.reference(context), context.get_time()
-        output.SetFromVector(np.concatenate([ref.value(t), ref.velocity(t)]))
+        q, v, _ = self.reference(context).sample(context.get_time())
+        out = output.get_mutable_value()
+        out[: self._n] = q
+        out[self._n:] = v
 
     def _calc_acceleration(self, context, output):
-        output.SetFromVector(self.reference(context).acceleration(context.get_time()))
+        output.SetFromVector(self.reference(context).sample(context.get_time())[2])
 
     def _calc_position(self, context, output):
-        output.SetFromVector(self.reference(context).value(context.get_time()))
+        output.SetFromVector(self.reference(context).sample(context.get_time())[0])
 
     def _calc_status(self, context, output):
         output.set_value(self._x(context).report)

@@ -45,6 +45,11 @@ class _State:
     last: HapticMeasurement = HapticMeasurement()
     touches_seen: int = 0
 
+    def __deepcopy__(self, memo):
+        # never changed in place (``_update`` copies the session before changing it and
+        # builds a new _State), so Drake's copies at every tick can share it
+        return self
+
 
 class ExplorationPlanner(LeafSystem):
     """Chooses the next measurement path and walks the fingertip along it.
@@ -126,7 +131,14 @@ class ExplorationPlanner(LeafSystem):
         s = x.session
         if s.done or not grid.ready:
             return EventStatus.DidNothing()
-        s = copy.deepcopy(s)
+
+        def mutable() -> ExplorationSession:
+            # copy on first write: most ticks only wait for the arm and change nothing
+            nonlocal s
+            if s is x.session:
+                s = copy.deepcopy(s)
+            return s
+
         last = x.last
         h: HapticReading = self._haptic.Eval(context)
         touch = h.last_touch
@@ -140,7 +152,7 @@ class ExplorationPlanner(LeafSystem):
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
         if s.needs_plan and settled and ik_failed:
-            s.on_unreachable()  # the arm cannot even reach its own cell
+            mutable().on_unreachable()  # the arm cannot even reach its own cell
         elif s.needs_plan:
             ready = grid.version >= s.seq
             if self._planner.needs_variance:
@@ -151,26 +163,26 @@ class ExplorationPlanner(LeafSystem):
             if ready and quiet:
                 var = self._gp.Eval(context).variance if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
-                s.plan(self._planner, grid.prob, grid.known, var, rng)
+                mutable().plan(self._planner, grid.prob, grid.known, var, rng)
         elif s.moving() and settled:
             if new_touch:
-                m = s.on_measured(True, 1.0, 1.0, cell=self._cell_of(touch.p_WC))
+                m = mutable().on_measured(True, 1.0, 1.0, cell=self._cell_of(touch.p_WC))
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
-                last = self._measurement(s.on_measured(True, 1.0, 1.0), h, context)
+                last = self._measurement(mutable().on_measured(True, 1.0, 1.0), h, context)
             elif felt_ahead:
                 # the joint torques placed it ahead of the pads: the target cell, with
                 # the collision detector's sensor model
                 c: HapticReading = self._collision.Eval(context)
-                m = s.on_measured(True, 1.0, 1.0)
+                m = mutable().on_measured(True, 1.0, 1.0)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
                                          c.last_touch.log_p_emp, context.get_time())
             elif ik_failed:
-                s.on_unreachable()
+                mutable().on_unreachable()
             elif blocked:
-                s.on_blocked()
+                mutable().on_blocked()
             elif at_target:
-                last = self._measurement(s.on_measured(False, 1.0, 1.0), h, context)
+                last = self._measurement(mutable().on_measured(False, 1.0, 1.0), h, context)
         # a latched contact stays unread while a move is under way and not yet settled;
         # one that comes while no cell is being measured is no measurement
         seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
