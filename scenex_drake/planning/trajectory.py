@@ -130,12 +130,23 @@ def phase_spline(qs, t_a: float, duration: float, u) -> PiecewisePolynomial | No
 
 
 def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction: float,
-                          tip_speed: float = math.inf) -> JointReference:
+                          tip_speed: float = math.inf, transit_fraction: float | None = None,
+                          transit_tip_speed: float | None = None) -> JointReference:
     """A JointReference through the phases [(qs, tip points), ...] of a move,
-    one after the other from ``t_start``, each timed by ``phase_timing``."""
+    one after the other from ``t_start``, each timed by ``phase_timing``.
+
+    The last phase (the sweep into the target: the haptic measurement) runs at
+    ``speed_fraction`` of the joint limits and at most ``tip_speed`` (m/s);
+    the phases before it (turns in place, lifts, joint-space moves: the finger
+    measures nothing there) at ``transit_fraction`` and ``transit_tip_speed``
+    when given, else at the same limits."""
     traj, t_a = None, float(t_start)
-    for qs, tips in phases:
-        T, u = phase_timing(qs, v_max, speed_fraction, tips, tip_speed)
+    last = len(phases) - 1
+    for k, (qs, tips) in enumerate(phases):
+        transit = k < last
+        frac = transit_fraction if (transit and transit_fraction is not None) else speed_fraction
+        v_tip = transit_tip_speed if (transit and transit_tip_speed is not None) else tip_speed
+        T, u = phase_timing(qs, v_max, frac, tips, v_tip)
         piece = phase_spline(qs, t_a, T, u)
         t_a += T
         if piece is None:

@@ -86,14 +86,20 @@ class FingertipController(LeafSystem):
 
     def __init__(self, ik: FingertipIk, period: float = 0.005, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
-                 block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05):
+                 block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
+                 transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
             period: seconds between target checks.
-            speed_fraction: share of each joint's velocity limit a move may use.
+            speed_fraction: share of each joint's velocity limit the sweep into
+                a target (the haptic measurement) may use.
             tolerance: fingertip distance (m) under which the tip is at its target.
-            tip_speed: peak fingertip speed (m/s) of a move; inf = joint limits only.
+            tip_speed: peak fingertip speed (m/s) of that sweep; inf = joint limits only.
+            transit_speed_fraction: share of the joint velocity limits for the
+                phases before the sweep (turns in place, lifts: nothing is
+                measured there); the turns at a row's end dominated the run time.
+            transit_tip_factor: their peak fingertip speed, in multiples of ``tip_speed``.
             lift_height: how far the finger rises (m) to re-configure the wrist.
             block_distance: fingertip tracking error (m) that counts as blocked; 0 = never.
             settle_time: seconds after a move's end by which the tip must be
@@ -112,11 +118,17 @@ class FingertipController(LeafSystem):
             raise ScenexError(f"ik block_distance must be 0 (off) or > tolerance = {tolerance} m, got {block_distance}")
         if not settle_time > 0:
             raise ScenexError(f"ik settle_time must be > 0 s, got {settle_time}")
+        if not 0 < transit_speed_fraction <= 1:
+            raise ScenexError(f"ik transit_speed_fraction must be in (0, 1], got {transit_speed_fraction}")
+        if not transit_tip_factor >= 1:
+            raise ScenexError(f"ik transit_tip_factor must be >= 1, got {transit_tip_factor}")
         self.set_name("fingertip_controller")
         self.ik = ik
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
         self._grace = float(grace)
+        self._transit = max(float(transit_speed_fraction), self._speed)
+        self._transit_tip = float(transit_tip_factor) * self._tip_speed
         n = self._n = len(ik.arm_joints)
         self._target_in = self.DeclareAbstractInputPort("fingertip_target", abstract_port_model(FingertipTarget()))
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
@@ -205,7 +217,8 @@ class FingertipController(LeafSystem):
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok:
-            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed)
+            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
+                                            self._transit, self._transit_tip)
             report = ControllerStatus(MotionStatus.MOVING, target)
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
