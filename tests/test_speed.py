@@ -1,0 +1,103 @@
+"""The closed loop's speed-ups keep its numbers: the joint reference's one-shot
+sample, transit phases that leave the sweep alone, states shared by Drake's
+copies, and the replay recorded at its own frame rate."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from scenex_drake.core.motion import phase_timing
+from scenex_drake.planning.trajectory import JointReference, reference_from_phases
+
+
+def _two_phase_reference(t_start=1.0, **kwargs):
+    v_max = np.array([1.0, 2.0, 1.5])
+    turn = np.array([[0.0, 0.0, 0.0], [0.1, 0.3, -0.2], [0.2, 0.5, -0.1]])
+    slide = np.array([[0.2, 0.5, -0.1], [0.25, 0.45, 0.0], [0.3, 0.4, 0.05]])
+    tips_turn = np.zeros((3, 3))  # a turn in place: the tip does not move
+    tips_slide = np.array([[0.0, 0.0, 0.0], [0.015, 0.0, 0.0], [0.03, 0.0, 0.0]])
+    phases = [(turn, tips_turn), (slide, tips_slide)]
+    return reference_from_phases(turn[0], t_start, phases, v_max, 0.5, 0.1, **kwargs), phases, v_max
+
+
+def test_sample_matches_value_velocity_acceleration_everywhere():
+    ref, _, _ = _two_phase_reference()
+    assert ref.trajectory.get_number_of_segments() == 4
+    worst = 0.0
+    for t in np.linspace(0.0, ref.end_time + 1.0, 2003):
+        q, v, a = ref.sample(t)
+        worst = max(worst, np.abs(q - ref.value(t)).max(), np.abs(v - ref.velocity(t)).max(),
+                    np.abs(a - ref.acceleration(t)).max())
+        # asked again at the same time: the same numbers
+        assert np.array_equal(ref.sample(t)[0], q)
+    assert worst < 1e-12
+    hold = JointReference.hold([0.1, 0.2], 3.0)
+    q, v, a = hold.sample(5.0)
+    assert q.tolist() == [0.1, 0.2] and v.tolist() == [0.0, 0.0] and a.tolist() == [0.0, 0.0]
+
+
+def test_transit_phases_go_faster_and_the_sweep_keeps_its_timing():
+    slow, phases, v_max = _two_phase_reference()
+    fast, _, _ = _two_phase_reference(transit_fraction=1.0, transit_tip_speed=0.2)
+    T_turn_slow, _ = phase_timing(phases[0][0], v_max, 0.5, phases[0][1], 0.1)
+    T_turn_fast, _ = phase_timing(phases[0][0], v_max, 1.0, phases[0][1], 0.2)
+    T_slide, _ = phase_timing(phases[1][0], v_max, 0.5, phases[1][1], 0.1)
+    assert T_turn_fast == pytest.approx(0.5 * T_turn_slow)
+    assert slow.end_time == pytest.approx(1.0 + T_turn_slow + T_slide)
+    assert fast.end_time == pytest.approx(1.0 + T_turn_fast + T_slide)
+    # the same slide, shifted in time: the sweep (the measurement) is untouched
+    for u in np.linspace(0.0, 1.0, 11):
+        np.testing.assert_allclose(fast.sample(1.0 + T_turn_fast + u * T_slide)[1],
+                                   slow.sample(1.0 + T_turn_slow + u * T_slide)[1], atol=1e-12)
+    # one phase only: it is the sweep, nothing is transit
+    only, _, _ = (reference_from_phases(phases[1][0][0], 0.0, [phases[1]], v_max, 0.5, 0.1, 1.0, 0.2), None, None)
+    assert only.end_time == pytest.approx(T_slide)
+
+
+def test_shared_states_are_not_copied():
+    from scenex_drake.systems import fingertip_controller, planner
+    from scenex_drake.core.session import ExplorationSession
+
+    ref, _, _ = _two_phase_reference()
+    assert copy.deepcopy(ref) is ref
+    x = fingertip_controller._State()
+    assert copy.deepcopy(x) is x
+    s = planner._State(ExplorationSession((2, 3), (0, 0), np.ones((2, 3), bool)), (0, 0))
+    assert copy.deepcopy(s) is s
+
+
+def test_controller_rejects_bad_transit_settings():
+    from scenex_drake.errors import ScenexError
+    from scenex_drake.systems.fingertip_controller import FingertipController
+
+    class _Ik:  # the checks run before the IK is used
+        arm_joints = [None] * 7
+
+    with pytest.raises(ScenexError, match="transit_speed_fraction"):
+        FingertipController(_Ik(), transit_speed_fraction=1.5)
+    with pytest.raises(ScenexError, match="transit_tip_factor"):
+        FingertipController(_Ik(), transit_tip_factor=0.5)
+
+
+def test_start_recording_sets_the_replay_frame_rate():
+    pydrake_geometry = pytest.importorskip("pydrake.geometry")
+    from pydrake.math import RigidTransform
+
+    from scenex_drake.sim.station import start_recording
+
+    try:
+        meshcat = pydrake_geometry.Meshcat(pydrake_geometry.MeshcatParams(host="localhost", port=None))
+    except RuntimeError as exc:
+        pytest.skip(f"no Meshcat here: {exc}")
+    try:
+        meshcat.SetObject("/box", pydrake_geometry.Box(0.1, 0.1, 0.1))
+        start_recording(meshcat, fps=5.0)
+        for k in range(21):  # 25 Hz for 0.8 s
+            meshcat.SetTransform("/box", RigidTransform([0.01 * k, 0.0, 0.0]), 0.04 * k)
+        meshcat.StopRecording()
+        recording = meshcat.get_mutable_recording()
+        assert recording.frames_per_second() == 5.0
+        assert recording.frame(0.8) == 4  # 0.8 s is frame 4 of the replay, not 20
+    finally:
+        del meshcat
