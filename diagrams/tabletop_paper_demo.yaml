@@ -12,6 +12,11 @@ plant:
   time_step: 0.001
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: lagged
+# the only continuous state is the arm controller's integral term; explicit Euler
+# steps it once per 1 ms plant step instead of RK3's three stages, each of which
+# re-evaluated the joint reference (same measurements; ~17 % less CPU in the loop)
+simulator:
+  integration_scheme: explicit_euler
 robot:
   base_position: [0.0, 0.0, 0.75]
   # fingertip 10 cm over the top-left cell centre (0.465, 0.255), finger down, pads facing +x

@@ -73,10 +73,11 @@ OBJECT_DROP = 0.0005  # m, objects start this far above the table and settle
 # motion keeps joint 7 near the middle of its +/-175 deg range
 X_FLANGE_PALM = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
 #: frame rate of a recorded replay (frames/s). Drake's visualizer keyframes every
-#: body at every frame, moving or not, so a replay grows with fps x simulated time:
-#: at the live view's 25 Hz the demo's replay was 42 MB; 10 frames/s still shows
-#: a 3 cm sweep in several frames
-RECORD_FPS = 10.0
+#: body at every frame, moving or not, so a replay grows with fps x simulated time
+#: (about 17 kB per simulated second at 1 frame/s here): at the live view's 25 Hz
+#: the demo's replay was 42 MB. The browser interpolates between keyframes, so the
+#: arm still moves smoothly; a 3 cm sweep (0.375 s) spans two frames
+RECORD_FPS = 5.0
 
 
 @dataclass
