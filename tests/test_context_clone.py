@@ -5,13 +5,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import InitializeParams, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, InitializeParams, Simulator, SimulatorConfig
 
 from scenex_drake.sim.closed_loop import build_closed_loop
 from scenex_drake.sim.scenario import load_scenario
 from scenex_drake.sim.vision import observe_scene
 
 SCENE = Path(__file__).parent / "data" / "small_closed_loop.yaml"
+
+
+def _simulator(diagram, context):
+    """A Simulator with a fixed-step integrator: an error-controlled one (Drake's
+    default RK3) keeps its step-size history in the Simulator, not in the Context,
+    so a fresh Simulator on a clone may sub-step the controller's integral term
+    differently (seen: 6e-13 in one log-odds cell once the turns got faster)."""
+    sim = Simulator(diagram, context)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="explicit_euler", start_time=context.get_time()), sim)
+    return sim
 
 
 def _snapshot(loop, context):
@@ -39,13 +49,13 @@ def test_a_cloned_context_runs_the_same_exploration():
     loop.station.diagram.GetInputPort("head_position").FixValue(
         station_ctx, scenario.head.pan_tilt(scenario.head.fixations[0]))
     observe_scene(diagram, context, loop.station, loop.vision, scenario, progress=False, keep_images=False)
-    original = Simulator(diagram, context)
+    original = _simulator(diagram, context)
     original.Initialize()
     original.AdvanceTo(6.0)
     mid = _snapshot(loop, context)
     assert mid["status"].n_measurements >= 2   # the clone is taken in the middle of the touch phase
     clone_ctx = context.Clone()
-    clone = Simulator(diagram, clone_ctx)
+    clone = _simulator(diagram, clone_ctx)
     clone.Initialize(InitializeParams(suppress_initialization_events=True))  # it is mid-run, not a new start
     original.AdvanceTo(9.0)
     clone.AdvanceTo(9.0)
