@@ -60,10 +60,9 @@ def main(argv=None) -> int:
 
     from scenex_drake.errors import ScenexError
     from scenex_drake.sim.exploration_run import run_exploration
+    from scenex_drake.sim.meshcat_server import start_meshcat
     from scenex_drake.sim.scenario import load_scenario
     from scenex_drake.sim.station import build_station
-
-    from scenex_drake.sim.meshcat_server import start_meshcat
 
     profiler = cProfile.Profile() if args.profile else None
     replay_mb = None

@@ -56,8 +56,8 @@ def test_transit_phases_go_faster_and_the_sweep_keeps_its_timing():
 
 
 def test_shared_states_are_not_copied():
-    from scenex_drake.systems import fingertip_controller, planner
     from scenex_drake.core.session import ExplorationSession
+    from scenex_drake.systems import fingertip_controller, planner
 
     ref, _, _ = _two_phase_reference()
     assert copy.deepcopy(ref) is ref
