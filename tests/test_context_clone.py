@@ -5,13 +5,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import InitializeParams, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, InitializeParams, Simulator, SimulatorConfig
 
 from scenex_drake.sim.closed_loop import build_closed_loop
 from scenex_drake.sim.scenario import load_scenario
 from scenex_drake.sim.vision_sim import run_vision_phase
 
 SCENE = Path(__file__).parent / "data" / "small_closed_loop.yaml"
+
+
+def _simulator(diagram, context):
+    """A Simulator with a fixed-step integrator: an error-controlled one (Drake's
+    default RK3) keeps its step-size history in the Simulator, not in the Context,
+    so a fresh Simulator on a clone may sub-step the controller's integral term
+    differently (seen: 6e-13 in one log-odds cell once the turns got faster)."""
+    sim = Simulator(diagram, context)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="explicit_euler", start_time=context.get_time()), sim)
+    return sim
 
 
 def _snapshot(loop, context):
@@ -36,13 +46,13 @@ def test_a_cloned_context_runs_the_same_exploration():
     diagram = loop.diagram
     context = diagram.CreateDefaultContext()
     run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=False)
-    original = Simulator(diagram, context)
+    original = _simulator(diagram, context)
     original.Initialize()
     original.AdvanceTo(context.get_time() + 6.0)
     mid = _snapshot(loop, context)
     assert mid["status"].n_measurements >= 2   # the clone is taken in the middle of the touch phase
     clone_ctx = context.Clone()
-    clone = Simulator(diagram, clone_ctx)
+    clone = _simulator(diagram, clone_ctx)
     clone.Initialize(InitializeParams(suppress_initialization_events=True))  # it is mid-run, not a new start
     t_end = context.get_time() + 3.0
     original.AdvanceTo(t_end)

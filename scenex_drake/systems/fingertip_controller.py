@@ -43,6 +43,11 @@ class _State:
     stopped_at: float = 0.0
     tau_at_stop: tuple = ()
 
+    def __deepcopy__(self, memo):
+        # never changed in place (a change is a new _State), so the copies Drake makes of
+        # the abstract state at every unrestricted update (two per tick) can share it
+        return self
+
 
 class FingertipController(LeafSystem):
     """Drives the arm so that the fingertip reaches the commanded target.
@@ -87,14 +92,20 @@ class FingertipController(LeafSystem):
 
     def __init__(self, ik: FingertipIk, period: float = 0.005, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
-                 block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05):
+                 block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
+                 transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
             period: seconds between target checks.
-            speed_fraction: share of each joint's velocity limit a move may use.
+            speed_fraction: share of each joint's velocity limit the sweep into
+                a target (the haptic measurement) may use.
             tolerance: fingertip distance (m) under which the tip is at its target.
-            tip_speed: peak fingertip speed (m/s) of a move; inf = joint limits only.
+            tip_speed: peak fingertip speed (m/s) of that sweep; inf = joint limits only.
+            transit_speed_fraction: share of the joint velocity limits for the
+                phases before the sweep (turns in place, lifts: nothing is
+                measured there); the turns at a row's end dominated the run time.
+            transit_tip_factor: their peak fingertip speed, in multiples of ``tip_speed``.
             lift_height: how far the finger rises (m) to re-configure the wrist.
             block_distance: fingertip tracking error (m) that counts as blocked; 0 = never.
             settle_time: seconds after a move's end by which the tip must be
@@ -113,11 +124,17 @@ class FingertipController(LeafSystem):
             raise ScenexError(f"ik block_distance must be 0 (off) or > tolerance = {tolerance} m, got {block_distance}")
         if not settle_time > 0:
             raise ScenexError(f"ik settle_time must be > 0 s, got {settle_time}")
+        if not 0 < transit_speed_fraction <= 1:
+            raise ScenexError(f"ik transit_speed_fraction must be in (0, 1], got {transit_speed_fraction}")
+        if not transit_tip_factor >= 1:
+            raise ScenexError(f"ik transit_tip_factor must be >= 1, got {transit_tip_factor}")
         self.set_name("fingertip_controller")
         self.ik = ik
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
         self._grace = float(grace)
+        self._transit = max(float(transit_speed_fraction), self._speed)
+        self._transit_tip = float(transit_tip_factor) * self._tip_speed
         n = self._n = len(ik.arm_joints)
         self._target_in = self.DeclareAbstractInputPort("fingertip_target", abstract_port_model(FingertipTarget()))
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
@@ -215,7 +232,8 @@ class FingertipController(LeafSystem):
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok:
-            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed)
+            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
+                                            self._transit, self._transit_tip)
             report = ControllerStatus(MotionStatus.MOVING, target)
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
@@ -247,16 +265,18 @@ class FingertipController(LeafSystem):
         """A pad contact or an arm collision that began after the move was planned."""
         return any(now[i] > at_plan[i] or (now[i + 1] and not at_plan[i + 1]) for i in (0, 2))
 
-    # -- outputs
+    # -- outputs (evaluated several times per plant step: one sample serves them all)
     def _calc_desired_state(self, context, output):
-        ref, t = self.reference(context), context.get_time()
-        output.SetFromVector(np.concatenate([ref.value(t), ref.velocity(t)]))
+        q, v, _ = self.reference(context).sample(context.get_time())
+        out = output.get_mutable_value()
+        out[: self._n] = q
+        out[self._n:] = v
 
     def _calc_acceleration(self, context, output):
-        output.SetFromVector(self.reference(context).acceleration(context.get_time()))
+        output.SetFromVector(self.reference(context).sample(context.get_time())[2])
 
     def _calc_position(self, context, output):
-        output.SetFromVector(self.reference(context).value(context.get_time()))
+        output.SetFromVector(self.reference(context).sample(context.get_time())[0])
 
     def _calc_status(self, context, output):
         output.set_value(self._x(context).report)
