@@ -13,12 +13,13 @@ from browser import CHROMIUM, colour_masks, screenshot
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import build_station
 from scenex_drake.systems.meshcat_overlay import MeshcatOverlay
+from scenex_drake.systems.messages import GridBelief, PlannedPath, abstract_port_model
 
 
 def _world_grid(scenario: Scenario) -> GridSpec:
@@ -35,7 +36,7 @@ def _record(html_file, meshcat):
     spec = _world_grid(scenario)
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
-    overlay = builder.AddSystem(MeshcatOverlay(meshcat, spec, scenario.table.height, max_path_output=16,
+    overlay = builder.AddSystem(MeshcatOverlay(meshcat, spec, scenario.table.height,
                                                layers=("grid", "path", "contacts")))
     # left half of the grid known (free, with an occupied block), right half unknown
     rows, cols = spec.shape
@@ -43,16 +44,14 @@ def _record(html_file, meshcat):
     p[rows // 3: rows // 2, cols // 6: cols // 3] = 0.95
     known = np.zeros(spec.shape)
     known[:, : cols // 2] = 1.0
-    grid = builder.AddSystem(ConstantVectorSource(np.concatenate([p.ravel(), known.ravel()])))
-    path = np.full(1 + 2 * 16, -1.0)
-    path[0] = 6
-    path[1:13] = np.column_stack([np.full(6, rows // 2), np.arange(cols // 2, cols // 2 + 6)]).ravel()
-    path_src = builder.AddSystem(ConstantVectorSource(path))
+    grid = builder.AddSystem(ConstantValueSource(abstract_port_model(GridBelief(p, known > 0.5, 0))))
+    cells = np.column_stack([np.full(6, rows // 2), np.arange(cols // 2, cols // 2 + 6)])
+    path_src = builder.AddSystem(ConstantValueSource(abstract_port_model(PlannedPath(cells))))
     builder.Connect(grid.get_output_port(), overlay.GetInputPort("coarse_grid"))
     builder.Connect(path_src.get_output_port(), overlay.GetInputPort("path"))
     q0 = builder.AddSystem(ConstantVectorSource(np.asarray(scenario.robot.iiwa_q0)))
     builder.Connect(q0.get_output_port(), station.diagram.GetInputPort("iiwa_position"))
-    head = builder.AddSystem(ConstantVectorSource(scenario.head.pan_tilt(scenario.head.fixations[0])))
+    head = builder.AddSystem(ConstantVectorSource(scenario.home_pan_tilt()))
     builder.Connect(head.get_output_port(), station.diagram.GetInputPort("head_position"))
     diagram = builder.Build()
 
