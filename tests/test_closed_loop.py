@@ -77,8 +77,8 @@ def test_recording_shows_robot_and_grid_in_a_browser(run, tmp_path):
     assert png.exists(), f"chromium exited {code} without a screenshot: {err[-2000:]}"
     m = colour_masks(png)
     assert m["blue"].sum() > 500, f"{m['blue'].sum()} unknown-blue pixels"
-    # the replay opens framed on the grid: the hand (yellow pads, black fingers) fills the view
-    assert m["yellow"].sum() > 2000, f"{m['yellow'].sum()} pad-yellow pixels"
+    # the replay opens framed on the grid: the hand (black fingers) fills the view; its yellow
+    # pads face the last direction of travel, which may point away from the camera
     assert m["black"].sum() > 5000, f"{m['black'].sum()} finger-black pixels"
     assert m["spread"] > 0.1
 
