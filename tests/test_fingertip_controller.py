@@ -423,3 +423,26 @@ def test_a_deflected_arm_plans_its_next_move_from_where_it_is_and_a_stop_short_i
     assert rig.is_(MotionStatus.MOVING)
     rig.sim.AdvanceTo(end + 0.6)
     assert rig.is_(MotionStatus.BLOCKED) and "blocked" in rig.reason()
+
+
+def test_no_move_before_the_contact_sensors_are_calibrated(scenario):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from ticks import Ticker
+
+    from scenex_drake.systems.messages import HapticReading
+
+    ctrl = FingertipController(fingertip_ik(make_arm_plant(scenario), scenario))
+    ctx = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("iiwa_state").FixValue(ctx, np.concatenate([Q_NOMINAL, np.zeros(7)]))
+    ctrl.GetInputPort("fingertip_target").FixValue(ctx, FingertipTarget((0.55, 0.0, TIP_Z), 0.0))
+    ctrl.GetInputPort("haptic").FixValue(ctx, HapticReading(calibrated=False))
+    ticker = Ticker(ctrl, ctx, 0.005)
+    ticker.tick(4)
+    assert ctrl.GetOutputPort("status").Eval(ctx).status == MotionStatus.IDLE
+    np.testing.assert_allclose(ctrl.GetOutputPort("iiwa_position").Eval(ctx), Q_NOMINAL)
+    ctrl.GetInputPort("haptic").FixValue(ctx, HapticReading(calibrated=True))
+    ticker.tick(1)
+    assert ctrl.GetOutputPort("status").Eval(ctx).status == MotionStatus.MOVING

@@ -82,7 +82,9 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.20, TIP_Z), 0.0))
     sim.Initialize()
     sim.AdvanceTo(0.02)
-    sim.AdvanceTo(max(ctrl.reference(ctx).end_time + 0.3, 1.0))  # at rest; both detectors calibrated
+    # the arm waits for both detectors' calibration, then moves to the start: wait until it is there
+    while status() != MotionStatus.AT_TARGET and root.get_time() < 8.0:
+        sim.AdvanceTo(root.get_time() + 0.05)
     assert status() == MotionStatus.AT_TARGET
     box = station.object_body("box")
     station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform([0.55, 0.20 + 0.015 + 0.012 + 0.03, 0.75 + 0.03]))

@@ -62,7 +62,8 @@ class FingertipController(LeafSystem):
         torque_external: BasicVector(n_arm), the external joint torques (N m;
             optional), to tell where a contact the pads missed was.
 
-    The reflex: a contact that starts during a move (a new confirmed pad
+    The arm does not move before every connected contact sensor is
+    calibrated. The reflex: a contact that starts during a move (a new confirmed pad
     contact, or a new collision on the joint torques) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
     within ``grace`` s is located by the external torques at the stop: when
@@ -177,8 +178,8 @@ class FingertipController(LeafSystem):
         if not x.initialised:
             return self._initialise(context, state)
         target: FingertipTarget = self._target_in.Eval(context)
-        if not target.is_set():
-            return EventStatus.DidNothing()
+        if not target.is_set() or not self._sensing_ready(context):
+            return EventStatus.DidNothing()  # no move before the contact sensing can stop it
         report = x.report
         same = report.about(target)
         if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.TORQUE_CONTACT):
@@ -251,6 +252,11 @@ class FingertipController(LeafSystem):
             return (math.nan,) * 3
         p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
         return tuple(float(v) for v in p_WF - LOCATE_DISTANCE * f_h / np.linalg.norm(f_h))
+
+    def _sensing_ready(self, context) -> bool:
+        """Every connected contact sensor (pads, joint torques) has its noise profile."""
+        return all(port.Eval(context).calibrated for port in (self._haptic_in, self._collision_in)
+                   if port.HasValue(context))
 
     def _contacts(self, context) -> tuple:
         """(pad contacts confirmed so far, pad contact now, arm collisions so far, collision now)."""
