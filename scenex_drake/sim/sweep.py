@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 import time
 from dataclasses import dataclass
@@ -124,7 +125,7 @@ def record_from_metrics(metrics: dict) -> dict:
             return metrics[key]
         return final.get(final_key or key)
 
-    return {
+    return _finite_or_none({
         "vision_og_auc": metrics.get("vision_og_auc"),
         "vision_known_fraction": metrics.get("vision_known_fraction"),
         "final_og_auc": final.get("og_auc"),
@@ -137,7 +138,13 @@ def record_from_metrics(metrics: dict) -> dict:
         "sim_time_s": metrics.get("sim_time_s"),
         "wall_time_s": metrics.get("wall_time_s"),
         "real_time_factor": metrics.get("real_time_factor"),
-    }
+    })
+
+
+def _finite_or_none(record: dict) -> dict:
+    """NaN (an AUC with no occupied or no free cell) as None, the same whether the
+    record comes from a worker's memory or from its metrics.json (strict JSON: null)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in record.items()}
 
 
 def curve_from_metrics(metrics: dict) -> dict:
