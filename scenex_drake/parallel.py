@@ -40,6 +40,16 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def add_backend_arguments(parser, workers_help: str) -> None:
+    """``--workers``, ``--backend`` and ``--ray-address``, as every parallel command takes them."""
+    parser.add_argument("--workers", type=int, default=1, help=workers_help)
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local process pool, or Ray tasks (pip install 'scenex_drake[ray]')")
+    parser.add_argument("--ray-address", default=None,
+                        help="Ray cluster to run on (e.g. auto or ray://HOST:10001); default: a local Ray "
+                             "on localhost, started for the run and stopped afterwards")
+
+
 def check_backend(backend: str, workers: int, ray_address: str | None = None) -> None:
     """Raises a one-line ScenexError for a bad --backend / --workers / --ray-address."""
     if backend not in BACKENDS:

@@ -11,6 +11,7 @@ from pathlib import Path
 from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
 from scenex_drake.outdir import make_out_dir
+from scenex_drake.parallel import add_backend_arguments
 
 HELP = (
     "Run the synthetic benchmark of Sec. VIII-A: scenes of random objects (or your own maps), "
@@ -45,13 +46,7 @@ def add_arguments(parser) -> None:
                         help="measurements between two AUC checkpoints; when not given, budget/50, "
                              f"at most {RECORD_EVERY_MAX} (fine enough to read the touches to an AUC level)")
     parser.add_argument("--seed", type=int, default=0, help="master seed; same seed, same numbers")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="parallel worker processes, or CPUs of a local Ray (one scene each at a time)")
-    parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="local process pool, or Ray tasks (pip install 'scenex_drake[ray]')")
-    parser.add_argument("--ray-address", default=None,
-                        help="Ray cluster to run on (e.g. auto or ray://HOST:10001); default: a local Ray "
-                             "on localhost, started for the run and stopped afterwards")
+    add_backend_arguments(parser, "parallel worker processes, or CPUs of a local Ray (one scene each at a time)")
     parser.add_argument("--out", default="benchmark_out", help="output folder")
     parser.add_argument("--blas-threads", type=int, default=1,
                         help="BLAS threads per process; the GP's matrices are small, and on shared "

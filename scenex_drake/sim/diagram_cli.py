@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 from scenex_drake.errors import ScenexError
+from scenex_drake.sim.scenario_checks import add_set_argument
 
 HELP = ("Build the station (or, with --closed-loop, the whole exploration diagram) of "
         "SCENARIO.yaml and write its system diagram to --out. "
@@ -17,9 +18,7 @@ HELP = ("Build the station (or, with --closed-loop, the whole exploration diagra
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
-                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
-                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
+    add_set_argument(parser)
     parser.add_argument("--out", required=True, help="output file: .svg, .png, .pdf or .dot")
     parser.add_argument("--max-depth", type=int, default=1,
                         help="how many levels of nested diagrams to expand")

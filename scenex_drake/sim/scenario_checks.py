@@ -45,6 +45,13 @@ def read_file(path: Path) -> str:
         raise ScenexError(f"scenario file {path} cannot be read: {exc}") from None
 
 
+def add_set_argument(parser) -> None:
+    """The ``--set KEY=VALUE`` option of every command that loads a scenario (into ``args.overrides``)."""
+    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
+                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
+                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
+
+
 def parse_set(item: str) -> str:
     """YAML text for one ``--set KEY=VALUE``: ``a.b.c=V`` becomes ``{a: {b: {c: V}}}``.
 

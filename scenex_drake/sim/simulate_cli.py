@@ -7,6 +7,7 @@ from pathlib import Path
 from scenex_drake import DIAGRAMS_DIR
 from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
+from scenex_drake.sim.scenario_checks import add_set_argument
 
 HELP = ("Run the multi-modal exploration of Algorithm 1 in Drake: the stereo head looks at the "
         "table (vision), then the arm sweeps one finger over the unknown cells with the chosen "
@@ -20,9 +21,7 @@ DEFAULT_SCENARIO = DIAGRAMS_DIR / "tabletop_paper_demo.yaml"
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
-                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
-                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
+    add_set_argument(parser)
     parser.add_argument("--strategy", choices=STRATEGIES, default=None,
                         help="exploration strategy (default: the scenario's)")
     parser.add_argument("--budget", type=int, default=None,

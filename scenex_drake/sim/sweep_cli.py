@@ -8,6 +8,8 @@ from pathlib import Path
 from scenex_drake import DIAGRAMS_DIR
 from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
+from scenex_drake.parallel import add_backend_arguments
+from scenex_drake.sim.scenario_checks import add_set_argument
 
 HELP = ("Run the closed-loop exploration for every (seed, strategy): the seed sets the scenario's "
         "random_objects.seed; each run builds its own diagram in its own process (or Ray task), "
@@ -26,16 +28,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--strategies", default="stc,u3", help="comma list from " + ",".join(STRATEGIES))
     parser.add_argument("--budget", type=int, default=None,
                         help="haptic measurements per run (default: the scenario's)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario field by its dotted name, value as YAML "
-                             "(e.g. --set exploration.delta=0.8); repeatable")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="runs at once (local processes, or the CPUs of a local Ray)")
-    parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="local process pool, or Ray tasks (pip install 'scenex_drake[ray]')")
-    parser.add_argument("--ray-address", default=None,
-                        help="Ray cluster to run on (e.g. auto or ray://HOST:10001); default: start a "
-                             "local Ray on localhost for the sweep and stop it afterwards")
+    add_set_argument(parser)
+    add_backend_arguments(parser, "runs at once (local processes, or the CPUs of a local Ray)")
     parser.add_argument("--record", action="store_true", help="write each run's recording.html (slower)")
     parser.add_argument("--max-sim-time", type=float, default=None,
                         help="simulated seconds allowed per run (default: from the budget)")
@@ -60,7 +54,7 @@ def run(args) -> int:
     if args.max_sim_time is not None and not args.max_sim_time > 0:
         raise ScenexError(f"--max-sim-time must be > 0 s, got {args.max_sim_time}")
     spec = SweepSpec(scenario=args.scenario, seeds=parse_seeds(args.seeds), strategies=_strategies(args.strategies),
-                     budget=args.budget, overrides=tuple(args.overrides), out=args.out, workers=args.workers,
+                     budget=args.budget, overrides=tuple(args.overrides or ()), out=args.out, workers=args.workers,
                      backend=args.backend, ray_address=args.ray_address, record=args.record,
                      resume=args.resume, max_sim_time=args.max_sim_time)
     n = len(spec.seeds) * len(spec.strategies)

@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from scenex_drake.errors import ScenexError
+from scenex_drake.sim.scenario_checks import add_set_argument
 
 HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding the initial "
         "posture and show it in Meshcat on localhost. Without --record the URL is printed and "
@@ -15,9 +16,7 @@ HELP = ("Build the station of SCENARIO.yaml, simulate DURATION seconds holding t
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (see diagrams/)")
-    parser.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
-                        help="override one scenario field after the file, e.g. --set random_objects.seed=23 "
-                             "--set touch.noise_std=0 (dotted KEY, VALUE parsed as YAML; repeatable)")
+    add_set_argument(parser)
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated seconds; None = the scenario's duration")
     parser.add_argument("--record", metavar="FILE.html", default=None,
