@@ -74,16 +74,24 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
     agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))
     g = scenario.grid
     proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), intr, params.projection))
-    builder.Connect(station.GetOutputPort("left_color_image"), stereo.GetInputPort("left_color_image"))
-    builder.Connect(station.GetOutputPort("right_color_image"), stereo.GetInputPort("right_color_image"))
+    systems = VisionSystems(stereo, segm, agg, proj)
+    connect_vision_chain(builder, station, systems, bool(hidden))
+    return systems
+
+
+def connect_vision_chain(builder: DiagramBuilder, station, systems: VisionSystems, label_masking: bool) -> None:
+    """Station cameras -> stereo -> segmentation -> aggregator / projection, the wires
+    both ways of running vision share (``label_masking``: the hidden objects' pixels)."""
+    stereo, segm, agg, proj = systems.stereo, systems.segmentation, systems.aggregator, systems.projection
+    for side in ("left", "right"):
+        builder.Connect(station.GetOutputPort(f"{side}_color_image"), stereo.GetInputPort(f"{side}_color_image"))
     builder.Connect(station.GetOutputPort("X_WC_left"), stereo.GetInputPort("X_WC_left"))
-    if hidden:
+    if label_masking:
         builder.Connect(station.GetOutputPort("left_label_image"), stereo.GetInputPort("left_label_image"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
     builder.Connect(segm.GetOutputPort("labelled_points"), agg.GetInputPort("labelled_points"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), proj.GetInputPort("stereo_view"))
     builder.Connect(segm.GetOutputPort("label_image"), proj.GetInputPort("label_image"))
-    return VisionSystems(stereo, segm, agg, proj)
 
 
 @dataclass

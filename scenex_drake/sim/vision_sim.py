@@ -29,6 +29,7 @@ from scenex_drake.sim.vision import (
     VisionRun,
     VisionSystems,
     attention_region,
+    connect_vision_chain,
     fixed_looks,
     looks_from_candidates,
     wide_look,
@@ -85,25 +86,17 @@ def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=N
                                          params)
         looks = [wide_look(scenario)]
     seq = builder.AddSystem(FixationSequencer(looks, scenario.home_pan_tilt(), plan, sequencer_params, period))
-    for side in ("left", "right"):
-        builder.Connect(sd.GetOutputPort(f"{side}_color_image"), stereo.GetInputPort(f"{side}_color_image"))
-    builder.Connect(sd.GetOutputPort("X_WC_left"), stereo.GetInputPort("X_WC_left"))
-    if hidden:
-        builder.Connect(sd.GetOutputPort("left_label_image"), stereo.GetInputPort("left_label_image"))
+    systems = VisionSystems(stereo, segm, agg, proj)
+    connect_vision_chain(builder, sd, systems, bool(hidden))
     builder.Connect(seq.GetOutputPort("capture_request"), stereo.GetInputPort("capture_request"))
-    builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
     builder.Connect(stereo.GetOutputPort("sample_count"), segm.GetInputPort("stereo_count"))
     builder.Connect(seq.GetOutputPort("fixation"), segm.GetInputPort("fixation"))
-    builder.Connect(segm.GetOutputPort("labelled_points"), agg.GetInputPort("labelled_points"))
-    builder.Connect(stereo.GetOutputPort("stereo_view"), proj.GetInputPort("stereo_view"))
-    builder.Connect(segm.GetOutputPort("label_image"), proj.GetInputPort("label_image"))
     builder.Connect(segm.GetOutputPort("segment_count"), proj.GetInputPort("segment_count"))
     builder.Connect(seq.GetOutputPort("vision_done"), proj.GetInputPort("vision_done"))
     builder.Connect(sd.GetOutputPort("head_state"), seq.GetInputPort("head_state"))
     builder.Connect(proj.GetOutputPort("view_count"), seq.GetInputPort("view_count"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), seq.GetInputPort("stereo_view"))
     builder.Connect(seq.GetOutputPort("head_position"), sd.GetInputPort("head_position"))
-    systems = VisionSystems(stereo, segm, agg, proj)
     systems.sequencer = seq
     return systems
 
