@@ -78,10 +78,6 @@ class GridEstimator(LeafSystem):
         """The two grids held in ``context`` (a copy, for read-out and tests)."""
         return self._unpack(context.get_discrete_state(self._state).get_value())
 
-    def version(self, context) -> int:
-        """-1 before vision, then the seq of the last applied measurement."""
-        return int(context.get_discrete_state(self._state).get_value()[0])
-
     # -- events -------------------------------------------------------------------
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value()
