@@ -191,6 +191,22 @@ def _assert_slides_in_at_sweep_height(ik, phases, yaw):
         assert abs(wrap_angle(ik.pad_yaw(q) - yaw)) < math.radians(1.0)
 
 
+def test_the_first_move_crosses_above_the_objects_and_comes_straight_down(ik):
+    q0 = Q_NOMINAL
+    p0 = ik.fingertip_pose(q0).translation()
+    target, z_top = np.array([0.62, 0.10, TIP_Z]), TABLE_Z + 0.20
+    assert p0[2] > TIP_Z + 0.05 and np.hypot(*(p0[:2] - target[:2])) > 0.1
+    ok, phases, reason = ik.plan_move(q0, target, 0.3, approach_z=z_top)
+    assert ok, reason
+    rise, across, down = (_tips(ik, qs) for qs, _ in phases)
+    assert np.max(np.abs(rise[:, :2] - p0[:2])) < 1e-3 and rise[-1][2] == pytest.approx(z_top, abs=1e-3)
+    assert np.max(np.abs(across[:, 2] - z_top)) < 1e-3
+    assert np.max(np.abs(down[:, :2] - target[:2])) < 1e-3 and np.linalg.norm(down[-1] - target) < 1e-3
+    # without approach_z, the same move goes down where the tip is and slides across at the sweep height
+    ok, phases, _ = ik.plan_move(q0, target, 0.3)
+    assert ok and np.max(np.abs(_tips(ik, phases[-1][0])[:, 2] - TIP_Z)) < 1e-3
+
+
 def test_a_blocked_turn_is_made_lifted_over_the_start_never_lowered_onto_the_target(scenario):
     ik, q0 = _refusing_ik(scenario, max_turn_z=TIP_Z + 0.05)
     ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)

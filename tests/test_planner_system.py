@@ -32,6 +32,8 @@ class Rig:
             self.ctx, GpPrediction(np.zeros(SPEC.shape), np.ones(SPEC.shape), np.full(SPEC.shape, 0.5), 0))
         self.haptic(QUIET)
         self.ticker = Ticker(self.planner, self.ctx, 0.02, before_each=self._report)
+        assert not self.out("fingertip_target").is_set()  # no target before the first tick with a grid
+        self.tick(1)  # chooses the first cell: nothing is known, so the start posture's
 
     def grid(self, version):
         self.planner.GetInputPort("coarse_grid").FixValue(
@@ -107,6 +109,29 @@ def test_contact_and_ik_failure(rig):
     rig.motion = MotionStatus.IK_FAILED
     rig.tick(3)
     assert rig.out("status").n_unreachable >= 1
+
+
+def test_first_cell_is_put_down_in_from_above_where_vision_saw_free():
+    planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0), np.ones(SPEC.shape, bool),
+                                 fingertip_z=0.77, budget=50, settle_ticks=2)
+    ctx = planner.CreateDefaultContext()
+    prob = np.full(SPEC.shape, 0.2)
+    prob[0, 1] = 0.9                       # an object next to the start posture's cell
+    known = np.ones(SPEC.shape, bool)
+    known[2, 3] = False
+    planner.GetInputPort("coarse_grid").FixValue(ctx, GridBelief(prob, known, 0))
+    planner.GetInputPort("gp_prediction").FixValue(
+        ctx, GpPrediction(np.zeros(SPEC.shape), np.ones(SPEC.shape), np.full(SPEC.shape, 0.5), 0))
+    planner.GetInputPort("haptic").FixValue(ctx, QUIET)
+    planner.GetInputPort("controller_status").FixValue(ctx, ControllerStatus())
+    ticker = Ticker(planner, ctx, 0.02)
+    ticker.tick(1)
+    target = planner.GetOutputPort("fingertip_target").Eval(ctx)
+    # no cell of a 3 x 4 grid has eight known-free neighbours; of those with no occupied
+    # neighbour, (2, 0) is the nearest to the start posture's (0, 0)
+    s = planner.session(ctx)
+    assert target.approach and (s.row, s.col) == (2, 0)
+    np.testing.assert_allclose(target.p_WF, [*SPEC.cell_center(2, 0), 0.77])
 
 
 def test_waits_for_vision_and_calibration(rig):

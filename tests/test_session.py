@@ -108,3 +108,21 @@ def test_a_contact_beside_the_target_is_charged_there_and_gives_the_target_up():
             np.random.default_rng(0))
     m2 = s2.on_measured(True, 0.9, 0.1, cell=s2.target_cell())
     assert not s2.unreachable[m2.row, m2.col]
+
+
+def test_choose_start_prefers_a_cell_inside_known_free_space():
+    s = ExplorationSession((6, 6), (0, 0), np.ones((6, 6), bool))
+    prob, known = np.full((6, 6), 0.2), np.ones((6, 6), bool)
+    prob[0, 1] = 0.9                 # an object beside the start posture's cell
+    known[4:, 4:] = False
+    # the nearest cell whose eight neighbours are all on the grid and known free
+    assert s.choose_start(prob, known) == (2, 1)  # (1, 1) and (1, 2) neighbour the object
+    s2 = ExplorationSession((6, 6), (0, 0), np.ones((6, 6), bool))
+    assert s2.choose_start(np.full((6, 6), 0.5), np.zeros((6, 6), bool)) == (0, 0)  # nothing known: stay
+
+
+def test_blocked_on_the_way_to_its_own_cell_moves_the_arm_cell():
+    s = ExplorationSession((3, 3), (1, 1), np.ones((3, 3), bool))
+    s.on_blocked()                   # the first move, to its own cell, was stopped
+    assert s.unreachable[1, 1] and s.n_blocked == 1 and (s.row, s.col) != (1, 1)
+    assert abs(s.row - 1) + abs(s.col - 1) == 1 and not s.done

@@ -170,13 +170,58 @@ class ExplorationSession:
 
     def on_blocked(self) -> None:
         """The arm was stopped on its way into the target cell, by contact
-        the tactile pads cannot feel: exclude the cell, stay, re-plan."""
-        if not self.moving():
-            raise RuntimeError("on_blocked called with no target cell")
+        the tactile pads cannot feel: exclude the cell, stay, re-plan. When
+        the target was the arm's own cell, its cell moves as in
+        :meth:`on_unreachable`."""
         r, c = self.target_cell()
         self.unreachable[r, c] = True
         self.n_blocked += 1
         self.needs_plan = 1
+        if (r, c) == (self.row, self.col):
+            # stopped on the way to its own cell (the first move): no plan can start from there
+            self._move_off(r, c)
+
+    def choose_start(self, prob, known, occupied_threshold=0.5) -> tuple[int, int]:
+        """Moves the arm's cell, before its first move, to a cell it can be put down in.
+
+        The finger is lowered into its first cell from above, where vision
+        alone says what is there: the cell chosen is the one nearest the
+        current cell (the start posture's) that is reachable and known free,
+        preferring one whose eight neighbours are known free too (the hand is
+        wider than a cell), then one with no known-occupied neighbour, then
+        any known-free cell; with none, the cell stays. Returns the cell.
+        """
+        prob = np.asarray(prob, dtype=float).reshape(self.shape)
+        known = np.asarray(known, bool).reshape(self.shape)
+        occupied = known & (prob > occupied_threshold)
+        free = known & ~occupied & ~self.unreachable
+        pad = np.pad(~free, 1, constant_values=True)
+        pad_occ = np.pad(occupied, 1, constant_values=False)
+        rows, cols = self.shape
+        ring_not_free = np.zeros(self.shape, bool)
+        ring_occupied = np.zeros(self.shape, bool)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                ring_not_free |= pad[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+                ring_occupied |= pad_occ[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+        here = np.array([self.row, self.col])
+        for candidates in (free & ~ring_not_free, free & ~ring_occupied, free):
+            cells = np.argwhere(candidates)
+            if len(cells):
+                d = np.hypot(*(cells - here).T)
+                self.row, self.col = (int(v) for v in cells[np.argmin(d)])
+                break
+        return self.row, self.col
+
+    def _move_off(self, r: int, c: int) -> None:
+        """The arm's own cell (r, c) cannot be reached: its cell becomes the
+        nearest cell not yet found unreachable; with none left the session is done."""
+        free = np.argwhere(~self.unreachable)
+        if len(free) == 0:
+            self.done = 1
+            return
+        d = np.abs(free - np.array([r, c])).sum(axis=1)
+        self.row, self.col = (int(v) for v in free[np.argmin(d)])
 
     def on_unreachable(self) -> None:
         """IK failed for the target cell: exclude it and re-plan.
@@ -190,9 +235,4 @@ class ExplorationSession:
         self.n_unreachable += 1
         self.needs_plan = 1
         if (r, c) == (self.row, self.col):
-            free = np.argwhere(~self.unreachable)
-            if len(free) == 0:
-                self.done = 1
-                return
-            d = np.abs(free - np.array([r, c])).sum(axis=1)
-            self.row, self.col = (int(v) for v in free[np.argmin(d)])
+            self._move_off(r, c)

@@ -226,9 +226,17 @@ class FingertipIk:
         return True, qs, ""
 
     def plan_move(self, q_now, p_WF, yaw: float, lift_height: float = 0.15,
-                  max_step: float = 0.01, max_yaw_step: float = math.radians(10.0)) -> tuple[bool, list, str]:
+                  max_step: float = 0.01, max_yaw_step: float = math.radians(10.0),
+                  approach_z: float | None = None) -> tuple[bool, list, str]:
         """Phases of a move from ``q_now`` to the fingertip at ``p_WF`` facing
         ``yaw`` (see the module docstring for the three plans).
+
+        With ``approach_z`` (world z, m) and the tip above the target, the
+        target is reached from above instead: up to ``approach_z`` (clear of
+        every object), across, then straight down onto it. That is for placing
+        the finger in a cell it does not measure (the first move from the
+        start posture, which would otherwise slide through whatever stands
+        between); it falls back to the plans below when the wrist cannot make it.
 
         Returns:
             (ok, phases, reason); each phase is (qs (m x n), tip points
@@ -247,6 +255,13 @@ class FingertipIk:
             return (np.vstack([q_from, *qs]), np.vstack([self.fingertip_pose(q_from).translation(),
                                                          *[p for p, _ in poses]]))
 
+        if approach_z is not None and p0[2] > p_WF[2] + 0.005:
+            # straight down when already over the target, else across above every object
+            over = math.hypot(p0[0] - p_WF[0], p0[1] - p_WF[1]) < 0.02
+            z_top = p0[2] if over else max(float(approach_z), p0[2])
+            ok, phases = self._plan_from_above(q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
+            if ok:
+                return True, [phase(q_from, qs, poses) for q_from, qs, poses in phases], ""
         if abs(p0[2] - p_WF[2]) > max(2.0 * self.position_tolerance, 1e-3):
             # off the sweep height (the start pose, or stopped in a lifted phase): first
             # straight up or down where the tip is, so the move into the target stays level
@@ -310,6 +325,26 @@ class FingertipIk:
                               phase(q_lift[-1], q_lift[-2::-1] + [q_back[-1]], lower),
                               phase(q_back[-1], slide_qs, slide)], ""
         return False, [], reason or "no lifted re-configuration reaches the target's slide"
+
+    def _plan_from_above(self, q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step):
+        """(ok, [(q_from, qs, poses)]) of rise to ``z_top``, across (turning to
+        ``yaw``, the short way or the long way round), straight down onto ``p_WF``."""
+        top0, top1 = np.array([p0[0], p0[1], z_top]), np.array([p_WF[0], p_WF[1], z_top])
+        rise = cartesian_waypoints(p0, yaw0, top0, yaw0, max_step, max_yaw_step)
+        ok, q_rise, _ = self.solve_chain(q_now, rise)
+        if not ok:
+            return False, []
+        for long_way in (False, True):
+            across = cartesian_waypoints(top0, yaw0, top1, yaw, max_step, max_yaw_step, max_count=80,
+                                         long_way=long_way)
+            ok, q_across, _ = self.solve_chain(q_rise[-1], across)
+            if not ok:
+                continue
+            down = cartesian_waypoints(top1, yaw, p_WF, yaw, max_step, max_yaw_step)
+            ok, q_down, _ = self.solve_chain(q_across[-1], down)
+            if ok:
+                return True, [(q_now, q_rise, rise), (q_rise[-1], q_across, across), (q_across[-1], q_down, down)]
+        return False, []
 
     def _solve_once(self, p_WF, R_WF, q_cost, q_seed) -> IkResult:
         plant, W = self.plant, self.plant.world_frame()

@@ -198,6 +198,9 @@ def _random_color(rng: np.random.Generator) -> List[float]:
     return [round(r, 4), round(g, 4), round(b, 4), 1.0]
 
 
+#: random ellipsoids' vertical semi-axis is at most this times the shorter horizontal one
+ELLIPSOID_POLE_RATIO = 0.8
+
 #: random cylinders keep at least this (m) between their height and their diameter
 CYLINDER_DEGENERATE_GAP = 0.004
 
@@ -216,8 +219,9 @@ def _draw_shape(rng: np.random.Generator, shape: str, footprint, height) -> List
                 else 2 * r - CYLINDER_DEGENERATE_GAP
         return [r, h]
     a, b = rng.uniform(lo, hi) / 2, rng.uniform(lo, hi) / 2
-    # c <= min(a, b) keeps the ellipsoid stable on its pole
-    return [a, b, min(h / 2, a, b)]
+    # resting on its pole, an ellipsoid is stable only if its vertical semi-axis is the shortest;
+    # with c = min(a, b) it is a spheroid rolling on its round side at the least touch
+    return [a, b, min(h / 2, ELLIPSOID_POLE_RATIO * min(a, b))]
 
 
 def generate_objects(spec: RandomObjectsConfig, area: PlacementArea, existing) -> List[ObjectConfig]:

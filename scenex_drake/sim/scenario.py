@@ -237,6 +237,10 @@ class ExplorationConfig:
             finger's side or back, which has no pads); it stops and the cell
             is left unmeasured. 0 = never, else >= 5 mm (free motion lags
             up to ~2 mm).
+        approach_height: height over the table top (m) at which the finger
+            crosses from the start posture to its first cell, above every
+            object, before it is lowered into that cell (which vision saw free);
+            must exceed ``fingertip_height``.
     """
 
     strategy: str = "stc"
@@ -254,6 +258,7 @@ class ExplorationConfig:
     speed: float = 0.15
     joint_speed_fraction: float = 0.5
     block_distance: float = 0.01
+    approach_height: float = 0.20
 
 
 @dataclass

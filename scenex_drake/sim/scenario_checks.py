@@ -329,6 +329,9 @@ def validate(sc) -> None:
     _need(e.block_distance == 0 or e.block_distance >= 0.005,
           "exploration.block_distance must be 0 (off) or >= 0.005 m (the fingertip lags up to ~2 mm "
           f"in free motion), got {e.block_distance}")
+    _need(e.approach_height > e.fingertip_height,
+          f"exploration.approach_height must exceed fingertip_height = {e.fingertip_height} m, "
+          f"got {e.approach_height}")
     _need(0 < e.joint_speed_fraction <= 1,
           f"exploration.joint_speed_fraction must be in (0, 1], got {e.joint_speed_fraction}")
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")

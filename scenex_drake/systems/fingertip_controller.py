@@ -94,7 +94,8 @@ class FingertipController(LeafSystem):
     def __init__(self, ik: FingertipIk, period: float = 0.005, speed_fraction: float = 0.5,
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
                  block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
-                 transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0):
+                 transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0,
+                 approach_z: float | None = None):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -113,6 +114,9 @@ class FingertipController(LeafSystem):
                 within ``tolerance`` of the target, else it is blocked.
             grace: seconds a reflex stop waits for a pad contact before it
                 counts as blocked.
+            approach_z: world height (m) above every object at which a target
+                marked ``approach`` is crossed to from above; None = slide
+                to it at the sweep height like any other.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -134,6 +138,7 @@ class FingertipController(LeafSystem):
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
         self._grace = float(grace)
+        self._approach_z = None if approach_z is None else float(approach_z)
         self._transit = max(float(transit_speed_fraction), self._speed)
         self._transit_tip = float(transit_tip_factor) * self._tip_speed
         n = self._n = len(ik.arm_joints)
@@ -229,7 +234,8 @@ class FingertipController(LeafSystem):
         # a stopped or deflected arm starts its next move from where it is
         q_now = q_meas if lag > self._tol else q_cmd
         try:
-            ok, phases, reason = self.ik.plan_move(q_now, np.asarray(target.p_WF), target.yaw, self._lift)
+            ok, phases, reason = self.ik.plan_move(q_now, np.asarray(target.p_WF), target.yaw, self._lift,
+                                                   approach_z=self._approach_z if target.approach else None)
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok:

@@ -152,10 +152,13 @@ class FingertipTarget:
     Attributes:
         p_WF: fingertip position in world (m), NaN while there is none.
         yaw: direction of travel about world +z (rad); the pads face it.
+        approach: the target is a cell to place the finger in, not to measure
+            (the arm's first cell): reach it from above, clear of the objects.
     """
 
     p_WF: tuple = (math.nan, math.nan, math.nan)
     yaw: float = 0.0
+    approach: bool = False
 
     def is_set(self) -> bool:
         return all(math.isfinite(v) for v in self.p_WF)
@@ -165,7 +168,7 @@ class FingertipTarget:
             return False
         d = float(np.max(np.abs(np.subtract(self.p_WF, other.p_WF))))
         dyaw = math.remainder(self.yaw - other.yaw, 2.0 * math.pi)
-        return d < tol and abs(dyaw) < yaw_tol
+        return d < tol and abs(dyaw) < yaw_tol and self.approach == other.approach
 
 
 class MotionStatus(enum.Enum):

@@ -35,8 +35,9 @@ def reachable_cells(spec: GridSpec, p_WB_xy, reach_radius: float, min_radius: fl
 @dataclass(frozen=True)
 class _State:
     """The planner's state: the session book-keeping (Algorithm 1), the cell
-    the finger is sent to with its yaw, ticks since that target was set, and
-    the last measurement taken."""
+    the finger is sent to with its yaw, ticks since that target was set, the
+    last measurement taken, whether the first cell has been chosen (after
+    vision) and whether the finger has been put down in it."""
 
     session: ExplorationSession
     target_cell: tuple
@@ -44,6 +45,8 @@ class _State:
     age: int = 0
     last: HapticMeasurement = HapticMeasurement()
     touches_seen: int = 0
+    started: bool = False
+    placed: bool = False
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -121,8 +124,10 @@ class ExplorationPlanner(LeafSystem):
         return copy.deepcopy(self._x(context).session)
 
     def _target(self, x: _State) -> FingertipTarget:
+        if not x.started:
+            return FingertipTarget()  # the arm waits for vision to say where it can be put down
         px, py = self._spec.cell_center(*x.target_cell)
-        return FingertipTarget((float(px), float(py), self._z), float(x.yaw))
+        return FingertipTarget((float(px), float(py), self._z), float(x.yaw), approach=not x.placed)
 
     # -- the loop -------------------------------------------------------------------
     def _update(self, context, state):
@@ -139,7 +144,14 @@ class ExplorationPlanner(LeafSystem):
                 s = copy.deepcopy(s)
             return s
 
+        if not x.started:
+            s = copy.deepcopy(s)
+            cell = s.choose_start(grid.prob, grid.known)
+            state.get_mutable_abstract_state(self._state).set_value(replace(
+                x, session=s, target_cell=cell, age=0, started=True))
+            return EventStatus.Succeeded()
         last = x.last
+        placed = x.placed
         h: HapticReading = self._haptic.Eval(context)
         touch = h.last_touch
         new_touch = touch.count > x.touches_seen  # latched: none is lost between two of our ticks
@@ -153,8 +165,12 @@ class ExplorationPlanner(LeafSystem):
         located = self._cell_of(ctrl.p_WC) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
+        if not placed and at_target:
+            placed = True
         if s.needs_plan and settled and ik_failed:
             mutable().on_unreachable()  # the arm cannot even reach its own cell
+        elif s.needs_plan and not placed and (blocked or felt):
+            mutable().on_blocked()  # stopped on the way down into its first cell: another one
         elif s.needs_plan:
             ready = grid.version >= s.seq
             if self._planner.needs_variance:
@@ -192,9 +208,9 @@ class ExplorationPlanner(LeafSystem):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            new = _State(s, cell, yaw, 0, last, seen)
+            new = _State(s, cell, yaw, 0, last, seen, True, placed)
         else:
-            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=seen)
+            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=seen, placed=placed)
         state.get_mutable_abstract_state(self._state).set_value(new)
         return EventStatus.Succeeded()
 
