@@ -126,3 +126,21 @@ def test_blocked_on_the_way_to_its_own_cell_moves_the_arm_cell():
     s.on_blocked()                   # the first move, to its own cell, was stopped
     assert s.unreachable[1, 1] and s.n_blocked == 1 and (s.row, s.col) != (1, 1)
     assert abs(s.row - 1) + abs(s.col - 1) == 1 and not s.done
+
+
+def test_a_walled_off_unknown_region_is_reached_by_a_hop_not_the_end():
+    # a wall of known-occupied cells across the grid; unknown cells only beyond it
+    shape = (5, 7)
+    prob, known = np.full(shape, 0.2), np.ones(shape, bool)
+    prob[:, 3] = 0.9
+    known[:, 5:] = False
+    s = ExplorationSession(shape, (2, 0), np.ones(shape, bool))
+    path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    assert len(path) == 0 and not s.done and s.needs_plan and s.n_hops == 1
+    assert (s.row, s.col) == (2, 4)  # the free cell beside the unknown ones nearest the arm
+    path = s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))
+    assert len(path) > 0 and {tuple(c) for c in path} >= {(r, c) for r in range(5) for c in (5, 6)}
+    # nothing unknown left anywhere: the end
+    s2 = ExplorationSession(shape, (2, 0), np.ones(shape, bool))
+    s2.plan(make_planner(PlannerConfig("stc")), prob, np.ones(shape, bool), None, np.random.default_rng(0))
+    assert s2.done and s2.n_hops == 0

@@ -18,6 +18,11 @@ One step of Algorithm 1 maps onto the methods as follows:
 * ``on_blocked()``: the arm was stopped on its way into the target by an
   object the pads do not face (the finger's side or back): no measurement,
   the cell is excluded as unreachable, and the arm stays in its cell.
+
+A real finger can also be lifted: ``choose_start`` puts the arm's first cell
+where vision saw free space, and when objects wall the arm's part of the
+table off from the unknown cells left, ``plan`` hops to a free cell beside
+them (``hop``) instead of ending.
 """
 
 from __future__ import annotations
@@ -26,11 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenex_drake.core.gridpaths import grid_graph, reachable_from
 from scenex_drake.errors import ScenexError
 
 # scalar slots of the state vector, in order
 _SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_contacts",
-            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked")
+            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops")
 
 
 @dataclass
@@ -72,7 +78,7 @@ class ExplorationSession:
         self.row, self.col = r, c
         self.path_len = self.path_idx = 0
         self.seq = self.n_measurements = self.n_contacts = self.n_replans = self.n_unreachable = 0
-        self.n_blocked = 0
+        self.n_blocked = self.n_hops = 0
         self.needs_plan = 1
         self.done = 0
 
@@ -115,7 +121,11 @@ class ExplorationSession:
         path = path.reshape(-1, 2)[: self.max_path]
         self.n_replans += 1
         if len(path) == 0:
-            self.done, self.path_len, self.path_idx = 1, 0, 0
+            self.path_len, self.path_idx = 0, 0
+            if self.hop(np.asarray(prob).reshape(self.shape), known):
+                self.needs_plan = 1
+            else:
+                self.done = 1
             return path
         self.path[: len(path)] = path
         self.path_len, self.path_idx = len(path), 0
@@ -181,18 +191,33 @@ class ExplorationSession:
             # stopped on the way to its own cell (the first move): no plan can start from there
             self._move_off(r, c)
 
-    def choose_start(self, prob, known, occupied_threshold=0.5) -> tuple[int, int]:
-        """Moves the arm's cell, before its first move, to a cell it can be put down in.
-
-        The finger is lowered into its first cell from above, where vision
-        alone says what is there: the cell chosen is the one nearest the
-        current cell (the start posture's) that is reachable and known free,
-        preferring one whose eight neighbours are known free too (the hand is
-        wider than a cell), then one with no known-occupied neighbour, then
-        any known-free cell; with none, the cell stays. Returns the cell.
-        """
+    def hop(self, prob, known, occupied_threshold=0.5) -> bool:
+        """No path from the arm's cell reaches an unknown cell, but unknown
+        cells are left in another part of the free space (walled off by
+        objects): the arm's cell moves to a known-free cell beside the
+        nearest of them, which the finger is lifted over to and lowered into
+        (see :meth:`choose_start`). Returns False when there is none."""
         prob = np.asarray(prob, dtype=float).reshape(self.shape)
         known = np.asarray(known, bool).reshape(self.shape)
+        blocked = self.blocked(prob, known, occupied_threshold)
+        reach = reachable_from(grid_graph(~blocked), self.shape, (self.row, self.col))
+        left = ~known & ~blocked & ~reach
+        if not left.any():
+            return False
+        beside = np.zeros(self.shape, bool)
+        beside[1:, :] |= left[:-1, :]
+        beside[:-1, :] |= left[1:, :]
+        beside[:, 1:] |= left[:, :-1]
+        beside[:, :-1] |= left[:, 1:]
+        here = (self.row, self.col)
+        if self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
+            return False
+        self.n_hops += 1
+        return True
+
+    def _nearest_clear(self, prob, known, allowed, occupied_threshold) -> tuple[int, int]:
+        """Sets the arm's cell to the nearest ``allowed`` known-free cell, by
+        the preference of :meth:`choose_start`; unchanged when there is none."""
         occupied = known & (prob > occupied_threshold)
         free = known & ~occupied & ~self.unreachable
         pad = np.pad(~free, 1, constant_values=True)
@@ -205,6 +230,7 @@ class ExplorationSession:
                 ring_not_free |= pad[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
                 ring_occupied |= pad_occ[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
         here = np.array([self.row, self.col])
+        free &= allowed
         for candidates in (free & ~ring_not_free, free & ~ring_occupied, free):
             cells = np.argwhere(candidates)
             if len(cells):
@@ -212,6 +238,20 @@ class ExplorationSession:
                 self.row, self.col = (int(v) for v in cells[np.argmin(d)])
                 break
         return self.row, self.col
+
+    def choose_start(self, prob, known, occupied_threshold=0.5) -> tuple[int, int]:
+        """Moves the arm's cell, before its first move, to a cell it can be put down in.
+
+        The finger is lowered into its first cell from above, where vision
+        alone says what is there: the cell chosen is the one nearest the
+        current cell (the start posture's) that is reachable and known free,
+        preferring one whose eight neighbours are known free too (the hand is
+        wider than a cell), then one with no known-occupied neighbour, then
+        any known-free cell; with none, the cell stays. Returns the cell.
+        """
+        prob = np.asarray(prob, dtype=float).reshape(self.shape)
+        known = np.asarray(known, bool).reshape(self.shape)
+        return self._nearest_clear(prob, known, np.ones(self.shape, bool), occupied_threshold)
 
     def _move_off(self, r: int, c: int) -> None:
         """The arm's own cell (r, c) cannot be reached: its cell becomes the

@@ -231,12 +231,13 @@ class FingertipIk:
         """Phases of a move from ``q_now`` to the fingertip at ``p_WF`` facing
         ``yaw`` (see the module docstring for the three plans).
 
-        With ``approach_z`` (world z, m) and the tip above the target, the
-        target is reached from above instead: up to ``approach_z`` (clear of
-        every object), across, then straight down onto it. That is for placing
-        the finger in a cell it does not measure (the first move from the
-        start posture, which would otherwise slide through whatever stands
-        between); it falls back to the plans below when the wrist cannot make it.
+        With ``approach_z`` (world z, m), the target is reached from above
+        instead (unless the tip is already there): up to ``approach_z`` (clear
+        of every object), across, then straight down onto it. That is for
+        placing the finger in a cell it does not measure (the first move from
+        the start posture, or a hop to another part of the table), which a
+        slide would reach through whatever stands between; it falls back to
+        the plans below when the wrist cannot make it.
 
         Returns:
             (ok, phases, reason); each phase is (qs (m x n), tip points
@@ -255,9 +256,9 @@ class FingertipIk:
             return (np.vstack([q_from, *qs]), np.vstack([self.fingertip_pose(q_from).translation(),
                                                          *[p for p, _ in poses]]))
 
-        if approach_z is not None and p0[2] > p_WF[2] + 0.005:
+        over = math.hypot(p0[0] - p_WF[0], p0[1] - p_WF[1]) < 0.02
+        if approach_z is not None and (p0[2] > p_WF[2] + 0.005 or not over):
             # straight down when already over the target, else across above every object
-            over = math.hypot(p0[0] - p_WF[0], p0[1] - p_WF[1]) < 0.02
             z_top = p0[2] if over else max(float(approach_z), p0[2])
             ok, phases = self._plan_from_above(q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
             if ok:

@@ -48,7 +48,7 @@ def add_touch(builder: DiagramBuilder, station, touch: TouchConfig | None = None
     detector = builder.AddSystem(ContactDetector(
         {p.name: p.rows * p.cols for p in pads}, period=period, n_calibration=touch.calibration_frames,
         config=haptic or haptic_config(touch), min_consecutive=touch.consecutive_frames,
-        pad_frames=tactile.pad_frames(), pad_grids=[p.grid for p in pads]))
+        pad_frames=tactile.pad_frames(), pad_grids=[p.grid for p in pads], indexed=True))
     for p in pads:
         builder.Connect(tactile.GetOutputPort(f"{p.name}_pressure"), detector.GetInputPort(f"{p.name}_pressure"))
     builder.Connect(tactile.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
@@ -71,7 +71,7 @@ def add_collision_sensing(builder: DiagramBuilder, station, touch: TouchConfig |
     detector = builder.AddSystem(ContactDetector(
         {"torque_external": 7}, period=period, n_calibration=touch.calibration_frames,
         config=haptic_config(touch), min_consecutive=touch.consecutive_frames,
-        name="collision_detector", port_suffix=""))
+        name="collision_detector", port_suffix="", indexed=True))
     builder.Connect(sensor.GetOutputPort("torque_external"), detector.GetInputPort("torque_external"))
     builder.Connect(sensor.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
     return sensor, detector

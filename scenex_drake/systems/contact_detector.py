@@ -38,7 +38,8 @@ class ContactDetector(LeafSystem):
     Input ports:
         <name>_pressure: BasicVector(k_i), pad i's taxel frame (Pa).
         sample_index: BasicVector(1), the frames' sample index (the
-            TactileArray's); unconnected: the time in periods.
+            TactileArray's); unconnected: the time in periods (and then
+            ``indexed`` must be False).
         body_poses: list of RigidTransform X_WB per BodyIndex (optional), to
             locate a contact in world.
 
@@ -68,6 +69,7 @@ class ContactDetector(LeafSystem):
         pad_grids=None,
         name: str = "contact_detector",
         port_suffix: str = "_pressure",
+        indexed: bool = False,
     ):
         """
         Args:
@@ -91,6 +93,10 @@ class ContactDetector(LeafSystem):
             port_suffix: input port ``<pad><suffix>``; the same test serves
                 other signals, e.g. the arm's external joint torques
                 (``{"torque_external": 7}``, suffix ``""``) as a collision detector.
+            indexed: ``sample_index`` will be connected (to the sampler of the
+                frames). The outputs then change only with the frames and this
+                system's state, not with time: they are not recomputed at
+                every step of the plant in between.
         """
         super().__init__()
         self.set_name(name)
@@ -112,6 +118,7 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"contact detector calibration_start must be >= 0 s, got {calibration_start!r}")
 
         self._period = float(period)
+        self._indexed = bool(indexed)
         self._pad_frames = list(pad_frames) if pad_frames is not None else None
         self._pad_grids = list(pad_grids) if pad_grids is not None else None
         self._inputs = [self.DeclareVectorInputPort(f"{n}{port_suffix}", k) for n, k in zip(self._names, self._sizes)]
@@ -127,7 +134,9 @@ class ContactDetector(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
 
         deps = ({self.input_port_ticket(p.get_index()) for p in self._inputs}
-                | {self.input_port_ticket(self._index_in.get_index()), self.time_ticket(), self.xd_ticket()})
+                | {self.input_port_ticket(self._index_in.get_index()), self.xd_ticket()})
+        if not indexed:
+            deps.add(self.time_ticket())  # frames are told apart by the time
         n = len(self._names)
         self.DeclareAbstractOutputPort("haptic", lambda: abstract_port_model(HapticReading()), self._calc_haptic,
                                        prerequisites_of_calc=deps)
@@ -213,6 +222,8 @@ class ContactDetector(LeafSystem):
         ``sample_index`` is connected, else the time in periods."""
         if self._index_in.HasValue(context):
             return float(self._index_in.Eval(context)[0])
+        if self._indexed:
+            raise ScenexError(f"{self.get_name()}: indexed=True needs its sample_index input connected")
         return float(round(context.get_time() / self._period))
 
     def _run_length(self, context, ok, d, phi) -> float:

@@ -193,7 +193,7 @@ class FingertipController(LeafSystem):
         contacts = self._contacts(context)
         q_raw = np.asarray(self._state_in.Eval(context))[: self._n]
         if same and report.status == MotionStatus.STOPPED:
-            if contacts[0] > x.contacts_at_plan[0] or contacts[1]:
+            if (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach:
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
                 return EventStatus.DidNothing()

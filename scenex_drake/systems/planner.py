@@ -203,6 +203,8 @@ class ExplorationPlanner(LeafSystem):
         # a latched contact stays unread while a move is under way and not yet settled;
         # one that comes while no cell is being measured is no measurement
         seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
+        if s.n_hops != x.session.n_hops:
+            placed = False  # the finger is lifted over to another part of the table
         cell = s.target_cell()
         if cell != tuple(x.target_cell):
             yaw = x.yaw
