@@ -11,6 +11,7 @@ from scenex_drake.core.haptic import (
     likelihoods,
     log_likelihoods,
     mahalanobis,
+    mahalanobis_cholesky,
     profile_threshold,
     threshold,
 )
@@ -137,3 +138,14 @@ def test_bad_frames():
         NoiseProfile.fit(np.zeros((1, 4)))
     with pytest.raises(ScenexError, match="finite"):
         NoiseProfile.fit(np.full((5, 2), np.nan))
+
+
+def test_mahalanobis_from_cholesky_one_frame_and_many_match_eq1():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(6, 6))
+    sigma = a @ a.T + 6 * np.eye(6)
+    mu, chol = rng.normal(size=6), np.linalg.cholesky(sigma)
+    frames = rng.normal(size=(5, 6))
+    want = np.sqrt(np.einsum("ij,jk,ik->i", frames - mu, np.linalg.inv(sigma), frames - mu))
+    np.testing.assert_allclose(mahalanobis_cholesky(frames, mu, chol), want, rtol=1e-12)
+    assert mahalanobis_cholesky(frames[2], mu, chol) == pytest.approx(want[2], rel=1e-12)

@@ -212,9 +212,14 @@ def mahalanobis_cholesky(h, mean, chol) -> np.ndarray:
     hh = np.atleast_2d(h)
     if hh.shape[-1] != mean.shape[0]:
         raise ScenexError(f"tactile frame has {hh.shape[-1]} taxels, the noise profile expects {mean.shape[0]}")
+    chol = np.asarray(chol, dtype=float)
+    if single:
+        # one frame per tick in the loop: the bare BLAS triangular solve (L^T's F-order view of a
+        # C-order L, transposed back) costs ~10 us against ~60 us through solve_triangular
+        y = scipy.linalg.blas.dtrsv(chol.T, hh[0] - mean, lower=0, trans=1)
+        return float(np.sqrt(y @ y))
     y = scipy.linalg.solve_triangular(chol, (hh - mean).T, lower=True, check_finite=False)
-    d = np.sqrt(np.einsum("ij,ij->j", y, y))
-    return float(d[0]) if single else d
+    return np.sqrt(np.einsum("ij,ij->j", y, y))
 
 
 def threshold(dim: int, quantile: float = 0.999, n_frames: int | None = None, diagonal: bool = True) -> float:
