@@ -98,3 +98,18 @@ def test_random_cylinders_keep_their_height_off_their_diameter():
         gaps.append(abs(h - 2 * r))
         assert 0.03 - 1e-12 <= h <= 0.12 + CYLINDER_DEGENERATE_GAP
     assert min(gaps) >= CYLINDER_DEGENERATE_GAP - 1e-12
+
+
+def test_random_ellipsoids_rest_stably_and_round_objects_get_a_fine_mesh():
+    from scenex_drake.sim.objects import ELLIPSOID_POLE_RATIO, ObjectConfig, _draw_shape, mesh_resolution
+
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        a, b, c = _draw_shape(rng, "ellipsoid", (0.05, 0.10), (0.05, 0.14))
+        assert c <= ELLIPSOID_POLE_RATIO * min(a, b) + 1e-12  # the pole is the lowest point: no rolling
+    ell = ObjectConfig(name="e", shape="ellipsoid", size=[0.026, 0.025, 0.02], position=[0.5, 0.0])
+    cyl = ObjectConfig(name="c", shape="cylinder", size=[0.025, 0.1], position=[0.5, 0.0])
+    box = ObjectConfig(name="b", shape="box", size=[0.05, 0.05, 0.05], position=[0.5, 0.0])
+    assert mesh_resolution(ell, 0.02) == pytest.approx(0.01)
+    assert mesh_resolution(cyl, 0.02) == pytest.approx(0.0125)
+    assert mesh_resolution(box, 0.02) == 0.02 and mesh_resolution(cyl, 0.005) == 0.005

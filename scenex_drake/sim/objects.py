@@ -159,9 +159,27 @@ def _shape_xml(shape: str, size) -> str:
     return f"<ellipsoid><radii>{size[0]:.6g} {size[1]:.6g} {size[2]:.6g}</radii></ellipsoid>"
 
 
+#: a round object's compliant mesh is at least this fine relative to its smallest radius
+MESH_RADIUS_FRACTION = 0.5
+
+
+def mesh_resolution(obj: ObjectConfig, hint: float) -> float:
+    """The mesh resolution hint (m) for ``obj``: ``hint``, but at most half the
+    smallest radius of an ellipsoid or a cylinder. A coarser mesh makes a
+    small round object a crude polyhedron, and a 5 cm ellipsoid of 50 g meshed
+    at 2 cm starts to wander on the table after 2 s, untouched (seed 0 of
+    tabletop_random: 10 mm; 1 mm with the finer mesh). Boxes ignore the hint."""
+    if obj.shape == "ellipsoid":
+        return min(hint, MESH_RADIUS_FRACTION * min(obj.size))
+    if obj.shape == "cylinder":
+        return min(hint, MESH_RADIUS_FRACTION * obj.size[0])
+    return hint
+
+
 def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
                dissipation: float = 5.0, friction: float = 0.6, compliance: str = "compliant") -> str:
-    """SDF text of one object: body ``<name>_body`` with origin at the shape centre.
+    """SDF text of one object: body ``<name>_body`` with origin at the shape centre
+    (``resolution_hint`` capped by :func:`mesh_resolution`).
 
     ``compliance`` 'compliant' (default) or 'rigid' hydroelastic; 'rigid' makes the
     object-table contact a cheap point contact (rigid vs rigid falls back to
@@ -169,6 +187,7 @@ def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
     """
     ixx, iyy, izz = shape_inertia(obj.shape, obj.size, obj.mass)
     shape = _shape_xml(obj.shape, obj.size)
+    resolution_hint = mesh_resolution(obj, resolution_hint)
     r, g, b, a = obj.color
     return f"""<?xml version="1.0"?>
 <sdf version="1.9">
