@@ -13,8 +13,8 @@ back as they finish, whatever the backend:
   down afterwards, also on error or Ctrl-C. The cluster's nodes need scenex_drake importable (installed, or on
   their PYTHONPATH).
 
-Ctrl-C stops the parent's loop and the jobs still running (workers ignore the
-signal itself); finished results already handed out are the caller's to keep.
+Ctrl-C (or SIGTERM) stops the parent's loop and the jobs still running (workers
+ignore Ctrl-C itself); finished results already handed out are the caller's to keep.
 A local worker that dies (a crash in native code) ends the loop with a
 one-line ScenexError instead of a hang.
 """
@@ -24,6 +24,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import secrets
+import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator
 
@@ -99,6 +100,20 @@ def run_unordered(fn: Callable, payloads: Iterable, workers: int = 1, backend: s
         yield from _run_pool(fn, payloads, workers, fresh_process, blas_threads)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _terminate_as_interrupt():
+    """SIGTERM (``kill``, a batch system) stops the loop like Ctrl-C, so that the
+    workers are stopped too instead of running on as orphans. Returns the
+    previous handler (None off the main thread, where no handler can be set)."""
+    try:
+        return signal.signal(signal.SIGTERM, _interrupt)
+    except ValueError:
+        return None
+
+
 def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -113,6 +128,7 @@ def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
     pool = ProcessPoolExecutor(min(workers, len(payloads)), mp_context=mp.get_context("spawn"),
                                initializer=_ignore_sigint, **options)
     finished = False
+    previous = _terminate_as_interrupt()
     try:
         pending = {pool.submit(fn, p) for p in payloads}
         while pending:
@@ -125,6 +141,8 @@ def _run_pool(fn, payloads, workers, fresh_process, blas_threads):
                           "finished so far are kept, --resume runs the rest") from None
     finally:
         _restore(saved)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         if not finished:
             # Ctrl-C, an error or an abandoned loop: do not wait for the jobs still running
             for proc in list(getattr(pool, "_processes", {}).values()):

@@ -226,6 +226,59 @@ def test_a_dead_local_worker_ends_the_loop_with_one_line_not_a_hang():
     assert 2 not in got
 
 
+_SLEEPER = """
+import os, sys, time
+from pathlib import Path
+from scenex_drake.parallel import run_unordered
+
+def nap(folder):
+    Path(folder, str(os.getpid())).write_text("")
+    time.sleep(60)
+
+if __name__ == "__main__":
+    for _ in run_unordered(nap, [sys.argv[1]] * 2, workers=2):
+        pass
+"""
+
+
+def test_sigterm_to_the_parent_stops_its_workers_too(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "sleeper.py"
+    script.write_text(_SLEEPER)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    proc = subprocess.Popen([sys.executable, str(script), str(pids)], env=env, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(pids.iterdir())) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        workers = [int(p.name) for p in pids.iterdir()]
+        assert len(workers) == 2
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+
+        def alive(pid):
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return False
+            return True
+
+        deadline = time.monotonic() + 10
+        while any(alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(alive(p) for p in workers)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 @pytest.mark.slow
 def test_ray_backend_matches_local_on_the_closed_loop(tmp_path):
     """The same two seeds through Drake: Ray tasks and local processes agree (but for the clock)."""
