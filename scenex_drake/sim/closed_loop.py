@@ -28,7 +28,7 @@ from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.planners import make_planner
 from scenex_drake.errors import ScenexError
 from scenex_drake.sim import models as M
-from scenex_drake.sim.params import fingertip_ik, gp_config, planner_config, world_grid_spec
+from scenex_drake.sim.params import fingertip_ik, gp_config, planner_config, vision_params, world_grid_spec
 from scenex_drake.sim.station import Station, build_station
 from scenex_drake.sim.touch import add_collision_sensing, add_touch
 from scenex_drake.sim.vision import VisionSystems, object_footprints
@@ -83,8 +83,10 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.AddSystem(station.diagram)
     vision = add_vision_in_simulator(builder, station, scenario)
 
-    est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD))
+    est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD,
+                                          projection=vision_params(scenario).projection))
     builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))
+    builder.Connect(vision.projection.GetOutputPort("view_evidence"), est.GetInputPort("view_evidence"))
     gp = builder.AddSystem(GpPredictor(spec_W.shape, gp_config(scenario), update_period=LOOP_PERIOD))
     builder.Connect(est.GetOutputPort("coarse_grid"), gp.GetInputPort("coarse_grid"))
 

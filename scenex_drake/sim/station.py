@@ -140,6 +140,12 @@ class Station:
         """Render labels (body indices) of the objects excluded from visual observation."""
         return [int(self.object_body(o.name).index()) for o in self.object_configs if not o.visible]
 
+    def robot_labels(self) -> list:
+        """Render labels (body indices) of the iiwa's and the hand's bodies: the robot's own
+        pixels, which the vision chain masks (self-filtering, as a real robot does from its
+        kinematic model and the joint encoders)."""
+        return [int(b) for inst in (self.iiwa, self.hand) for b in self.plant.GetBodyIndices(inst)]
+
 
 def X_W_base(position, yaw: float) -> RigidTransform:
     """A pose from a position (3,) and a yaw about +z."""

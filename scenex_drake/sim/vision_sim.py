@@ -49,7 +49,8 @@ VISION_PERIOD = 0.01
 
 def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=None,
                             sequencer_params: SequencerParams = SequencerParams(),
-                            attention: AttentionParams = AttentionParams(), period: float = VISION_PERIOD):
+                            attention: AttentionParams = AttentionParams(), period: float = VISION_PERIOD,
+                            self_filter: bool = True):
     """Adds the sequencer and the triggered vision chain; connects the station's head.
 
     Args:
@@ -60,6 +61,7 @@ def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=N
         sequencer_params: head speed and settling.
         attention: candidate search settings (attention mode only).
         period: tick of the sequencer and the vision systems (s).
+        self_filter: mask the robot's own pixels (see below).
 
     Returns:
         VisionSystems with ``sequencer`` set (the aggregator is not updated
@@ -68,7 +70,11 @@ def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=N
     params = params or vision_params(scenario)
     intr, B = camera_intrinsics(scenario), scenario.stereo.baseline
     sd = station.diagram
-    hidden = station.hidden_labels()
+    # model-based self-filtering: the arm is in view during touch (and the re-looks look
+    # where it is); its pixels are masked like a hidden object's, so the finger is never
+    # segmented as an object and its shadow gives no evidence. Real robots do this from
+    # their kinematic model; here the renderer's labels of the robot's bodies stand in for it.
+    hidden = station.hidden_labels() + (station.robot_labels() if self_filter else [])
     stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, max_depth=params.max_depth, excluded_labels=hidden,
                                            triggered=(period, 0.25 * period)))
     segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, triggered=(period, 0.5 * period)))

@@ -34,6 +34,10 @@ class GridProjection(LeafSystem):
             derived from the fine one (TwoLevelGrid.coarse_from_fine):
             log-odds, then known mask (0/1).
         view_count: BasicVector(1), views projected so far.
+        view_evidence: BasicVector(2 * N_fine + 1): the last view's own
+            evidence, occupied mask (0/1), empty mask (0/1), and the number of
+            that view (``view_count`` when it was projected; 0 = none): what
+            a re-look during touch gives the GridEstimator.
 
     With ``triggered`` = (period, offset), every ``period`` s a view is
     projected when the input ``segment_count`` (BasicVector(1), the
@@ -62,6 +66,7 @@ class GridProjection(LeafSystem):
         self._labels = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(np.zeros((h, w), np.int8)))
         self._grid = self.DeclareDiscreteState(np.zeros(2 * nf + 1))
         self._count = self.DeclareDiscreteState(1)
+        self._last = self.DeclareDiscreteState(np.zeros(2 * nf + 1))
         self.DeclareForcedDiscreteUpdateEvent(self._project)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._project)
@@ -78,14 +83,17 @@ class GridProjection(LeafSystem):
         self.DeclareVectorOutputPort("coarse_grid", 2 * coarse_spec.size, self._calc_coarse,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._grid)})
         self.DeclareStateOutputPort("view_count", self._count)
+        self.DeclareStateOutputPort("view_evidence", self._last)
 
     def _project(self, context, discrete_state):
         grid = self.fine_grid_from_context(context)
         view = self._view.Eval(context)
         labels = np.asarray(self._labels.Eval(context))
-        project_view(grid, view, labels == seg.FIGURE, self.X_WT, self.intrinsics, self.params)
+        occupied, empty = project_view(grid, view, labels == seg.FIGURE, self.X_WT, self.intrinsics, self.params)
+        count = context.get_discrete_state(self._count).get_value()[0] + 1
         discrete_state.set_value(self._grid, np.concatenate([pack_grid(grid), [1.0]]))
-        discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
+        discrete_state.set_value(self._count, [count])
+        discrete_state.set_value(self._last, np.concatenate([occupied.ravel(), empty.ravel(), [count]]).astype(float))
 
     def _project_new_view(self, context, discrete_state):
         if self._segments.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:

@@ -213,11 +213,14 @@ class GridBelief:
         prob: P(occ) per cell (rows x cols).
         known: cells observed at least once (bool, rows x cols).
         version: -1 before vision; then the seq of the last measurement in it.
+        relooks: re-look views applied since vision (a re-look changes the
+            grid without a measurement).
     """
 
     prob: np.ndarray = field(default_factory=lambda: np.full((1, 1), 0.5))
     known: np.ndarray = field(default_factory=lambda: np.zeros((1, 1), dtype=bool))
     version: int = -1
+    relooks: int = 0
 
     @property
     def ready(self) -> bool:
@@ -233,9 +236,11 @@ class GpPrediction:
         variance: latent predictive variance (Eq. 5), >= 0.
         probability: P(occ) = Phi(f) (Eq. 7).
         version: the grid version it reflects (-1: none yet).
+        relooks: the grid's re-look count it reflects.
     """
 
     mean: np.ndarray = field(default_factory=lambda: np.zeros((1, 1)))
     variance: np.ndarray = field(default_factory=lambda: np.ones((1, 1)))
     probability: np.ndarray = field(default_factory=lambda: np.full((1, 1), 0.5))
     version: int = -1
+    relooks: int = 0
