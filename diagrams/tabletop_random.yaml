@@ -25,6 +25,10 @@ head:
   base_position: [1.3, 0.0, 1.3]
   base_yaw: 3.141592653589793
   max_fixations: 4
+  # re-observation during touch (issue 12 item 6): look again after each contact or
+  # block and every 10 measurements; displaced objects' cells move in the grid
+  relook_every: 10
+  relook_after_contact: true
 grid:
   origin: [-0.10, -0.27]
   extent: [0.30, 0.54]

@@ -22,9 +22,10 @@ class Rig:
     """The planner with its inputs fixed; the controller's report follows
     the planner's current target with the status in ``self.motion``."""
 
-    def __init__(self):
+    def __init__(self, **planner_args):
         self.planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0),
-                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, budget=50, settle_ticks=2)
+                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, budget=50, settle_ticks=2,
+                                          **planner_args)
         self.ctx = self.planner.CreateDefaultContext()
         self.motion = MotionStatus.AT_TARGET
         self.grid(0)
@@ -33,9 +34,9 @@ class Rig:
         self.haptic(QUIET)
         self.ticker = Ticker(self.planner, self.ctx, 0.02, before_each=self._report)
 
-    def grid(self, version):
+    def grid(self, version, relooks=0):
         self.planner.GetInputPort("coarse_grid").FixValue(
-            self.ctx, GridBelief(np.full(SPEC.shape, 0.5), np.zeros(SPEC.shape, bool), version))
+            self.ctx, GridBelief(np.full(SPEC.shape, 0.5), np.zeros(SPEC.shape, bool), version, relooks))
 
     def haptic(self, reading):
         self.planner.GetInputPort("haptic").FixValue(self.ctx, reading)
@@ -193,3 +194,48 @@ def test_a_contact_is_charged_to_the_cell_holding_the_contact_point(rig):
     rig.tick(3)
     m = rig.out("measurement")
     assert m.contact and m.cell == (1, 1) and m.cell != target or target == (1, 1)
+
+
+def test_every_k_measurements_the_arm_holds_still_for_a_relook():
+    rig = Rig(relook_every=2, relook_z=0.79)
+    rig.tick(3)                                   # plan
+    first = [tuple(int(v) for v in c) for c in rig.out("path").cells[:3]]
+    rig.tick(3)
+    assert rig.out("measurement").seq == 1 and rig.out("relook_request")[0] == 0
+    rig.grid(1)
+    rig.tick(3)
+    m = rig.out("measurement")
+    assert m.seq == 2 and m.cell == first[1]
+    req = rig.out("relook_request")
+    x, y = SPEC.cell_center(*first[1])
+    np.testing.assert_allclose(req, [1, x, y, 0.79])
+    held = rig.out("fingertip_target").p_WF
+    np.testing.assert_allclose(held[:2], [x, y])  # the arm stays at the cell it measured
+    rig.grid(2)
+    rig.tick(20)                                  # the view is not in the grid yet: nothing happens
+    assert rig.out("measurement").seq == 2
+    np.testing.assert_allclose(rig.out("fingertip_target").p_WF, held)
+    rig.grid(2, relooks=1)                        # the re-look reached the grid: on along the path
+    rig.tick(1)
+    x3, y3 = SPEC.cell_center(*first[2])
+    np.testing.assert_allclose(rig.out("fingertip_target").p_WF[:2], [x3, y3])
+    rig.tick(3)
+    assert rig.out("measurement").seq == 3 and rig.out("relook_request")[0] == 1
+
+
+def test_a_contact_asks_for_a_relook_before_the_replan():
+    rig = Rig(relook_after_contact=True)
+    rig.tick(3)
+    rig.tick(2)
+    rig.haptic(PRESS)
+    rig.tick(1)
+    m = rig.out("measurement")
+    assert m.contact and rig.out("status").n_replans == 1
+    rig.haptic(QUIET)
+    rig.grid(m.seq)
+    rig.tick(10)                                  # back at its cell and quiet: the re-look, not a plan
+    assert rig.out("relook_request")[0] == 1
+    assert rig.out("status").n_replans == 1
+    rig.grid(m.seq, relooks=1)
+    rig.tick(5)
+    assert rig.out("status").n_replans == 2

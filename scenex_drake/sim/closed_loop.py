@@ -8,6 +8,9 @@
 * ``grid_estimator`` (coarse planning grid + fine stereo grid, Eq. 2),
 * ``gp_predictor`` (Eqs. 4-7 on the planning grid),
 * ``exploration_planner`` (STC / U1-U3, re-plans on contact),
+* re-looks (``head.relook_every``, ``head.relook_after_contact``): the
+  planner's ``relook_request`` appends a look to the sequencer; the view
+  reaches ``grid_estimator`` as GridProjection's ``view_evidence``,
 * ``fingertip_controller`` (global IK, a joint trajectory with its velocity
   and acceleration for the iiwa's inverse-dynamics controller),
 * ``tactile_array`` -> ``contact_detector`` (Eq. 1, 3) -> ``haptic`` reading,
@@ -42,6 +45,9 @@ from scenex_drake.systems.tactile_array import TactileArray
 
 #: period of the planner, grid estimator and GP predictor (s)
 LOOP_PERIOD = 0.02
+#: a re-look fixates the touched cell this high above the table top (m): about mid-height
+#: of a tabletop object, so the segmentation's seed region holds some of it
+RELOOK_HEIGHT = 0.04
 
 
 @dataclass
@@ -102,10 +108,13 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     reachable = reachable_cells(spec_W, p_WB[:2], e.reach_radius, e.reach_inner_radius)
     planner = builder.AddSystem(ExplorationPlanner(
         spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
-        fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed))
+        fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed,
+        relook_every=scenario.head.relook_every, relook_after_contact=scenario.head.relook_after_contact,
+        relook_z=scenario.table.height + RELOOK_HEIGHT))
     builder.Connect(est.GetOutputPort("coarse_grid"), planner.GetInputPort("coarse_grid"))
     builder.Connect(gp.GetOutputPort("prediction"), planner.GetInputPort("gp_prediction"))
     builder.Connect(planner.GetOutputPort("measurement"), est.GetInputPort("measurement"))
+    builder.Connect(planner.GetOutputPort("relook_request"), vision.sequencer.GetInputPort("relook_request"))
 
     ik = fingertip_ik(arm, scenario, ik_ctx)
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,

@@ -82,7 +82,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         ``final`` {og_auc, gp_auc (against the footprints the scenario put the
         objects at), og_auc_now, gp_auc_now (against where they are at the end:
         touch can move them), measurements, contacts, replans, ...},
-        ``wall_time_s``, ``sim_time_s``, ``real_time_factor`` and the settings.
+        ``relooks`` (re-looks of the head during touch), ``objects_moved_detected``
+        (objects they found moved), ``wall_time_s``, ``sim_time_s``,
+        ``real_time_factor`` and the settings.
     """
     out = prepare_out_dir(out_dir)
     wall0 = time.perf_counter()
@@ -148,6 +150,10 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     save_grid_png(out / "grid_gp_variance.png", gp_var, kind="field", title="GP predictive variance",
                   extent=extent_T)
     moved = _object_displacements(loop, context)
+    relooks, moved_detected = (int(v) for v in loop.grid_estimator.GetOutputPort("relook_stats").Eval(
+        loop.grid_estimator.GetMyContextFromRoot(context)))
+    if relooks and progress:
+        say(f"[simulate] re-looks: {relooks}, objects found moved by them: {moved_detected}")
     if moved and progress:
         worst = max(moved, key=moved.get)
         say(f"[simulate] objects pushed by touch: largest displacement {moved[worst] * 1e3:.1f} mm ({worst})")
@@ -172,6 +178,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "sim_time_s": sim_time,
         "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
         "object_displacement_m": moved,
+        "relooks": relooks,
+        "objects_moved_detected": moved_detected,
         "object_cells_known_occupied": _cells_known_occupied(loop, grids.coarse),
         "grid": {"shape": list(shape), "cell": scenario.grid.coarse_cell, "fine_factor": scenario.grid.fine_factor},
     }

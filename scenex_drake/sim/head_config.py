@@ -33,12 +33,21 @@ class HeadConfig:
             object candidates, largest first). The Python default keeps one
             fixed point for code that builds a Scenario() directly.
         max_fixations: most fixations attention makes.
+        relook_every: during touch, look again at the last measured cell every
+            this many measurements (0 = never).
+        relook_after_contact: look again at the touched region after every
+            contact and every block (the hand may have moved an object).
+            Re-looks track the objects between views and move a displaced
+            object's cells in the grid (``vision.tracking``); each costs about
+            0.5-1 s simulated, during which the arm holds still.
     """
 
     base_position: List[float] = field(default_factory=lambda: [1.3, 0.0, 1.3])
     base_yaw: float = math.pi
     fixations: List[Fixation] = field(default_factory=lambda: [Fixation(point=[0.5, 0.0, 0.75])])
     max_fixations: int = 4
+    relook_every: int = 0
+    relook_after_contact: bool = False
 
     def pan_tilt(self, fixation: Fixation) -> np.ndarray:
         """(pan, tilt) in rad that points the head at ``fixation``.
@@ -53,6 +62,11 @@ class HeadConfig:
         c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)
         x, y = c * d[0] + s * d[1], -s * d[0] + c * d[1]
         return np.array([math.atan2(y, x), math.atan2(0.08 - d[2], math.hypot(x, y))])
+
+    def aim(self, point) -> np.ndarray:
+        """(pan, tilt) in rad looking at ``point`` (W, m), clipped to the head's joint range."""
+        pt = self.pan_tilt(Fixation(point=[float(v) for v in point]))
+        return np.array([np.clip(pt[0], -math.pi / 2, math.pi / 2), np.clip(pt[1], -0.5236, 1.3963)])
 
 
 @dataclass

@@ -264,6 +264,8 @@ def validate(sc) -> None:
     h = sc.head
     _finite_list(h.base_position, 3, "head.base_position")
     _need(int(h.max_fixations) >= 1, f"head.max_fixations must be an integer >= 1, got {h.max_fixations}")
+    _need(int(h.relook_every) >= 0 and int(h.relook_every) == h.relook_every,
+          f"head.relook_every must be an integer >= 0 measurements (0 = never), got {h.relook_every}")
     for i, fx in enumerate(h.fixations):
         if fx.point:
             _finite_list(fx.point, 3, f"head.fixations[{i}].point")

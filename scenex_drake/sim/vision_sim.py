@@ -91,7 +91,8 @@ def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=N
             return looks_from_candidates(scenario, find_candidates(view.p_W[view.valid], X_WT, region, attention),
                                          params)
         looks = [wide_look(scenario)]
-    seq = builder.AddSystem(FixationSequencer(looks, scenario.home_pan_tilt(), plan, sequencer_params, period))
+    seq = builder.AddSystem(FixationSequencer(looks, scenario.home_pan_tilt(), plan, sequencer_params, period,
+                                              aim=scenario.head.aim))
     systems = VisionSystems(stereo, segm, agg, proj)
     connect_vision_chain(builder, sd, systems, bool(hidden))
     builder.Connect(seq.GetOutputPort("capture_request"), stereo.GetInputPort("capture_request"))

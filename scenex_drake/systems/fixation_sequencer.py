@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -31,6 +32,9 @@ class FixationSequencer(LeafSystem):
         head_state: BasicVector(4) [pan, tilt (rad), pan rate, tilt rate (rad/s)].
         view_count: BasicVector(1), views projected so far (GridProjection).
         stereo_view: StereoView (abstract), the last stereo sample (for ``plan``).
+        relook_request: BasicVector(4) [requests so far, p_WFix (m, W)]; optional
+            (only with ``aim``). A count ahead of the re-looks taken appends one
+            look at p_WFix (a re-look during touch, e.g. at the touched region).
 
     Output ports:
         head_position: BasicVector(2), the (pan, tilt) command (rad).
@@ -43,7 +47,7 @@ class FixationSequencer(LeafSystem):
     """
 
     def __init__(self, looks, pan_tilt0, plan=None, params: sq.SequencerParams = sq.SequencerParams(),
-                 period: float = 0.01, name: str = "fixation_sequencer"):
+                 period: float = 0.01, name: str = "fixation_sequencer", aim=None):
         super().__init__()
         self.set_name(name)
         if not period > 0:
@@ -55,6 +59,8 @@ class FixationSequencer(LeafSystem):
             StereoView(np.zeros((1, 1, 3), np.uint8), np.full((1, 1), np.nan, np.float32), np.full((1, 1, 3), np.nan),
                        np.eye(4))))
         self._state = self.DeclareAbstractState(AbstractValue.Make(sq.start(looks, pan_tilt0)))
+        self._aim = aim  # p_WFix (3,) -> (pan, tilt) in rad, within the head's range
+        self._relook = self.DeclareVectorInputPort("relook_request", 4) if aim is not None else None
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._tick)
         deps = {self.abstract_state_ticket(self._state)}
         self.DeclareVectorOutputPort("head_position", 2, self._calc_command, prerequisites_of_calc=deps)
@@ -80,6 +86,13 @@ class FixationSequencer(LeafSystem):
 
     def _tick(self, context, state):
         s = self.state_of(context)
+        if self._relook is not None and self._relook.HasValue(context):
+            req = self._relook.Eval(context)
+            if req[0] > s.relooks:
+                p = tuple(float(v) for v in req[1:4])
+                look = sq.Look(tuple(float(v) for v in self._aim(p)), p, len(s.looks))
+                s = replace(sq.add_looks(s, [look]), relooks=int(req[0]))
+                state.get_mutable_abstract_state(self._state).set_value(s)
         if s.done:
             return
         x = self._head.Eval(context)

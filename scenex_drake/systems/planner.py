@@ -44,6 +44,11 @@ class _State:
     age: int = 0
     last: HapticMeasurement = HapticMeasurement()
     touches_seen: int = 0
+    relooks: int = 0              # re-looks requested so far
+    relook_point: tuple = (float("nan"),) * 3
+    relook_due: bool = False      # one is to be requested once the arm is at rest
+    since_relook: int = 0         # measurements since the last re-look
+    held: bool = False            # the target was held back for a re-look mid-path
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -67,6 +72,13 @@ class ExplorationPlanner(LeafSystem):
     measurement), is marked unreachable. The grid lives in the world's xy
     plane (table axis-aligned).
 
+    Re-looks (``relook_every`` measurements, and after each contact or block
+    with ``relook_after_contact``): the planner asks the head to look at the
+    touched cell (``relook_request``) when the arm is at rest (before the
+    re-plan after a contact or block; right after the K-th measurement on a
+    path) and holds the arm still, neither planning nor moving on, until the
+    grid (and the GP, for the strategies that need it) reflects the view.
+
     Input ports:
         coarse_grid: GridBelief of the planning grid.
         gp_prediction: GpPrediction of the planning grid.
@@ -82,16 +94,20 @@ class ExplorationPlanner(LeafSystem):
         measurement: HapticMeasurement, the last one taken.
         path: PlannedPath, the cells still to sweep.
         status: PlannerStatus.
+        relook_request: BasicVector(4) [re-looks requested, p_WFix (m, W)].
     """
 
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
                  budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
-                 contact_timeout: float = 1.0):
+                 contact_timeout: float = 1.0, relook_every: int = 0, relook_after_contact: bool = False,
+                 relook_z: float | None = None):
         super().__init__()
         self.set_name("exploration_planner")
         self._spec, self._planner, self._seed = spec, planner, int(seed)
         self._z = float(fingertip_z)
         self._settle = int(settle_ticks)
+        self._relook_every, self._relook_contact = int(relook_every), bool(relook_after_contact)
+        self._relook_z = self._z if relook_z is None else float(relook_z)
         self._timeout = max(self._settle, int(round(contact_timeout / period)))
         start = (int(start_cell[0]), int(start_cell[1]))
         self._state = self.DeclareAbstractState(abstract_port_model(
@@ -112,6 +128,8 @@ class ExplorationPlanner(LeafSystem):
                                        prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort("status", lambda: abstract_port_model(PlannerStatus()),
                                        self._calc_status, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("relook_request", 4, lambda c, o: o.SetFromVector(
+            np.r_[self._x(c).relooks, self._x(c).relook_point]), prerequisites_of_calc=deps)
 
     def _x(self, context) -> _State:
         return context.get_abstract_state(self._state).get_value()
@@ -131,6 +149,11 @@ class ExplorationPlanner(LeafSystem):
         s = x.session
         if s.done or not grid.ready:
             return EventStatus.DidNothing()
+        if x.relooks > grid.relooks or (self._planner.needs_variance and x.relooks > self._gp.Eval(context).relooks):
+            return EventStatus.DidNothing()  # a re-look is under way: the arm holds still
+        if x.held:  # the re-look made mid-path is in the grid: on to the next cell
+            state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s))
+            return EventStatus.Succeeded()
 
         def mutable() -> ExplorationSession:
             # copy on first write: most ticks only wait for the arm and change nothing
@@ -162,6 +185,11 @@ class ExplorationPlanner(LeafSystem):
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
             quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt)
+            if ready and quiet and x.relook_due:
+                # at rest before the re-plan: look again first, plan on the grid that view left
+                state.get_mutable_abstract_state(self._state).set_value(replace(
+                    x, session=s, relooks=x.relooks + 1, relook_due=False, since_relook=0, age=x.age + 1))
+                return EventStatus.Succeeded()
             if ready and quiet:
                 var = self._gp.Eval(context).variance if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
@@ -187,16 +215,40 @@ class ExplorationPlanner(LeafSystem):
         # a latched contact stays unread while a move is under way and not yet settled;
         # one that comes while no cell is being measured is no measurement
         seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
+        x2 = replace(x, session=s, last=last, touches_seen=seen)
+        if self._relook_every > 0 or self._relook_contact:
+            x2 = self._schedule_relook(x2, x, located, blocked and s.n_blocked > x.session.n_blocked)
+            if x2.relook_due and last is not x.last and not last.contact and not s.needs_plan:
+                # the K-th measurement on a path, the finger at its target: look now, hold the next move
+                new = replace(x2, relooks=x2.relooks + 1, relook_due=False, since_relook=0, held=True,
+                              age=x.age + 1)
+                state.get_mutable_abstract_state(self._state).set_value(new)
+                return EventStatus.Succeeded()
+        state.get_mutable_abstract_state(self._state).set_value(self._retarget(x2, s))
+        return EventStatus.Succeeded()
+
+    def _retarget(self, x: _State, s: ExplorationSession) -> _State:
+        """``x`` with the session's target cell (a new target restarts the age), else one tick older."""
         cell = s.target_cell()
         if cell != tuple(x.target_cell):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            new = _State(s, cell, yaw, 0, last, seen)
-        else:
-            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=seen)
-        state.get_mutable_abstract_state(self._state).set_value(new)
-        return EventStatus.Succeeded()
+            return replace(x, session=s, target_cell=cell, yaw=yaw, age=0)
+        return replace(x, session=s, age=x.age + 1)
+
+    def _schedule_relook(self, x: _State, before: _State, located, blocked_now: bool) -> _State:
+        """Marks a re-look due after a contact or block, or after ``relook_every`` measurements,
+        aimed at the touched cell (the located contact, else the measured or target cell)."""
+        measured = x.last is not before.last
+        since = x.since_relook + int(measured)
+        contact = (measured and x.last.contact) or blocked_now
+        due = x.relook_due or (self._relook_contact and contact) or (0 < self._relook_every <= since)
+        if not due or x.relook_due:
+            return replace(x, since_relook=since)
+        cell = located or (tuple(x.last.cell) if measured else tuple(before.target_cell))
+        px, py = self._spec.cell_center(*cell)
+        return replace(x, since_relook=since, relook_due=True, relook_point=(float(px), float(py), self._relook_z))
 
     def _cell_of(self, p_W):
         """The planning cell holding a world point, or None (unknown or off the grid)."""

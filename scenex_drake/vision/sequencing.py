@@ -84,6 +84,7 @@ class SequencerState:
         captures: captures requested so far.
         planned: ``plan`` has run (it runs once, after the first look).
         timeouts: looks captured on the timeout, not settled.
+        relooks: re-look requests taken so far.
     """
 
     looks: tuple
@@ -95,6 +96,7 @@ class SequencerState:
     captures: int = 0
     planned: bool = False
     timeouts: int = 0
+    relooks: int = 0  # re-look requests taken (``relook_request`` of the sequencer system)
     log: tuple = field(default_factory=tuple)  # (time, look index, pan, tilt) of each capture
 
     @property
