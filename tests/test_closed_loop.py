@@ -121,6 +121,8 @@ def test_closed_loop_wiring():
     expected = {
         ("grid_estimator", "vision_grid"): ("grid_projection", "vision_grid"),
         ("grid_estimator", "measurement"): ("exploration_planner", "measurement"),
+        ("grid_estimator", "view_evidence"): ("grid_projection", "view_evidence"),
+        ("fixation_sequencer", "relook_request"): ("exploration_planner", "relook_request"),
         ("gp_predictor", "coarse_grid"): ("grid_estimator", "coarse_grid"),
         ("exploration_planner", "coarse_grid"): ("grid_estimator", "coarse_grid"),
         ("exploration_planner", "gp_prediction"): ("gp_predictor", "prediction"),
