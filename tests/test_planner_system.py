@@ -23,8 +23,9 @@ class Rig:
     the planner's current target with the status in ``self.motion``."""
 
     def __init__(self, **planner_args):
+        planner_args = {"budget": 50, **planner_args}
         self.planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0),
-                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, budget=50, settle_ticks=2,
+                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, settle_ticks=2,
                                           **planner_args)
         self.ctx = self.planner.CreateDefaultContext()
         self.motion = MotionStatus.AT_TARGET
@@ -239,3 +240,16 @@ def test_a_contact_asks_for_a_relook_before_the_replan():
     rig.grid(m.seq, relooks=1)
     rig.tick(5)
     assert rig.out("status").n_replans == 2
+
+
+def test_an_exploration_ending_on_a_contact_looks_once_more_before_it_is_done():
+    rig = Rig(relook_after_contact=True, budget=1)
+    rig.tick(5)
+    rig.haptic(PRESS)
+    rig.tick(1)
+    assert rig.out("measurement").contact
+    rig.haptic(QUIET)
+    rig.tick(3)
+    assert rig.out("relook_request")[0] == 1 and not rig.out("status").done
+    rig.grid(1, relooks=1)
+    assert rig.out("status").done

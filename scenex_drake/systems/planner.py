@@ -74,9 +74,10 @@ class ExplorationPlanner(LeafSystem):
 
     Re-looks (``relook_every`` measurements, and after each contact or block
     with ``relook_after_contact``): the planner asks the head to look at the
-    touched cell (``relook_request``) when the arm is at rest (before the
-    re-plan after a contact or block; right after the K-th measurement on a
-    path) and holds the arm still, neither planning nor moving on, until the
+    touched cell (``relook_request``) when the arm is at rest at a cell it
+    reached (before the re-plan after a contact, once back at its cell; after
+    a block, or after the K-th measurement on a path, at the next cell
+    reached) and holds the arm still, neither planning nor moving on, until the
     grid (and the GP, for the strategies that need it) reflects the view.
 
     Input ports:
@@ -127,7 +128,7 @@ class ExplorationPlanner(LeafSystem):
                                        lambda c, o: o.set_value(PlannedPath(self._x(c).session.current_path())),
                                        prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort("status", lambda: abstract_port_model(PlannerStatus()),
-                                       self._calc_status, prerequisites_of_calc=deps)
+                                       self._calc_status, prerequisites_of_calc=deps | {self._grid.ticket()})
         self.DeclareVectorOutputPort("relook_request", 4, lambda c, o: o.SetFromVector(
             np.r_[self._x(c).relooks, self._x(c).relook_point]), prerequisites_of_calc=deps)
 
@@ -147,7 +148,13 @@ class ExplorationPlanner(LeafSystem):
         x = self._x(context)
         grid: GridBelief = self._grid.Eval(context)
         s = x.session
-        if s.done or not grid.ready:
+        if not grid.ready:
+            return EventStatus.DidNothing()
+        if s.done:
+            if x.relook_due:  # the exploration ended on a contact or a block: one last look at it
+                state.get_mutable_abstract_state(self._state).set_value(replace(
+                    x, relooks=x.relooks + 1, relook_due=False, since_relook=0))
+                return EventStatus.Succeeded()
             return EventStatus.DidNothing()
         if x.relooks > grid.relooks or (self._planner.needs_variance and x.relooks > self._gp.Eval(context).relooks):
             return EventStatus.DidNothing()  # a re-look is under way: the arm holds still
@@ -185,8 +192,10 @@ class ExplorationPlanner(LeafSystem):
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
             quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt)
-            if ready and quiet and x.relook_due:
-                # at rest before the re-plan: look again first, plan on the grid that view left
+            if ready and quiet and x.relook_due and at_target:
+                # at rest at its cell before the re-plan: look again first, plan on the grid that view
+                # left. Not while blocked: the arm stopped against something and would keep pressing
+                # on it through the look; the look waits for the next cell reached.
                 state.get_mutable_abstract_state(self._state).set_value(replace(
                     x, session=s, relooks=x.relooks + 1, relook_due=False, since_relook=0, age=x.age + 1))
                 return EventStatus.Succeeded()
@@ -266,6 +275,9 @@ class ExplorationPlanner(LeafSystem):
         output.set_value(self._target(self._x(context)))
 
     def _calc_status(self, context, output):
-        s = self._x(context).session
-        output.set_value(PlannerStatus(bool(s.done), s.seq, s.n_measurements, s.n_contacts, s.n_replans,
+        x = self._x(context)
+        s = x.session
+        # not done while a re-look is due or under way: its view still has to reach the grid
+        relooking = x.relook_due or (self._grid.HasValue(context) and x.relooks > self._grid.Eval(context).relooks)
+        output.set_value(PlannerStatus(bool(s.done) and not relooking, s.seq, s.n_measurements, s.n_contacts, s.n_replans,
                                        s.n_unreachable, s.n_blocked))
