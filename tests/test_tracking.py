@@ -133,3 +133,23 @@ def test_refresh_coarse_rederives_only_the_changed_blocks():
     assert blocks.sum() == 1 and blocks[0, 0]
     np.testing.assert_allclose(two.coarse.logodds[0, 0], (8 * -1.0 + 2.0) / 9)
     assert two.coarse.logodds[3, 3] == 3.0
+
+
+def test_an_object_outside_the_fovea_that_moved_frees_the_cells_where_the_table_is_seen():
+    g = _scene()
+    g.logodds[2:6, 2:6] = logit(0.9)             # a 4 x 4 cell object
+    occupied = np.zeros(SPEC.shape, bool)       # not segmented in this view
+    empty = np.zeros(SPEC.shape, bool)
+    empty[2:5, 2:4] = True                       # the table is seen on 6 of its 16 cells
+    before = g.logodds.copy()
+    cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
+    assert cells.moved == 1
+    apply_relook(g, cells, occupied, empty)
+    np.testing.assert_allclose(g.logodds[2:5, 2:4], logit(0.2))
+    np.testing.assert_array_equal(g.logodds[2:6, 4:6], before[2:6, 4:6])   # not seen: kept
+    # two cells seen as table (below min_cells) are noise at an edge: kept
+    g2 = _scene()
+    e2 = np.zeros(SPEC.shape, bool)
+    e2[2, 2:4] = True
+    c2 = relook_cells(g2.logodds, g2.observed, occupied, e2, SPEC)
+    assert c2.moved == 0 and not c2.reset.any()
