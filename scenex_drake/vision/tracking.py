@@ -57,8 +57,10 @@ class TrackingParams:
         extent_weight: weight of the extent difference in the matching cost
             (cost = centroid distance + weight * |extent difference|, m).
         move_threshold: a matched object moved when its centroid shifted more
-            than this (m); the fine grid's 1 cm cells and the view-to-view
-            noise keep a static object's centroid within about 5 mm.
+            than this (m) and the view confirms it (see ``min_cells``). The head
+            sees an object from the same side in every look (only pan and tilt
+            change), so a static object's blob differs by an edge cell at most:
+            a few mm of centroid on 1 cm cells.
         min_cells: blobs smaller than this (fine cells) are no hypothesis, and
             a move must be confirmed by at least this many cells (left cells
             now seen as table, or entered cells known free before).
@@ -70,7 +72,7 @@ class TrackingParams:
 
     gate: float = 0.08
     extent_weight: float = 0.5
-    move_threshold: float = 0.015
+    move_threshold: float = 0.008
     min_cells: int = 3
     vacated_fraction: float = 0.5
 
