@@ -249,7 +249,8 @@ def test_an_exploration_ending_on_a_contact_looks_once_more_before_it_is_done():
     rig.tick(1)
     assert rig.out("measurement").contact
     rig.haptic(QUIET)
-    rig.tick(3)
+    assert not rig.out("status").done
+    rig.tick(6)                                   # back at its cell first, then the look
     assert rig.out("relook_request")[0] == 1 and not rig.out("status").done
     rig.grid(1, relooks=1)
     assert rig.out("status").done

@@ -152,8 +152,7 @@ class ExplorationPlanner(LeafSystem):
             return EventStatus.DidNothing()
         if s.done:
             if x.relook_due:  # the exploration ended on a contact or a block: one last look at it
-                state.get_mutable_abstract_state(self._state).set_value(replace(
-                    x, relooks=x.relooks + 1, relook_due=False, since_relook=0))
+                state.get_mutable_abstract_state(self._state).set_value(self._last_relook(context, x))
                 return EventStatus.Succeeded()
             return EventStatus.DidNothing()
         if x.relooks > grid.relooks or (self._planner.needs_variance and x.relooks > self._gp.Eval(context).relooks):
@@ -235,6 +234,18 @@ class ExplorationPlanner(LeafSystem):
                 return EventStatus.Succeeded()
         state.get_mutable_abstract_state(self._state).set_value(self._retarget(x2, s))
         return EventStatus.Succeeded()
+
+    def _last_relook(self, context, x: _State) -> _State:
+        """The re-look due when the exploration ended: the arm first goes back to the last cell
+        it reached (it may have stopped pressing on an object), then the head looks."""
+        s = x.session
+        home = (int(s.row), int(s.col))
+        ctrl: ControllerStatus = self._ctrl.Eval(context)
+        if tuple(x.target_cell) != home:
+            return replace(x, target_cell=home, age=0)
+        if ctrl.about(self._target(x)) and ctrl.status == MotionStatus.AT_TARGET and x.age >= self._settle:
+            return replace(x, relooks=x.relooks + 1, relook_due=False, since_relook=0)
+        return replace(x, age=x.age + 1)
 
     def _retarget(self, x: _State, s: ExplorationSession) -> _State:
         """``x`` with the session's target cell (a new target restarts the age), else one tick older."""
