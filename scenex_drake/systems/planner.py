@@ -243,7 +243,10 @@ class ExplorationPlanner(LeafSystem):
         ctrl: ControllerStatus = self._ctrl.Eval(context)
         if tuple(x.target_cell) != home:
             return replace(x, target_cell=home, age=0)
-        if ctrl.about(self._target(x)) and ctrl.status == MotionStatus.AT_TARGET and x.age >= self._settle:
+        stopped = ctrl.about(self._target(x)) and ctrl.status in (
+            MotionStatus.AT_TARGET, MotionStatus.BLOCKED, MotionStatus.IK_FAILED, MotionStatus.TORQUE_CONTACT)
+        # back, or stopped on the way (blocked again), or not back within contact_timeout: look from there
+        if (stopped and x.age >= self._settle) or x.age >= self._timeout:
             return replace(x, relooks=x.relooks + 1, relook_due=False, since_relook=0)
         return replace(x, age=x.age + 1)
 
