@@ -116,3 +116,30 @@ def test_vision_phase_in_the_simulator_moves_the_head_continuously():
     # the grid is offered to the GridEstimator only now that vision is done
     proj = run.systems.projection
     assert proj.GetOutputPort("vision_grid").Eval(proj.GetMyContextFromRoot(run.context))[-1] == 1.0
+
+
+def test_a_relook_request_appends_a_look_at_the_point():
+    aimed = []
+
+    def aim(p):
+        aimed.append(p)
+        return (-0.1, 0.6)
+    seq = FixationSequencer(LOOKS[:1], (0.2, 0.5), params=P, period=0.01, aim=aim)
+    sim = Simulator(seq)
+    ctx = sim.get_mutable_context()
+    seq.GetInputPort("head_state").FixValue(ctx, np.r_[0.2, 0.5, 0.0, 0.0])
+    seq.GetInputPort("view_count").FixValue(ctx, [1.0])
+    seq.GetInputPort("relook_request").FixValue(ctx, np.r_[0.0, np.full(3, np.nan)])
+    sim.AdvanceTo(0.5)
+    assert seq.GetOutputPort("vision_done").Eval(ctx)[0] == 1 and not aimed
+    seq.GetInputPort("relook_request").FixValue(ctx, [1.0, 0.5, 0.1, 0.79])
+    sim.AdvanceTo(0.52)
+    assert aimed == [(0.5, 0.1, 0.79)]                  # one look per request, not one per tick
+    assert seq.GetOutputPort("vision_done").Eval(ctx)[0] == 0
+    np.testing.assert_allclose(seq.GetOutputPort("fixation").Eval(ctx)[:3], [0.5, 0.1, 0.79])
+    seq.GetInputPort("head_state").FixValue(ctx, np.r_[-0.1, 0.6, 0.0, 0.0])
+    sim.AdvanceTo(1.5)
+    assert seq.GetOutputPort("capture_request").Eval(ctx)[0] == 2
+    seq.GetInputPort("view_count").FixValue(ctx, [2.0])
+    sim.AdvanceTo(1.6)
+    assert seq.GetOutputPort("vision_done").Eval(ctx)[0] == 1 and seq.state_of(ctx).relooks == 1

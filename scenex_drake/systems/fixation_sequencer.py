@@ -79,8 +79,9 @@ class FixationSequencer(LeafSystem):
     def request_looks(self, context, looks) -> None:
         """Appends ``looks`` (sequencing.Look) to the sequence in ``context``: re-looks.
 
-        ``vision_done`` drops to 0 until they are made. The GridEstimator took
-        the vision grid once; feeding re-looks to it is the touch issue's part.
+        ``vision_done`` drops to 0 until they are made. (In the closed loop the
+        planner asks through the ``relook_request`` port instead; each view
+        reaches the GridEstimator as GridProjection's ``view_evidence``.)
         """
         context.get_mutable_abstract_state(int(self._state)).set_value(sq.add_looks(self.state_of(context), looks))
 
