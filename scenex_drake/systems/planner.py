@@ -47,6 +47,11 @@ class _State:
     touches_seen: int = 0
     started: bool = False
     placed: bool = False
+    relooks: int = 0              # re-looks requested so far
+    relook_point: tuple = (float("nan"),) * 3
+    relook_due: bool = False      # one is to be requested once the arm is at rest
+    since_relook: int = 0         # measurements since the last re-look
+    held: bool = False            # the target was held back for a re-look mid-path
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -70,6 +75,14 @@ class ExplorationPlanner(LeafSystem):
     measurement), is marked unreachable. The grid lives in the world's xy
     plane (table axis-aligned).
 
+    Re-looks (``relook_every`` measurements, and after each contact or block
+    with ``relook_after_contact``): the planner asks the head to look at the
+    touched cell (``relook_request``) when the arm is at rest at a cell it
+    reached (before the re-plan after a contact, once back at its cell; after
+    a block, or after the K-th measurement on a path, at the next cell
+    reached) and holds the arm still, neither planning nor moving on, until the
+    grid (and the GP, for the strategies that need it) reflects the view.
+
     Input ports:
         coarse_grid: GridBelief of the planning grid.
         gp_prediction: GpPrediction of the planning grid.
@@ -85,16 +98,20 @@ class ExplorationPlanner(LeafSystem):
         measurement: HapticMeasurement, the last one taken.
         path: PlannedPath, the cells still to sweep.
         status: PlannerStatus.
+        relook_request: BasicVector(4) [re-looks requested, p_WFix (m, W)].
     """
 
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
                  budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
-                 contact_timeout: float = 1.0):
+                 contact_timeout: float = 1.0, relook_every: int = 0, relook_after_contact: bool = False,
+                 relook_z: float | None = None):
         super().__init__()
         self.set_name("exploration_planner")
         self._spec, self._planner, self._seed = spec, planner, int(seed)
         self._z = float(fingertip_z)
         self._settle = int(settle_ticks)
+        self._relook_every, self._relook_contact = int(relook_every), bool(relook_after_contact)
+        self._relook_z = self._z if relook_z is None else float(relook_z)
         self._timeout = max(self._settle, int(round(contact_timeout / period)))
         start = (int(start_cell[0]), int(start_cell[1]))
         self._state = self.DeclareAbstractState(abstract_port_model(
@@ -114,7 +131,9 @@ class ExplorationPlanner(LeafSystem):
                                        lambda c, o: o.set_value(PlannedPath(self._x(c).session.current_path())),
                                        prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort("status", lambda: abstract_port_model(PlannerStatus()),
-                                       self._calc_status, prerequisites_of_calc=deps)
+                                       self._calc_status, prerequisites_of_calc=deps | {self._grid.ticket()})
+        self.DeclareVectorOutputPort("relook_request", 4, lambda c, o: o.SetFromVector(
+            np.r_[self._x(c).relooks, self._x(c).relook_point]), prerequisites_of_calc=deps)
 
     def _x(self, context) -> _State:
         return context.get_abstract_state(self._state).get_value()
@@ -134,8 +153,18 @@ class ExplorationPlanner(LeafSystem):
         x = self._x(context)
         grid: GridBelief = self._grid.Eval(context)
         s = x.session
-        if s.done or not grid.ready:
+        if not grid.ready:
             return EventStatus.DidNothing()
+        if s.done:
+            if x.relook_due:  # the exploration ended on a contact or a block: one last look at it
+                state.get_mutable_abstract_state(self._state).set_value(self._last_relook(context, x))
+                return EventStatus.Succeeded()
+            return EventStatus.DidNothing()
+        if x.relooks > grid.relooks or (self._planner.needs_variance and x.relooks > self._gp.Eval(context).relooks):
+            return EventStatus.DidNothing()  # a re-look is under way: the arm holds still
+        if x.held:  # the re-look made mid-path is in the grid: on to the next cell
+            state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s))
+            return EventStatus.Succeeded()
 
         def mutable() -> ExplorationSession:
             # copy on first write: most ticks only wait for the arm and change nothing
@@ -178,6 +207,13 @@ class ExplorationPlanner(LeafSystem):
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
             quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt)
+            if ready and quiet and x.relook_due and at_target:
+                # at rest at its cell before the re-plan: look again first, plan on the grid that view
+                # left. Not while blocked: the arm stopped against something and would keep pressing
+                # on it through the look; the look waits for the next cell reached.
+                state.get_mutable_abstract_state(self._state).set_value(replace(
+                    x, session=s, relooks=x.relooks + 1, relook_due=False, since_relook=0, age=x.age + 1))
+                return EventStatus.Succeeded()
             if ready and quiet:
                 var = self._gp.Eval(context).variance if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
@@ -205,16 +241,55 @@ class ExplorationPlanner(LeafSystem):
         seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
         if s.n_hops != x.session.n_hops:
             placed = False  # the finger is lifted over to another part of the table
+        x2 = replace(x, session=s, last=last, touches_seen=seen, placed=placed)
+        if self._relook_every > 0 or self._relook_contact:
+            x2 = self._schedule_relook(x2, x, located, blocked and s.n_blocked > x.session.n_blocked)
+            if x2.relook_due and last is not x.last and not last.contact and not s.needs_plan:
+                # the K-th measurement on a path, the finger at its target: look now, hold the next move
+                new = replace(x2, relooks=x2.relooks + 1, relook_due=False, since_relook=0, held=True,
+                              age=x.age + 1)
+                state.get_mutable_abstract_state(self._state).set_value(new)
+                return EventStatus.Succeeded()
+        state.get_mutable_abstract_state(self._state).set_value(self._retarget(x2, s))
+        return EventStatus.Succeeded()
+
+    def _last_relook(self, context, x: _State) -> _State:
+        """The re-look due when the exploration ended: the arm first goes back to the last cell
+        it reached (it may have stopped pressing on an object), then the head looks."""
+        s = x.session
+        home = (int(s.row), int(s.col))
+        ctrl: ControllerStatus = self._ctrl.Eval(context)
+        if tuple(x.target_cell) != home:
+            return replace(x, target_cell=home, age=0)
+        stopped = ctrl.about(self._target(x)) and ctrl.status in (
+            MotionStatus.AT_TARGET, MotionStatus.BLOCKED, MotionStatus.IK_FAILED, MotionStatus.TORQUE_CONTACT)
+        # back, or stopped on the way (blocked again), or not back within contact_timeout: look from there
+        if (stopped and x.age >= self._settle) or x.age >= self._timeout:
+            return replace(x, relooks=x.relooks + 1, relook_due=False, since_relook=0)
+        return replace(x, age=x.age + 1)
+
+    def _retarget(self, x: _State, s: ExplorationSession) -> _State:
+        """``x`` with the session's target cell (a new target restarts the age), else one tick older."""
         cell = s.target_cell()
         if cell != tuple(x.target_cell):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            new = _State(s, cell, yaw, 0, last, seen, True, placed)
-        else:
-            new = replace(x, session=s, age=x.age + 1, last=last, touches_seen=seen, placed=placed)
-        state.get_mutable_abstract_state(self._state).set_value(new)
-        return EventStatus.Succeeded()
+            return replace(x, session=s, target_cell=cell, yaw=yaw, age=0)
+        return replace(x, session=s, age=x.age + 1)
+
+    def _schedule_relook(self, x: _State, before: _State, located, blocked_now: bool) -> _State:
+        """Marks a re-look due after a contact or block, or after ``relook_every`` measurements,
+        aimed at the touched cell (the located contact, else the measured or target cell)."""
+        measured = x.last is not before.last
+        since = x.since_relook + int(measured)
+        contact = (measured and x.last.contact) or blocked_now
+        due = x.relook_due or (self._relook_contact and contact) or (0 < self._relook_every <= since)
+        if not due or x.relook_due:
+            return replace(x, since_relook=since)
+        cell = located or (tuple(x.last.cell) if measured else tuple(before.target_cell))
+        px, py = self._spec.cell_center(*cell)
+        return replace(x, since_relook=since, relook_due=True, relook_point=(float(px), float(py), self._relook_z))
 
     def _cell_of(self, p_W):
         """The planning cell holding a world point, or None (unknown or off the grid)."""
@@ -232,6 +307,9 @@ class ExplorationPlanner(LeafSystem):
         output.set_value(self._target(self._x(context)))
 
     def _calc_status(self, context, output):
-        s = self._x(context).session
-        output.set_value(PlannerStatus(bool(s.done), s.seq, s.n_measurements, s.n_contacts, s.n_replans,
-                                       s.n_unreachable, s.n_blocked))
+        x = self._x(context)
+        s = x.session
+        # not done while a re-look is due or under way: its view still has to reach the grid
+        relooking = x.relook_due or (self._grid.HasValue(context) and x.relooks > self._grid.Eval(context).relooks)
+        output.set_value(PlannerStatus(bool(s.done) and not relooking, s.seq, s.n_measurements, s.n_contacts,
+                                       s.n_replans, s.n_unreachable, s.n_blocked))
