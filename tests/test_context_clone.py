@@ -48,7 +48,7 @@ def test_a_cloned_context_runs_the_same_exploration():
     run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=False)
     original = _simulator(diagram, context)
     original.Initialize()
-    original.AdvanceTo(context.get_time() + 6.0)
+    original.AdvanceTo(context.get_time() + 9.0)  # the first cell is approached from above: ~3.5 s
     mid = _snapshot(loop, context)
     assert mid["status"].n_measurements >= 2   # the clone is taken in the middle of the touch phase
     clone_ctx = context.Clone()
