@@ -104,7 +104,15 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     t_stop = root.get_time()
     assert t_contact is not None, f"the finger never met the box ({status()} at {t_stop:.3f} s)"
     assert t_stop - t_contact <= 0.020 + 1e-9, f"stopped {1e3 * (t_stop - t_contact):.0f} ms after the contact"
+    def tip_y():
+        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()[1]
+
+    y_stop = tip_y()
     sim.AdvanceTo(root.get_time() + 0.3)
+    y_after = tip_y()
+    # it backed off the way it came (-y) instead of pressing on
+    assert y_stop - y_after == pytest.approx(0.008, abs=0.003), (y_stop, y_after)
+    assert not _box_contact_with_hand(station, root)
     report = ctrl.GetOutputPort("status").Eval(ctx)
     # no pad felt it; the joint torques place it beside the finger, on the box's side (+y), not ahead
     assert report.status == MotionStatus.TORQUE_CONTACT, report.reason

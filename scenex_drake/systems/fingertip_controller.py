@@ -30,6 +30,11 @@ from scenex_drake.systems.messages import (
 #: the finger's half-width (15 mm) and a little
 LOCATE_DISTANCE = 0.02
 
+#: after a reflex stop the fingertip backs off this far (m) the way it came ...
+RETREAT_DISTANCE = 0.008
+#: ... the way being where the reference had the tip this long (s) before the stop
+RETREAT_LOOKBACK = 0.02
+
 
 @dataclass(frozen=True)
 class _State:
@@ -207,12 +212,12 @@ class FingertipController(LeafSystem):
                                         f"(external joint torques), on the way to {where}")
             return self._set(state, replace(x, report=felt))
         if same and self._new_contact(x.contacts_at_plan, contacts):
-            # the reflex: stop where the arm is, now
+            # the reflex: stop where the arm is, now, and back off the way it came
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
             p_WC = self._locate(q_raw, tau)
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC),
-                reference=Shared(JointReference.hold(q_raw, t)), stopped_at=t, tau_at_stop=tau))
+                reference=Shared(self._retreat(x.reference.value, q_raw, t)), stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -246,6 +251,30 @@ class FingertipController(LeafSystem):
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts))
+
+    def _retreat(self, ref: JointReference, q_raw, t: float) -> JointReference:
+        """The reference after a reflex stop at ``q_raw``: back ``RETREAT_DISTANCE``
+        against the direction the fingertip was commanded along (the way it
+        came, which was free), at the transit speeds. Holding where it stopped
+        would keep the arm pressing on the object, harder as the arm
+        controller's integral term winds up, and a light object slides away.
+        Turning in place, or no IK for the point: hold."""
+        q_now = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
+        if ref is None:
+            return JointReference.hold(q_raw, t)
+        p_a = self.ik.fingertip_pose(np.clip(ref.value(t - RETREAT_LOOKBACK), self.ik.q_lower_ik,
+                                             self.ik.q_upper_ik)).translation()
+        p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
+        step = p_b - p_a
+        if np.linalg.norm(step) < 1e-4:
+            return JointReference.hold(q_raw, t)
+        p_now = self.ik.fingertip_pose(q_now).translation()
+        p_back = p_now - RETREAT_DISTANCE * step / np.linalg.norm(step)
+        ok, qs, _ = self.ik.solve_chain(q_now, [(p_back, self.ik.pad_yaw(q_now))])
+        if not ok:
+            return JointReference.hold(q_raw, t)
+        return reference_from_phases(q_raw, t, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
+                                     self.ik.v_max, self._transit, self._transit_tip)
 
     def _locate(self, q, tau) -> tuple:
         """Where the joint torques place the obstacle: 2 cm from the fingertip against the
