@@ -99,6 +99,11 @@ class SequencerState:
     relooks: int = 0  # re-look requests taken (``relook_request`` of the sequencer system)
     log: tuple = field(default_factory=tuple)  # (time, look index, pan, tilt) of each capture
 
+    def __deepcopy__(self, memo):
+        # frozen, of tuples and frozen Looks: Drake's copies of the abstract state at every
+        # tick (100 Hz for the whole run) can share it
+        return self
+
     @property
     def done(self) -> bool:
         return self.phase == DONE
