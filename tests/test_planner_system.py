@@ -195,7 +195,7 @@ def test_a_contact_shorter_than_one_planner_period_is_still_recorded(rig):
     rig.motion = MotionStatus.MOVING
     # the pads felt something between two planner ticks; by the next tick it is over
     touch = TouchEvent(count=1, frame=7, time=0.07, pad=1, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
-                       p_WC=(0.4 + 1.5 * 0.03, -0.06 + 0.5 * 0.03, 0.78))   # in cell (0, 1)
+                       p_WC=(0.4 + 1.2 * 0.03, -0.06 + 0.2 * 0.03, 0.78))   # near corner of cell (0, 1)
     rig.haptic(HapticReading(calibrated=True, contact=False, log_p_occ=np.log(0.01), log_p_emp=np.log(0.9),
                              frame=8, last_touch=touch))
     rig.tick(3)                      # the new target settles first: the contact waits, latched
@@ -206,20 +206,29 @@ def test_a_contact_shorter_than_one_planner_period_is_still_recorded(rig):
     assert rig.out("status").n_contacts == 1
 
 
-def test_a_contact_is_charged_to_the_cell_holding_the_contact_point(rig):
+def test_a_contact_is_charged_to_the_cell_whose_centre_the_face_covers(rig):
     from scenex_drake.systems.messages import TouchEvent
 
     rig.tick(3)
     target = tuple(int(v) for v in rig.out("path").cells[0])
-    rig.motion = MotionStatus.MOVING
-    # the contact point lies in cell (1, 1), beside the target: that cell is the occupied one
+    yaw = np.arctan2(target[0], target[1])          # from the start cell (0, 0)
+    u = 0.03 * np.array([np.cos(yaw), np.sin(yaw)])
+    c11 = np.array(SPEC.cell_center(1, 1))
+    # a face met in the near half of cell (1, 1), beside the target: the object covers that
+    # cell's centre, so (1, 1) is the occupied one, not the target
+    p = c11 - 0.25 * u
     touch = TouchEvent(count=1, frame=7, time=0.07, pad=0, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
-                       p_WC=(0.4 + 1.5 * 0.03, -0.06 + 1.5 * 0.03, 0.78))
+                       p_WC=(p[0], p[1], 0.78))
     rig.haptic(HapticReading(calibrated=True, contact=True, log_p_occ=np.log(0.9), log_p_emp=np.log(0.05),
                              frame=7, pad=0, last_touch=touch))
     rig.tick(3)
     m = rig.out("measurement")
-    assert m.contact and m.cell == (1, 1) and m.cell != target or target == (1, 1)
+    assert m.contact and m.cell == (1, 1) and target != (1, 1)
+    # a face in the far half of a cell covers the next cell's centre, not its own
+    beyond = (1 + int(round(np.sin(yaw))), 1 + int(round(np.cos(yaw))))
+    q = c11 + 0.25 * u
+    assert rig.planner._charged_cell((q[0], q[1], 0.78), yaw) == beyond
+    assert rig.planner._charged_cell((np.nan,) * 3, yaw) is None
 
 
 def test_every_k_measurements_the_arm_holds_still_for_a_relook():

@@ -191,7 +191,7 @@ class ExplorationPlanner(LeafSystem):
         blocked = about and ctrl.status == MotionStatus.BLOCKED
         felt = about and ctrl.status == MotionStatus.TORQUE_CONTACT
         # where the contact was: the joint torques' estimate, else the fired taxels' centroid
-        located = self._cell_of(ctrl.p_WC) if about else None
+        located = self._charged_cell(ctrl.p_WC, x.yaw) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
         if not placed and at_target:
@@ -220,7 +220,7 @@ class ExplorationPlanner(LeafSystem):
                 mutable().plan(self._planner, grid.prob, grid.known, var, rng)
         elif s.moving() and settled:
             if new_touch:
-                m = mutable().on_measured(True, 1.0, 1.0, cell=located or self._cell_of(touch.p_WC))
+                m = mutable().on_measured(True, 1.0, 1.0, cell=located or self._charged_cell(touch.p_WC, x.yaw))
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
                 last = self._measurement(mutable().on_measured(True, 1.0, 1.0, cell=located), h, context)
@@ -290,6 +290,18 @@ class ExplorationPlanner(LeafSystem):
         cell = located or (tuple(x.last.cell) if measured else tuple(before.target_cell))
         px, py = self._spec.cell_center(*cell)
         return replace(x, since_relook=since, relook_due=True, relook_point=(float(px), float(py), self._relook_z))
+
+    def _charged_cell(self, p_WC, yaw: float):
+        """The planning cell a contact at ``p_WC`` (on the object's surface, met while moving
+        along ``yaw``) is charged to: the one holding the point half a cell further on, into
+        the object. A cell counts as occupied when the object covers its centre, and a face
+        met at p_WC covers the centre of the cell holding that point only if the point lies
+        in the cell's near half; charged to the cell of p_WC itself, a contact with a face
+        just inside a cell's far half is scored against a free cell. None if unknown."""
+        if not all(math.isfinite(v) for v in p_WC):
+            return None
+        d = 0.5 * self._spec.resolution
+        return self._cell_of((p_WC[0] + d * math.cos(yaw), p_WC[1] + d * math.sin(yaw), p_WC[2]))
 
     def _cell_of(self, p_W):
         """The planning cell holding a world point, or None (unknown or off the grid)."""
