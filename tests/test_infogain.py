@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.infogain import InfoGainPlanner, cell_gain, fallback_occupancy, path_value
+from scenex_drake.core.infogain import InfoGainPlanner, after_previous, cell_gain, fallback_occupancy, path_value
 from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
 
@@ -55,20 +55,55 @@ def _corridor():
     return (0, 10), unknown, np.zeros((1, 21), bool), var, prob
 
 
+def _scored(path, start, gain, left, q):
+    """(G, C) of a path by hand: each cell's gain times the share its predecessor leaves, survival-weighted."""
+    prev = np.vstack([np.asarray(start)[None], path[:-1]])
+    g = gain[path[:, 0], path[:, 1]] * left[prev[:, 0], prev[:, 1]]
+    return path_value(g, q[path[:, 0], path[:, 1]])
+
+
 def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
     start, unknown, blocked, var, prob = _corridor()
-    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12)
+    # min_var 1: no measured cell joins the GP, so a cell's gain is its own variance and the
+    # predecessor takes none of it: only the survival weighting differs between the two sides
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12, min_var=1.0)
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=prob)
     assert _valid(path, start, blocked)
     assert np.all(path[:, 1] > 10) and path.shape[0] == 10            # the whole right side
-    # what it scored is the expected gain per expected measurement of that path
-    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
-    q = np.where(unknown, prob, 0.0)
-    g, c = path_value(gain[0, path[:, 1]], q[0, path[:, 1]])
-    assert planner.last_score == pytest.approx(g / (c + 3.0))
+    # right: 10 cells of 0.5, survival 0.99^k: G = 0.5 (1 - 0.99^10) / 0.01, C = G / 0.5
+    c = (1 - 0.99 ** 10) / 0.01
+    assert planner.last_score == pytest.approx(0.5 * c / (c + 3.0))
     # without the weighting (nothing expected to stop the path) the richer left side wins
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=np.zeros((1, 21)))
     assert np.all(path[:, 1] < 10) and path.shape[0] == 10
+
+
+def test_after_previous_is_the_variance_share_an_adjacent_measurement_leaves():
+    var = np.array([[1.0, 0.5, 0.1, 1.0]])
+    unknown = np.array([[True, True, True, False]])
+    left = after_previous(var, unknown, 4.0, 0.05, 0.2)
+    rho2 = np.exp(-1.0 / 16.0)                      # rho_1^2 of the SE kernel, l = 4
+    # 1 - rho^2 V / (V + 0.05); 1 where the cell does not join the GP (V <= min_var) or is known
+    assert left[0] == pytest.approx([1 - rho2 / 1.05, 1 - rho2 * 0.5 / 0.55, 1.0, 1.0])
+
+
+def test_a_sweep_into_the_unknown_counts_its_first_cell_fully_and_the_rest_reduced():
+    # 1 x 9 corridor, arm at the left end, uniform variance, no contact expected
+    unknown = np.ones((1, 9), bool)
+    unknown[0, 0] = False
+    var = np.full((1, 9), 1.0)
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=5, sweep_length=8, length_scale=4.0, min_var=0.2)
+    path = planner.plan((0, 0), unknown, np.zeros((1, 9), bool), var, np.random.default_rng(1),
+                        probability=np.zeros((1, 9)))
+    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
+    share = 1 - np.exp(-1.0 / 16.0) / 1.05          # ~0.107 of a cell's gain once its predecessor was measured
+    k = path.shape[0]
+    expected = (gain[0, 1] + share * gain[0, 2:k + 1].sum()) / (k + 3.0)
+    assert planner.last_score == pytest.approx(expected)
+    # the best prefix: adding a cell pays only while its reduced gain beats the running rate
+    for j in range(1, 9):
+        rate = (gain[0, 1] + share * gain[0, 2:j + 1].sum()) / (j + 3.0)
+        assert rate <= planner.last_score + 1e-12
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -88,8 +123,8 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
     assert _valid(path, start, blocked)
     gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
-    q = np.where(unknown, prob, 0.0)
-    g, c = path_value(gain[path[:, 0], path[:, 1]], q[path[:, 0], path[:, 1]])
+    left = after_previous(var, unknown, 4.0, 0.05, 0.2)
+    g, c = _scored(path, start, gain, left, np.where(unknown, prob, 0.0))
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
     # the positional call of the Drake loop (no probability) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))

@@ -4,14 +4,14 @@ None of the paper's utilities (Eqs. 8-10) models that a sweep ends at the
 first cell that is occupied. This planner scores a candidate path
 ``p = [c_1 .. c_K]`` (start excluded) by
 
-    G(p) = sum_k w_k g(c_k),   C(p) = sum_k w_k,   score = G / (C + plan_cost)
+    G(p) = sum_k w_k g_k,   C(p) = sum_k w_k,   score = G / (C + plan_cost)
 
 * ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
   still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
   whether it is free or not; a contact ends the path). ``q`` is the GP's
   P(occ) (Eq. 7) on unknown cells and 0 on known free ones (the path never
   enters a known occupied cell).
-* ``g(n)`` is the expected reduction of the GP's integrated predictive
+* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))``; ``g(n)`` is the expected reduction of the GP's integrated predictive
   variance over the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
   error of the map the AUC scores, so reducing it is what improves the GP
@@ -28,6 +28,18 @@ first cell that is occupied. This planner scores a candidate path
   variance removed from a one-cell strip across the path. A cell with ``V_n
   <= min_var`` does not join the GP (``ExplorationConfig.gp_min_var``), so
   it has no neighbour term. Known cells have ``g = 0``.
+* The cells of a path are measured one after the other, and the path only
+  reaches ``c_k`` if ``c_{k-1}`` was just measured (and found free). With
+  the SE correlation of two adjacent cells ``rho_1 = exp(-1 / (2 l^2))``
+  (0.97 at l = 4), measuring ``c_{k-1}`` has already removed the share
+  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance, so ``c_k``'s gain is counted
+  as ``g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (:func:`after_previous`; ``a`` is 0
+  where the previous cell is known or does not join the GP). Without it a
+  sweep along a line of unknown cells is valued as if every cell informed
+  the GP, yet measured the GP takes about every second or third of them
+  (the others fall below ``min_var``): in six scenes of seed 1, 1 400 of
+  2 400 measurements of U3 and of the earlier ``ig`` were unknown cells
+  that did not change the GP at all.
 * ``C`` is the expected number of measurements the path costs (every cell
   entered is measured), ``plan_cost`` a fixed cost per plan in measurements
   (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
@@ -92,6 +104,19 @@ def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: f
     weight = np.clip(den / max(den.max(), 1e-12), 0.0, 1.0)
     local = np.where(den > 1e-9, num / np.maximum(den, 1e-12), prior)
     return weight * local + (1.0 - weight) * prior
+
+
+def after_previous(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
+                   min_var: float = 0.0) -> np.ndarray:
+    """Share of a cell's gain left when the 4-neighbour measured just before it is this cell (module docstring).
+
+    Returns ``1 - rho_1^2 a``, float [rows, cols]: ``a = V / (V + noise_var)``
+    on unknown cells with ``V > min_var`` (they join the GP when measured),
+    else 0 (factor 1); ``rho_1 = exp(-1 / (2 l^2))``.
+    """
+    v = np.clip(np.asarray(variance, dtype=float), 0.0, None)
+    a = np.where(np.asarray(unknown, bool) & (v > min_var), v / (v + noise_var), 0.0)
+    return 1.0 - np.exp(-1.0 / length_scale ** 2) * a
 
 
 def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
@@ -178,6 +203,7 @@ class InfoGainPlanner:
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
         gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
+        left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         log_s = np.log1p(-q)
         best = (-np.inf, None)
         # straight sweeps from the start
@@ -188,7 +214,9 @@ class InfoGainPlanner:
             cells = cells[np.cumprod(free[cells[:, 0], cells[:, 1]]) > 0]
             if cells.shape[0] == 0:
                 continue
-            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
+            prev = np.vstack([np.asarray(start)[None], cells[:-1]])
+            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            ls = log_s[cells[:, 0], cells[:, 1]]
             w = np.exp(np.concatenate([[0.0], np.cumsum(ls)[:-1]]))
             score = np.cumsum(w * g) / (np.cumsum(w) + self.plan_cost)
             k = int(np.argmax(score))
@@ -200,8 +228,12 @@ class InfoGainPlanner:
         child, parent, idx, off = _tree_edges(rm)
         if idx.size:
             cells = rm.edge_cells[idx]
-            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
             seg = np.repeat(np.arange(child.size), np.diff(off))
+            # the cell before each: the previous one on its edge, the parent node's for an edge's first
+            prev = np.vstack([cells[:1], cells[:-1]])
+            prev[off[:-1]] = rm.nodes[parent]
+            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            ls = log_s[cells[:, 0], cells[:, 1]]
             # survival within an edge up to (excluding) each cell, then the cumulative sums per edge
             cum_ls = np.cumsum(ls)
             start_ls = np.r_[0.0, cum_ls][off[:-1]][seg]
