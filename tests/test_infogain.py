@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.infogain import InfoGainPlanner, after_previous, cell_gain, fallback_occupancy, path_value
+from scenex_drake.core.infogain import (InfoGainPlanner, after_previous, calibrated_occupancy, cell_gain,
+                                        fallback_occupancy, path_value)
 from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
 
@@ -70,12 +71,24 @@ def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=prob)
     assert _valid(path, start, blocked)
     assert np.all(path[:, 1] > 10) and path.shape[0] == 10            # the whole right side
-    # right: 10 cells of 0.5, survival 0.99^k: G = 0.5 (1 - 0.99^10) / 0.01, C = G / 0.5
-    c = (1 - 0.99 ** 10) / 0.01
+    # right: 10 cells of gain 0.5, each stopping the path with the calibrated q = Phi(Phi^-1(0.01) + Phi^-1(0.2) 0.5)
+    q = float(calibrated_occupancy(0.01, 0.5, 0.2))
+    assert q == pytest.approx(0.003006, abs=2e-6)              # Phi(-2.3263 - 0.4208)
+    c = (1 - (1 - q) ** 10) / q                       # sum of the survival weights (1 - q)^k, k = 0..9
     assert planner.last_score == pytest.approx(0.5 * c / (c + 3.0))
     # without the weighting (nothing expected to stop the path) the richer left side wins
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=np.zeros((1, 21)))
     assert np.all(path[:, 1] < 10) and path.shape[0] == 10
+
+
+def test_calibrated_occupancy_moves_the_prior_cells_only():
+    # V = 1 (nothing known), latent mean 0: P(occ) 0.5 becomes the prior fraction itself
+    assert calibrated_occupancy(0.5, 1.0, 0.2) == pytest.approx(0.2)
+    # V = 0: the GP is sure, nothing changes; prior 0.5: nothing changes anywhere
+    assert calibrated_occupancy(0.9, 0.0, 0.2) == pytest.approx(0.9)
+    assert calibrated_occupancy([0.3, 0.7], [1.0, 0.4], 0.5) == pytest.approx([0.3, 0.7])
+    # in between: Phi(Phi^-1(0.8) + Phi^-1(0.2) 0.5) = Phi(0.8416 - 0.4208)
+    assert calibrated_occupancy(0.8, 0.5, 0.2) == pytest.approx(0.66305, abs=1e-4)
 
 
 def test_after_previous_is_the_variance_share_an_adjacent_measurement_leaves():
@@ -124,7 +137,7 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     assert _valid(path, start, blocked)
     gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
     left = after_previous(var, unknown, 4.0, 0.05, 0.2)
-    g, c = _scored(path, start, gain, left, np.where(unknown, prob, 0.0))
+    g, c = _scored(path, start, gain, left, np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0))
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
     # the positional call of the Drake loop (no probability) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))

@@ -65,6 +65,20 @@ def test_first_crossing_and_crossings_on_a_hand_made_curve():
     # the mean curve (NaN ignored): 0.8433, 0.90, 0.9433, 0.9533, 0.9633
     assert out["0.90"]["mean_curve"] == 10
     assert out["0.95"]["mean_curve"] == 30
+    # interpolated: 0.9433 at 20, 0.9533 at 30, so 0.95 two thirds of the way
+    assert out["0.95"]["mean_curve_interp"] == pytest.approx(20 + 10 * (0.95 - 2.83 / 3) / (2.86 / 3 - 2.83 / 3))
     assert out["0.97"]["mean_curve"] is None
     empty = crossings(marks, [b], (0.99,))["0.99"]
-    assert empty == {"per_scene": [None], "mean": None, "count": 0, "mean_curve": None}
+    assert empty == {"per_scene": [None], "mean": None, "count": 0, "mean_curve": None, "mean_curve_interp": None}
+
+
+def test_interpolated_crossing_lies_between_the_checkpoints():
+    from scenex_drake.core.metrics import interpolated_crossing
+
+    marks = [0, 20, 40, 60]
+    curve = [0.80, 0.90, 0.98, 0.99]
+    # 0.95 lies 5/8 of the way from 0.90 (at 20) to 0.98 (at 40): 20 + 12.5
+    assert interpolated_crossing(marks, curve, 0.95) == pytest.approx(32.5)
+    assert interpolated_crossing(marks, curve, 0.90) == pytest.approx(20.0)
+    assert interpolated_crossing(marks, curve, 0.70) == 0.0
+    assert interpolated_crossing(marks, curve, 0.995) is None

@@ -9,8 +9,18 @@ first cell that is occupied. This planner scores a candidate path
 * ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
   still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
   whether it is free or not; a contact ends the path). ``q`` is the GP's
-  P(occ) (Eq. 7) on unknown cells and 0 on known free ones (the path never
-  enters a known occupied cell).
+  P(occ) on unknown cells, calibrated (:func:`calibrated_occupancy`), and 0
+  on known free ones (the path never enters a known occupied cell). The
+  calibration: far from any data the GP's latent mean is its prior 0, so
+  Eq. 7 gives 0.5 there, yet of the unknown cells the GP put at 0.48-0.52
+  after the camera only 17 % were occupied (20 scenes of seeds 1 and 2;
+  above 0.55 its P(occ) was about right: 0.49 at 0.55-0.6, 0.97 above
+  0.95). A prior occupied fraction ``p0`` enters as a prior mean ``m0 =
+  Phi^-1(p0)`` of the latent, whose weight in the posterior mean is about
+  the posterior variance ``V`` (signal variance 1), so ``q = Phi(mu + m0
+  V)``, ``mu = Phi^-1(P(occ))``: unchanged where the GP is sure, ``p0``
+  where it knows nothing. Without it a survival weight treated every cell
+  of unexplored space as a coin flip and cut long paths into it.
 * ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))``; ``g(n)`` is the expected reduction of the GP's integrated predictive
   variance over the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
@@ -54,6 +64,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.ndimage
+import scipy.special
 
 from scenex_drake.core.gridpaths import EMPTY_PATH, NEIGHBOURS, check_plan_inputs, nearest, reachable_targets, to_cells
 from scenex_drake.core.roadmap import Roadmap, build_roadmap
@@ -85,6 +96,16 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
     spread = s1 * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
     a = np.where(v > min_var, v / (v + noise_var), 0.0)
     return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
+
+
+def calibrated_occupancy(probability: np.ndarray, variance: np.ndarray, prior_occ: float) -> np.ndarray:
+    """The GP's P(occ) with the prior occupied fraction ``prior_occ`` where it knows nothing (module docstring).
+
+    ``Phi(Phi^-1(p) + Phi^-1(prior_occ) V)``, V the latent variance (clipped
+    at 0); ``prior_occ = 0.5`` returns ``p`` unchanged.
+    """
+    mu = scipy.special.ndtri(np.clip(np.asarray(probability, dtype=float), 1e-12, 1.0 - 1e-12))
+    return scipy.special.ndtr(mu + scipy.special.ndtri(prior_occ) * np.clip(np.asarray(variance, float), 0.0, None))
 
 
 def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: float) -> np.ndarray:
@@ -157,6 +178,7 @@ class InfoGainPlanner:
         connect_radius: PRM edge radius in cells.
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.
+        prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ).
     """
 
     name = "ig"
@@ -165,29 +187,32 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0):
+                 plan_cost: float = 3.0, prior_occ: float = 0.2):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
                              ("connect_radius", connect_radius, connect_radius >= 1.0),
                              ("ig_sweep_length", sweep_length, int(sweep_length) >= 1),
-                             ("ig_plan_cost", plan_cost, plan_cost >= 0)):
+                             ("ig_plan_cost", plan_cost, plan_cost >= 0),
+                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0)):
             if not ok:
                 raise ScenexError(f"{field} out of range, got {v!r}")
         self.length_scale, self.noise_var, self.min_var = float(length_scale), float(noise_var), float(min_var)
         self.n_samples, self.connect_radius = int(n_samples), float(connect_radius)
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
+        self.prior_occ = float(prior_occ)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
     def contact_probability(self, unknown, blocked, variance, probability) -> np.ndarray:
-        """q per cell: P(occ) on unknown cells (the GP's, else ``fallback_occupancy``), 0 elsewhere."""
+        """q per cell: P(occ) on unknown cells (the GP's calibrated, else ``fallback_occupancy``), 0 elsewhere."""
         if probability is None:
             p = fallback_occupancy(unknown, blocked, self.length_scale)
         else:
             p = np.asarray(probability, dtype=float)
             if p.shape != unknown.shape or not np.all(np.isfinite(p)):
                 raise ScenexError(f"probability must be a finite array of shape {unknown.shape}, got {p.shape}")
+            p = calibrated_occupancy(p, variance, self.prior_occ)
         return np.where(unknown, np.clip(p, 0.0, _Q_MAX), 0.0)
 
     def plan(self, start, unknown, blocked, variance, rng, probability=None) -> np.ndarray:

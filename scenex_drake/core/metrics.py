@@ -85,6 +85,27 @@ def first_crossing(measurements, curve, threshold: float) -> int | None:
     return int(m[hit[0]]) if hit.size else None
 
 
+def interpolated_crossing(measurements, curve, threshold: float) -> float | None:
+    """Where ``curve`` first reaches ``threshold``, linearly interpolated between the two checkpoints around it.
+
+    Resolves a crossing finer than the checkpoint step (two strategies that
+    reach the level between the same two checkpoints are told apart).
+    ``measurements[0]`` when the curve starts at or above it; None if it never
+    gets there.
+    """
+    m = np.asarray(measurements, dtype=float)
+    c = np.asarray(curve, dtype=float)
+    if m.shape != c.shape:
+        raise ScenexError(f"curve has {c.size} points but measurements has {m.size}")
+    hit = np.flatnonzero(c >= threshold)
+    if not hit.size:
+        return None
+    k = int(hit[0])
+    if k == 0 or not np.isfinite(c[k - 1]):
+        return float(m[k])
+    return float(m[k - 1] + (threshold - c[k - 1]) / (c[k] - c[k - 1]) * (m[k] - m[k - 1]))
+
+
 def crossings(measurements, curves, thresholds) -> dict:
     """Measurements needed to reach each AUC threshold, per run and summarised.
 
@@ -97,7 +118,9 @@ def crossings(measurements, curves, thresholds) -> dict:
         ``{"0.95": {"per_scene": [int or None, ...], "mean": mean over the
         runs that reached it (None if none did), "count": how many did,
         "mean_curve": first crossing of the mean curve over runs (None if
-        never)}, ...}``, keys formatted with two decimals.
+        never), "mean_curve_interp": the same, interpolated between
+        checkpoints (:func:`interpolated_crossing`)}, ...}``, keys formatted
+        with two decimals.
     """
     curves = [np.asarray(c, dtype=float) for c in curves]
     mean_curve = np.nanmean(np.asarray(curves), axis=0) if curves else np.full(np.shape(measurements), np.nan)
@@ -106,5 +129,6 @@ def crossings(measurements, curves, thresholds) -> dict:
         per = [first_crossing(measurements, c, thr) for c in curves]
         got = [x for x in per if x is not None]
         out[f"{thr:.2f}"] = {"per_scene": per, "mean": float(np.mean(got)) if got else None, "count": len(got),
-                             "mean_curve": first_crossing(measurements, mean_curve, thr)}
+                             "mean_curve": first_crossing(measurements, mean_curve, thr),
+                         "mean_curve_interp": interpolated_crossing(measurements, mean_curve, thr)}
     return out

@@ -81,6 +81,9 @@ class PlannerConfig:
         ig_sweep_length: longest straight sweep from the start ``ig`` considers, cells
             (25: on tuning seeds 7 and 11 it reached GP AUC 0.97 sooner than 12).
         ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
+        ig_prior_occ: occupied fraction ``ig`` assumes where the GP knows nothing
+            (0.2: the synthetic scenes' unknown cells after the camera are 24-26 %
+            occupied, those at the GP's prior 17 %, on seeds 1 and 2).
     """
 
     strategy: str = "stc"
@@ -96,6 +99,7 @@ class PlannerConfig:
     ig_min_var: float = 0.2
     ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
+    ig_prior_occ: float = 0.2
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -107,7 +111,7 @@ class PlannerConfig:
                 raise ScenexError(f"{field} must be a finite number, got {value!r}")
 
         for f in ("alpha", "delta", "connect_radius", "random_unknown_weight", "ig_length_scale", "ig_noise_var",
-                  "ig_min_var", "ig_plan_cost"):
+                  "ig_min_var", "ig_plan_cost", "ig_prior_occ"):
             number(f, getattr(self, f))
         if not 0.0 < self.alpha < 1.0:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
@@ -129,6 +133,8 @@ class PlannerConfig:
         for f in ("ig_min_var", "ig_plan_cost"):
             if not getattr(self, f) >= 0:
                 raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
+        if not 0.0 < self.ig_prior_occ < 1.0:
+            raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
 
 
 class RandomWalkPlanner:
@@ -205,7 +211,8 @@ REGISTRY: dict[str, Strategy] = {
                                                                              c.random_unknown_weight)),
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
                    lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
-                                             c.connect_radius, c.ig_sweep_length, c.ig_plan_cost)),
+                                             c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
+                                             c.ig_prior_occ)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
