@@ -21,8 +21,9 @@ first cell that is occupied. This planner scores a candidate path
   V)``, ``mu = Phi^-1(P(occ))``: unchanged where the GP is sure, ``p0``
   where it knows nothing. Without it a survival weight treated every cell
   of unexplored space as a coin flip and cut long paths into it.
-* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))``; ``g(n)`` is the expected reduction of the GP's integrated predictive
-  variance over the unknown set when cell n is measured (the information
+* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
+  is the expected reduction of the GP's integrated predictive variance over
+  the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
   error of the map the AUC scores, so reducing it is what improves the GP
   map). Measuring an unknown cell n removes its own variance ``V_n`` from
@@ -53,6 +54,21 @@ first cell that is occupied. This planner scores a candidate path
 * ``C`` is the expected number of measurements the path costs (every cell
   entered is measured), ``plan_cost`` a fixed cost per plan in measurements
   (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
+
+Why variance and not the AUC itself. The GP-map AUC ranks cells; measured
+per measurement in six seed-1 scenes (first 400 touches, U3 and ``ig``),
+80-95 % of its gain came from the ~10 % of contacts that changed the GP (a
++1 target raising an occluded object's cells past the many free cells the
+GP leaves at 0.5), free cells that joined the GP gave 1/40 of that each,
+and the 60 % of measurements that did not change the GP gave nothing. A
+one-step expected AUC gain (each outcome's rank changes of the cell and,
+through the rank-one update, its neighbours, labels from the calibrated
+P(occ)) predicted the measured gain of single cells with correlation 0.7
+(contacts) and 0.1-0.4 (free), but as a path score it did worse than the
+variance (GP AUC 0.95 after 371 / 476 touches on seeds 1 / 2 against 351 /
+422) and was 3x slower: an expected contact is by definition not a
+surprise, so it steered away from the contacts that pay. Kept: the
+variance, with the two corrections above.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``, nodes sampled by variance), plus straight sweeps from
