@@ -67,7 +67,7 @@ def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
     start, unknown, blocked, var, prob = _corridor()
     # min_var 1: no measured cell joins the GP, so a cell's gain is its own variance and the
     # predecessor takes none of it: only the survival weighting differs between the two sides
-    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12, min_var=1.0)
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12, min_var=1.0, prior_occ=0.2)
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=prob)
     assert _valid(path, start, blocked)
     assert np.all(path[:, 1] > 10) and path.shape[0] == 10            # the whole right side
@@ -132,7 +132,7 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     unknown = (rng.random(shape) < 0.7) & ~blocked
     var = np.where(unknown, rng.random(shape), 0.01)
     prob = rng.random(shape)
-    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0))
+    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0, ig_prior_occ=0.2))
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
     assert _valid(path, start, blocked)
     gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)

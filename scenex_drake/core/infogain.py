@@ -19,8 +19,10 @@ first cell that is occupied. This planner scores a candidate path
   Phi^-1(p0)`` of the latent, whose weight in the posterior mean is about
   the posterior variance ``V`` (signal variance 1), so ``q = Phi(mu + m0
   V)``, ``mu = Phi^-1(P(occ))``: unchanged where the GP is sure, ``p0``
-  where it knows nothing. Without it a survival weight treated every cell
-  of unexplored space as a coin flip and cut long paths into it.
+  where it knows nothing. Off by default (``prior_occ = 0.5``): with 0.2
+  the synthetic tuning seeds were no better (GP AUC 0.95 after 329 / 346
+  touches against 309 / 362) and the user maps, 4-18 % occupied, worse
+  (860 against 716).
 * ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
   is the expected reduction of the GP's integrated predictive variance over
   the unknown set when cell n is measured (the information
@@ -203,7 +205,7 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0, prior_occ: float = 0.2):
+                 plan_cost: float = 3.0, prior_occ: float = 0.5):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),

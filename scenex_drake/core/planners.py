@@ -82,8 +82,11 @@ class PlannerConfig:
             (25: on tuning seeds 7 and 11 it reached GP AUC 0.97 sooner than 12).
         ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
         ig_prior_occ: occupied fraction ``ig`` assumes where the GP knows nothing
-            (0.2: the synthetic scenes' unknown cells after the camera are 24-26 %
-            occupied, those at the GP's prior 17 %, on seeds 1 and 2).
+            when it calibrates the GP's P(occ) for its survival weights; 0.5
+            (default) leaves P(occ) as it is. On the synthetic scenes of seeds
+            1 and 2 the cells at the GP's prior were 17 % occupied, but 0.2 did
+            not help there (0.95 after 329 / 346 touches against 309 / 362) and
+            cost 20 % more touches to 0.95 on the four user maps.
     """
 
     strategy: str = "stc"
@@ -99,7 +102,7 @@ class PlannerConfig:
     ig_min_var: float = 0.2
     ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
-    ig_prior_occ: float = 0.2
+    ig_prior_occ: float = 0.5
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
