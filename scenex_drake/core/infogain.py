@@ -9,7 +9,7 @@ first cell that is occupied. This planner scores a candidate path
 * ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
   still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
   whether it is free or not; a contact ends the path). ``q`` is the GP's
-  P(occ) on unknown cells, calibrated (:func:`calibrated_occupancy`), and 0
+  P(occ) on unknown cells, optionally calibrated (:func:`calibrated_occupancy`), and 0
   on known free ones (the path never enters a known occupied cell). The
   calibration: far from any data the GP's latent mean is its prior 0, so
   Eq. 7 gives 0.5 there, yet of the unknown cells the GP put at 0.48-0.52
@@ -70,7 +70,7 @@ P(occ)) predicted the measured gain of single cells with correlation 0.7
 variance (GP AUC 0.95 after 371 / 476 touches on seeds 1 / 2 against 351 /
 422) and was 3x slower: an expected contact is by definition not a
 surprise, so it steered away from the contacts that pay. Kept: the
-variance, with the two corrections above.
+variance, with the along-path correction above.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``, nodes sampled by variance), plus straight sweeps from
@@ -196,7 +196,7 @@ class InfoGainPlanner:
         connect_radius: PRM edge radius in cells.
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.
-        prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ).
+        prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
     """
 
     name = "ig"
