@@ -4,15 +4,28 @@ None of the paper's utilities (Eqs. 8-10) models that a sweep ends at the
 first cell that is occupied. This planner scores a candidate path
 ``p = [c_1 .. c_K]`` (start excluded) by
 
-    G(p) = sum_k w_k g(c_k),   C(p) = sum_k w_k,   score = G / (C + plan_cost)
+    G(p) = sum_k w_k g_k,   C(p) = sum_k w_k,   score = G / (C + plan_cost)
 
 * ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
   still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
   whether it is free or not; a contact ends the path). ``q`` is the GP's
-  P(occ) (Eq. 7) on unknown cells and 0 on known free ones (the path never
-  enters a known occupied cell).
-* ``g(n)`` is the expected reduction of the GP's integrated predictive
-  variance over the unknown set when cell n is measured (the information
+  P(occ) on unknown cells, optionally calibrated (:func:`calibrated_occupancy`), and 0
+  on known free ones (the path never enters a known occupied cell). The
+  calibration: far from any data the GP's latent mean is its prior 0, so
+  Eq. 7 gives 0.5 there, yet of the unknown cells the GP put at 0.48-0.52
+  after the camera only 17 % were occupied (20 scenes of seeds 1 and 2;
+  above 0.55 its P(occ) was about right: 0.49 at 0.55-0.6, 0.97 above
+  0.95). A prior occupied fraction ``p0`` enters as a prior mean ``m0 =
+  Phi^-1(p0)`` of the latent, whose weight in the posterior mean is about
+  the posterior variance ``V`` (signal variance 1), so ``q = Phi(mu + m0
+  V)``, ``mu = Phi^-1(P(occ))``: unchanged where the GP is sure, ``p0``
+  where it knows nothing. Off by default (``prior_occ = 0.5``): with 0.2
+  the synthetic tuning seeds were no better (GP AUC 0.95 after 329 / 346
+  touches against 309 / 362) and the user maps, 4-18 % occupied, worse
+  (860 against 716).
+* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
+  is the expected reduction of the GP's integrated predictive variance over
+  the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
   error of the map the AUC scores, so reducing it is what improves the GP
   map). Measuring an unknown cell n removes its own variance ``V_n`` from
@@ -28,9 +41,36 @@ first cell that is occupied. This planner scores a candidate path
   variance removed from a one-cell strip across the path. A cell with ``V_n
   <= min_var`` does not join the GP (``ExplorationConfig.gp_min_var``), so
   it has no neighbour term. Known cells have ``g = 0``.
+* The cells of a path are measured one after the other, and the path only
+  reaches ``c_k`` if ``c_{k-1}`` was just measured (and found free). With
+  the SE correlation of two adjacent cells ``rho_1 = exp(-1 / (2 l^2))``
+  (0.97 at l = 4), measuring ``c_{k-1}`` has already removed the share
+  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance, so ``c_k``'s gain is counted
+  as ``g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (:func:`after_previous`; ``a`` is 0
+  where the previous cell is known or does not join the GP). Without it a
+  sweep along a line of unknown cells is valued as if every cell informed
+  the GP, yet measured the GP takes about every second or third of them
+  (the others fall below ``min_var``): in six scenes of seed 1, 1 400 of
+  2 400 measurements of U3 and of the earlier ``ig`` were unknown cells
+  that did not change the GP at all.
 * ``C`` is the expected number of measurements the path costs (every cell
   entered is measured), ``plan_cost`` a fixed cost per plan in measurements
   (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
+
+Why variance and not the AUC itself. The GP-map AUC ranks cells; measured
+per measurement in six seed-1 scenes (first 400 touches, U3 and ``ig``),
+80-95 % of its gain came from the ~10 % of contacts that changed the GP (a
++1 target raising an occluded object's cells past the many free cells the
+GP leaves at 0.5), free cells that joined the GP gave 1/40 of that each,
+and the 60 % of measurements that did not change the GP gave nothing. A
+one-step expected AUC gain (each outcome's rank changes of the cell and,
+through the rank-one update, its neighbours, labels from the calibrated
+P(occ)) predicted the measured gain of single cells with correlation 0.7
+(contacts) and 0.1-0.4 (free), but as a path score it did worse than the
+variance (GP AUC 0.95 after 371 / 476 touches on seeds 1 / 2 against 351 /
+422) and was 3x slower: an expected contact is by definition not a
+surprise, so it steered away from the contacts that pay. Kept: the
+variance, with the along-path correction above.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``, nodes sampled by variance), plus straight sweeps from
@@ -42,6 +82,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.ndimage
+import scipy.special
 
 from scenex_drake.core.gridpaths import EMPTY_PATH, NEIGHBOURS, check_plan_inputs, nearest, reachable_targets, to_cells
 from scenex_drake.core.roadmap import Roadmap, build_roadmap
@@ -75,6 +116,16 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
     return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
 
 
+def calibrated_occupancy(probability: np.ndarray, variance: np.ndarray, prior_occ: float) -> np.ndarray:
+    """The GP's P(occ) with the prior occupied fraction ``prior_occ`` where it knows nothing (module docstring).
+
+    ``Phi(Phi^-1(p) + Phi^-1(prior_occ) V)``, V the latent variance (clipped
+    at 0); ``prior_occ = 0.5`` returns ``p`` unchanged.
+    """
+    mu = scipy.special.ndtri(np.clip(np.asarray(probability, dtype=float), 1e-12, 1.0 - 1e-12))
+    return scipy.special.ndtr(mu + scipy.special.ndtri(prior_occ) * np.clip(np.asarray(variance, float), 0.0, None))
+
+
 def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: float) -> np.ndarray:
     """P(occ) of unknown cells without the GP's mean: the Gaussian-weighted occupied fraction of nearby known cells.
 
@@ -92,6 +143,19 @@ def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: f
     weight = np.clip(den / max(den.max(), 1e-12), 0.0, 1.0)
     local = np.where(den > 1e-9, num / np.maximum(den, 1e-12), prior)
     return weight * local + (1.0 - weight) * prior
+
+
+def after_previous(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
+                   min_var: float = 0.0) -> np.ndarray:
+    """Share of a cell's gain left when the 4-neighbour measured just before it is this cell (module docstring).
+
+    Returns ``1 - rho_1^2 a``, float [rows, cols]: ``a = V / (V + noise_var)``
+    on unknown cells with ``V > min_var`` (they join the GP when measured),
+    else 0 (factor 1); ``rho_1 = exp(-1 / (2 l^2))``.
+    """
+    v = np.clip(np.asarray(variance, dtype=float), 0.0, None)
+    a = np.where(np.asarray(unknown, bool) & (v > min_var), v / (v + noise_var), 0.0)
+    return 1.0 - np.exp(-1.0 / length_scale ** 2) * a
 
 
 def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
@@ -132,6 +196,7 @@ class InfoGainPlanner:
         connect_radius: PRM edge radius in cells.
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.
+        prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
     """
 
     name = "ig"
@@ -140,29 +205,32 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0):
+                 plan_cost: float = 3.0, prior_occ: float = 0.5):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
                              ("connect_radius", connect_radius, connect_radius >= 1.0),
                              ("ig_sweep_length", sweep_length, int(sweep_length) >= 1),
-                             ("ig_plan_cost", plan_cost, plan_cost >= 0)):
+                             ("ig_plan_cost", plan_cost, plan_cost >= 0),
+                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0)):
             if not ok:
                 raise ScenexError(f"{field} out of range, got {v!r}")
         self.length_scale, self.noise_var, self.min_var = float(length_scale), float(noise_var), float(min_var)
         self.n_samples, self.connect_radius = int(n_samples), float(connect_radius)
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
+        self.prior_occ = float(prior_occ)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
     def contact_probability(self, unknown, blocked, variance, probability) -> np.ndarray:
-        """q per cell: P(occ) on unknown cells (the GP's, else ``fallback_occupancy``), 0 elsewhere."""
+        """q per cell: P(occ) on unknown cells (the GP's calibrated, else ``fallback_occupancy``), 0 elsewhere."""
         if probability is None:
             p = fallback_occupancy(unknown, blocked, self.length_scale)
         else:
             p = np.asarray(probability, dtype=float)
             if p.shape != unknown.shape or not np.all(np.isfinite(p)):
                 raise ScenexError(f"probability must be a finite array of shape {unknown.shape}, got {p.shape}")
+            p = calibrated_occupancy(p, variance, self.prior_occ)
         return np.where(unknown, np.clip(p, 0.0, _Q_MAX), 0.0)
 
     def plan(self, start, unknown, blocked, variance, rng, probability=None) -> np.ndarray:
@@ -178,6 +246,7 @@ class InfoGainPlanner:
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
         gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
+        left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         log_s = np.log1p(-q)
         best = (-np.inf, None)
         # straight sweeps from the start
@@ -188,7 +257,9 @@ class InfoGainPlanner:
             cells = cells[np.cumprod(free[cells[:, 0], cells[:, 1]]) > 0]
             if cells.shape[0] == 0:
                 continue
-            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
+            prev = np.vstack([np.asarray(start)[None], cells[:-1]])
+            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            ls = log_s[cells[:, 0], cells[:, 1]]
             w = np.exp(np.concatenate([[0.0], np.cumsum(ls)[:-1]]))
             score = np.cumsum(w * g) / (np.cumsum(w) + self.plan_cost)
             k = int(np.argmax(score))
@@ -200,8 +271,12 @@ class InfoGainPlanner:
         child, parent, idx, off = _tree_edges(rm)
         if idx.size:
             cells = rm.edge_cells[idx]
-            g, ls = gain[cells[:, 0], cells[:, 1]], log_s[cells[:, 0], cells[:, 1]]
             seg = np.repeat(np.arange(child.size), np.diff(off))
+            # the cell before each: the previous one on its edge, the parent node's for an edge's first
+            prev = np.vstack([cells[:1], cells[:-1]])
+            prev[off[:-1]] = rm.nodes[parent]
+            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            ls = log_s[cells[:, 0], cells[:, 1]]
             # survival within an edge up to (excluding) each cell, then the cumulative sums per edge
             cum_ls = np.cumsum(ls)
             start_ls = np.r_[0.0, cum_ls][off[:-1]][seg]

@@ -81,6 +81,12 @@ class PlannerConfig:
         ig_sweep_length: longest straight sweep from the start ``ig`` considers, cells
             (25: on tuning seeds 7 and 11 it reached GP AUC 0.97 sooner than 12).
         ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
+        ig_prior_occ: occupied fraction ``ig`` assumes where the GP knows nothing
+            when it calibrates the GP's P(occ) for its survival weights; 0.5
+            (default) leaves P(occ) as it is. On the synthetic scenes of seeds
+            1 and 2 the cells at the GP's prior were 17 % occupied, but 0.2 did
+            not help there (0.95 after 329 / 346 touches against 309 / 362) and
+            cost 20 % more touches to 0.95 on the four user maps.
     """
 
     strategy: str = "stc"
@@ -96,6 +102,7 @@ class PlannerConfig:
     ig_min_var: float = 0.2
     ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
+    ig_prior_occ: float = 0.5
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -107,7 +114,7 @@ class PlannerConfig:
                 raise ScenexError(f"{field} must be a finite number, got {value!r}")
 
         for f in ("alpha", "delta", "connect_radius", "random_unknown_weight", "ig_length_scale", "ig_noise_var",
-                  "ig_min_var", "ig_plan_cost"):
+                  "ig_min_var", "ig_plan_cost", "ig_prior_occ"):
             number(f, getattr(self, f))
         if not 0.0 < self.alpha < 1.0:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
@@ -129,6 +136,8 @@ class PlannerConfig:
         for f in ("ig_min_var", "ig_plan_cost"):
             if not getattr(self, f) >= 0:
                 raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
+        if not 0.0 < self.ig_prior_occ < 1.0:
+            raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
 
 
 class RandomWalkPlanner:
@@ -205,7 +214,8 @@ REGISTRY: dict[str, Strategy] = {
                                                                              c.random_unknown_weight)),
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
                    lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
-                                             c.connect_radius, c.ig_sweep_length, c.ig_plan_cost)),
+                                             c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
+                                             c.ig_prior_occ)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
