@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.infogain import (InfoGainPlanner, after_previous, calibrated_occupancy, cell_gain,
-                                        fallback_occupancy, path_value)
+from scenex_drake.core.infogain import (
+    InfoGainPlanner,
+    after_previous,
+    calibrated_occupancy,
+    cell_gain,
+    fallback_occupancy,
+    path_value,
+)
 from scenex_drake.core.planners import PlannerConfig, make_planner
 from scenex_drake.errors import ScenexError
 
