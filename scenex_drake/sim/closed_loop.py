@@ -119,8 +119,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     ik = fingertip_ik(arm, scenario, ik_ctx)
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
                                                  block_distance=e.block_distance,
-                                                 approach_z=scenario.table.height + e.approach_height,
-                                                 locate_distance=M.FINGER_HALF_WIDTH + 0.5 * spec_W.resolution))
+                                                 approach_z=scenario.table.height + e.approach_height))
     builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))

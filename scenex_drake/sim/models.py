@@ -68,7 +68,6 @@ HAND_ACTUATED_JOINTS = ("f1_base", "f1_proximal_joint", "f1_distal_joint",
                         "f3_proximal_joint", "f3_distal_joint")
 PAD_BODIES = tuple(f"{f}_{seg}_pad" for f in FINGERS for seg in ("proximal", "distal"))
 TAXEL_PITCH = 0.0034  # m
-FINGER_HALF_WIDTH = 0.015  # m, half the phalanx's 30 mm cross-section
 HEAD_BASE_FRAME = "head_base"
 HEAD_JOINTS = ("head_pan", "head_tilt")
 CAMERA_LEFT = "camera_left"

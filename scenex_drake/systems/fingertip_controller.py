@@ -26,8 +26,8 @@ from scenex_drake.systems.messages import (
     abstract_port_model,
 )
 
-#: how far from the fingertip's axis (m) a contact located by the joint torques is put by
-#: default: the finger's half-width (15 mm) and a little
+#: how far from the fingertip's axis (m) a contact located by the joint torques is put:
+#: the finger's half-width (15 mm) and a little
 LOCATE_DISTANCE = 0.02
 
 #: after a reflex stop the fingertip backs off this far (m) the way it came ...
@@ -100,7 +100,7 @@ class FingertipController(LeafSystem):
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
                  block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
                  transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0,
-                 approach_z: float | None = None, locate_distance: float = LOCATE_DISTANCE):
+                 approach_z: float | None = None):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -122,9 +122,6 @@ class FingertipController(LeafSystem):
             approach_z: world height (m) above every object at which a target
                 marked ``approach`` is crossed to from above; None = slide
                 to it at the sweep height like any other.
-            locate_distance: how far from the fingertip's axis (m), against the
-                contact force, a contact placed by the joint torques is put
-                (the point reported in the status).
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -147,7 +144,6 @@ class FingertipController(LeafSystem):
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
         self._grace = float(grace)
         self._approach_z = None if approach_z is None else float(approach_z)
-        self._locate_distance = float(locate_distance)
         self._transit = max(float(transit_speed_fraction), self._speed)
         self._transit_tip = float(transit_tip_factor) * self._tip_speed
         n = self._n = len(ik.arm_joints)
@@ -281,9 +277,8 @@ class FingertipController(LeafSystem):
                                      self.ik.v_max, self._transit, self._transit_tip)
 
     def _locate(self, q, tau) -> tuple:
-        """Where the joint torques place the obstacle: ``locate_distance`` from the fingertip
-        against the horizontal contact force, if tau = J^T f at the fingertip explains them;
-        else NaN."""
+        """Where the joint torques place the obstacle: 2 cm from the fingertip against the
+        horizontal contact force, if tau = J^T f at the fingertip explains them; else NaN."""
         if len(tau) != self._n:
             return (math.nan,) * 3
         f, unexplained = self.ik.tip_force_from_torques(q, tau)
@@ -291,7 +286,7 @@ class FingertipController(LeafSystem):
         if unexplained > 0.5 or np.linalg.norm(f_h) < 1e-6:
             return (math.nan,) * 3
         p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-        return tuple(float(v) for v in p_WF - self._locate_distance * f_h / np.linalg.norm(f_h))
+        return tuple(float(v) for v in p_WF - LOCATE_DISTANCE * f_h / np.linalg.norm(f_h))
 
     def _sensing_ready(self, context) -> bool:
         """Every connected contact sensor (pads, joint torques) has its noise profile."""

@@ -191,8 +191,7 @@ class ExplorationPlanner(LeafSystem):
         blocked = about and ctrl.status == MotionStatus.BLOCKED
         felt = about and ctrl.status == MotionStatus.TORQUE_CONTACT
         # where the contact was: the joint torques' estimate, else the fired taxels' centroid
-        # (the controller puts it half a cell into the object already: see sim.closed_loop)
-        located = self._cell_of(ctrl.p_WC) if about else None
+        located = self._charged_cell(ctrl.p_WC, x.yaw) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
         if not placed and at_target:
