@@ -258,6 +258,25 @@ def test_every_k_measurements_the_arm_holds_still_for_a_relook():
     assert rig.out("measurement").seq == 3 and rig.out("relook_request")[0] == 1
 
 
+def test_a_relook_whose_view_never_comes_holds_the_arm_for_at_most_the_timeout():
+    from scenex_drake.systems.planner import RELOOK_TIMEOUT
+
+    rig = Rig(relook_every=2, relook_z=0.79)
+    rig.tick(3)
+    first = [tuple(int(v) for v in c) for c in rig.out("path").cells[:3]]
+    rig.tick(3)
+    rig.grid(1)
+    rig.tick(3)
+    assert rig.out("measurement").seq == 2 and rig.out("relook_request")[0] == 1
+    rig.grid(2)                                   # the view never reaches the grid (relooks stays 0)
+    ticks = int(round(RELOOK_TIMEOUT / 0.02))
+    rig.tick(ticks - 5)
+    assert rig.out("measurement").seq == 2         # still holding
+    rig.tick(10)                                  # given up: on along the path
+    assert rig.out("measurement").seq >= 3
+    assert not rig.out("status").done
+
+
 def test_a_contact_asks_for_a_relook_before_the_replan():
     rig = Rig(relook_after_contact=True)
     rig.tick(3)

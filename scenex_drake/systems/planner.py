@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from dataclasses import dataclass, replace
 
@@ -23,6 +24,11 @@ from scenex_drake.systems.messages import (
     PlannerStatus,
     abstract_port_model,
 )
+
+#: simulated seconds the planner holds the arm for a re-look whose view has not reached the grid
+RELOOK_TIMEOUT = 5.0
+
+log = logging.getLogger("scenex_drake.exploration")
 
 
 def reachable_cells(spec: GridSpec, p_WB_xy, reach_radius: float, min_radius: float = 0.0) -> np.ndarray:
@@ -51,6 +57,8 @@ class _State:
     relook_point: tuple = (float("nan"),) * 3
     relook_due: bool = False      # one is to be requested once the arm is at rest
     since_relook: int = 0         # measurements since the last re-look
+    relook_wait: int = 0          # ticks the current re-look has been waited for
+    relooks_lost: int = 0         # re-looks given up on (their view never reached the grid)
     held: bool = False            # the target was held back for a re-look mid-path
 
     def __deepcopy__(self, memo):
@@ -113,6 +121,8 @@ class ExplorationPlanner(LeafSystem):
         self._relook_every, self._relook_contact = int(relook_every), bool(relook_after_contact)
         self._relook_z = self._z if relook_z is None else float(relook_z)
         self._timeout = max(self._settle, int(round(contact_timeout / period)))
+        self._period = float(period)
+        self._relook_timeout = int(round(RELOOK_TIMEOUT / period))
         start = (int(start_cell[0]), int(start_cell[1]))
         self._state = self.DeclareAbstractState(abstract_port_model(
             _State(ExplorationSession(spec.shape, start, reachable, budget), start)))
@@ -155,13 +165,24 @@ class ExplorationPlanner(LeafSystem):
         s = x.session
         if not grid.ready:
             return EventStatus.DidNothing()
+        seen = min(grid.relooks, self._gp.Eval(context).relooks) if self._planner.needs_variance else grid.relooks
+        if x.relooks - x.relooks_lost > seen:
+            # a re-look is under way: the arm holds still, but not for ever
+            if x.relook_wait < self._relook_timeout:
+                state.get_mutable_abstract_state(self._state).set_value(replace(x, relook_wait=x.relook_wait + 1))
+                return EventStatus.Succeeded()
+            log.warning("exploration: re-look %d did not reach the grid within %.1f s; going on without it",
+                        x.relooks, self._relook_timeout * self._period)
+            x = replace(x, relooks_lost=x.relooks - seen, relook_wait=0)
+            state.get_mutable_abstract_state(self._state).set_value(x)
+            return EventStatus.Succeeded()
+        if x.relook_wait:
+            x = replace(x, relook_wait=0)
         if s.done:
             if x.relook_due:  # the exploration ended on a contact or a block: one last look at it
                 state.get_mutable_abstract_state(self._state).set_value(self._last_relook(context, x))
                 return EventStatus.Succeeded()
             return EventStatus.DidNothing()
-        if x.relooks > grid.relooks or (self._planner.needs_variance and x.relooks > self._gp.Eval(context).relooks):
-            return EventStatus.DidNothing()  # a re-look is under way: the arm holds still
         if x.held:  # the re-look made mid-path is in the grid: on to the next cell
             state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s))
             return EventStatus.Succeeded()
@@ -322,6 +343,7 @@ class ExplorationPlanner(LeafSystem):
         x = self._x(context)
         s = x.session
         # not done while a re-look is due or under way: its view still has to reach the grid
-        relooking = x.relook_due or (self._grid.HasValue(context) and x.relooks > self._grid.Eval(context).relooks)
+        relooking = x.relook_due or (self._grid.HasValue(context)
+                                     and x.relooks - x.relooks_lost > self._grid.Eval(context).relooks)
         output.set_value(PlannerStatus(bool(s.done) and not relooking, s.seq, s.n_measurements, s.n_contacts,
                                        s.n_replans, s.n_unreachable, s.n_blocked))
