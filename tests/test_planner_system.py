@@ -263,7 +263,6 @@ def test_a_relook_whose_view_never_comes_holds_the_arm_for_at_most_the_timeout()
 
     rig = Rig(relook_every=2, relook_z=0.79)
     rig.tick(3)
-    first = [tuple(int(v) for v in c) for c in rig.out("path").cells[:3]]
     rig.tick(3)
     rig.grid(1)
     rig.tick(3)
