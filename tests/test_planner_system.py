@@ -276,6 +276,23 @@ def test_a_relook_whose_view_never_comes_holds_the_arm_for_at_most_the_timeout()
     assert not rig.out("status").done
 
 
+def test_stopped_on_the_way_back_after_a_contact_replans_after_the_timeout(rig):
+    rig.tick(3)
+    rig.motion = MotionStatus.MOVING
+    rig.haptic(PRESS)
+    rig.tick(3)
+    assert rig.out("measurement").contact and rig.out("status").n_replans == 1
+    # on its way back to its own cell the pads meet the pushed object: the reflex stops the arm
+    # and the controller leaves the contact to the planner, which measures nothing on the way back
+    rig.motion = MotionStatus.STOPPED
+    rig.haptic(QUIET)
+    rig.grid(1)
+    rig.tick(20)
+    assert rig.out("status").n_replans == 1       # the contact timeout (1 s = 50 ticks) has not passed
+    rig.tick(40)
+    assert rig.out("status").n_replans == 2       # it plans on from where it stopped
+
+
 def test_a_contact_asks_for_a_relook_before_the_replan():
     rig = Rig(relook_after_contact=True)
     rig.tick(3)

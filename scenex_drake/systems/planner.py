@@ -211,6 +211,9 @@ class ExplorationPlanner(LeafSystem):
         ik_failed = about and ctrl.status == MotionStatus.IK_FAILED
         blocked = about and ctrl.status == MotionStatus.BLOCKED
         felt = about and ctrl.status == MotionStatus.TORQUE_CONTACT
+        # stopped by a contact on the way to a cell it does not measure (back to its own cell
+        # after a contact): nobody takes that as a measurement, so it ends the move after a while
+        stuck = about and ctrl.status == MotionStatus.STOPPED and x.age >= self._timeout
         # where the contact was: the joint torques' estimate, else the fired taxels' centroid
         located = self._charged_cell(ctrl.p_WC, x.yaw) if about else None
         settled = x.age >= self._settle and h.calibrated
@@ -227,7 +230,7 @@ class ExplorationPlanner(LeafSystem):
                 ready = ready and self._gp.Eval(context).version >= s.seq
             # a pushed object may keep pressing on the pads: re-plan anyway after a while;
             # an arm blocked on its way back re-plans from where it stopped
-            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt)
+            quiet = (not h.contact or x.age >= self._timeout) and settled and (at_target or blocked or felt or stuck)
             if ready and quiet and x.relook_due and at_target:
                 # at rest at its cell before the re-plan: look again first, plan on the grid that view
                 # left. Not while blocked: the arm stopped against something and would keep pressing
