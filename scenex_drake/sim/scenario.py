@@ -238,9 +238,10 @@ class ExplorationConfig:
             is left unmeasured. 0 = never, else >= 5 mm (free motion lags
             up to ~2 mm).
         approach_height: height over the table top (m) at which the finger
-            crosses from the start posture to its first cell, above every
-            object, before it is lowered into that cell (which vision saw free);
-            must exceed ``fingertip_height``.
+            crosses from the start posture to its first cell (and hops), to be
+            above every object (the random tables' are at most 0.14 m), before
+            it is lowered into that cell (which vision saw free); must exceed
+            ``fingertip_height``.
     """
 
     strategy: str = "stc"
