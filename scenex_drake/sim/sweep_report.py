@@ -156,11 +156,7 @@ def _plot_final(path: Path, records, strategies, config) -> None:
         ax.set_xlim(-0.6, len(strategies) - 0.2)
         ax.set_title(f"final AUC, {title}", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("AUC")
-    fig.suptitle(f"{config.get('scenario_name')}: dots = runs, black = mean ± std", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, axes, "AUC", f"{config.get('scenario_name')}: dots = runs, black = mean ± std", path)
 
 
 def _plot_curves(path: Path, runs, strategies, config) -> None:
@@ -176,8 +172,13 @@ def _plot_curves(path: Path, runs, strategies, config) -> None:
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8)
-    axes[0].set_ylabel("AUC (mean ± std)")
-    fig.suptitle(f"{config.get('scenario_name')}: Drake closed loop", fontsize=9)
+    _save(plt, fig, axes, "AUC (mean ± std)", f"{config.get('scenario_name')}: Drake closed loop", path)
+
+
+def _save(plt, fig, axes, ylabel: str, title: str, path: Path) -> None:
+    """The two sweep figures' common ending: y label, title, layout, PNG, close."""
+    axes[0].set_ylabel(ylabel)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
