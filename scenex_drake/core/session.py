@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import binary_dilation, generate_binary_structure
 
 from scenex_drake.core.gridpaths import grid_graph, reachable_from
 from scenex_drake.errors import ScenexError
@@ -204,11 +205,7 @@ class ExplorationSession:
         left = ~known & ~blocked & ~reach
         if not left.any():
             return False
-        beside = np.zeros(self.shape, bool)
-        beside[1:, :] |= left[:-1, :]
-        beside[:-1, :] |= left[1:, :]
-        beside[:, 1:] |= left[:, :-1]
-        beside[:, :-1] |= left[:, 1:]
+        beside = binary_dilation(left, structure=generate_binary_structure(2, 1))  # left's 4-neighbours
         here = (self.row, self.col)
         if self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
             return False
@@ -220,15 +217,9 @@ class ExplorationSession:
         the preference of :meth:`choose_start`; unchanged when there is none."""
         occupied = known & (prob > occupied_threshold)
         free = known & ~occupied & ~self.unreachable
-        pad = np.pad(~free, 1, constant_values=True)
-        pad_occ = np.pad(occupied, 1, constant_values=False)
-        rows, cols = self.shape
-        ring_not_free = np.zeros(self.shape, bool)
-        ring_occupied = np.zeros(self.shape, bool)
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                ring_not_free |= pad[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
-                ring_occupied |= pad_occ[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+        ring = np.ones((3, 3), bool)  # a cell and its eight neighbours; off the grid counts as not free
+        ring_not_free = binary_dilation(~free, structure=ring, border_value=1)
+        ring_occupied = binary_dilation(occupied, structure=ring)
         here = np.array([self.row, self.col])
         free &= allowed
         for candidates in (free & ~ring_not_free, free & ~ring_occupied, free):
