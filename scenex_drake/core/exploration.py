@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import scipy.ndimage
 
-from scenex_drake.core.grid import OccupancyGrid
+from scenex_drake.core.grid import OccupancyGrid, log_likelihood_ratio
 from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 
@@ -298,6 +298,8 @@ def explore(truth, camera_grid: OccupancyGrid, planner, gp_tracker: GpTracker | 
         next_mark += 1
 
     record()
+    # Eq. 2's log-odds step of each reading, for update_cell
+    step = {z: float(log_likelihood_ratio(*touch.likelihoods(z))) for z in (False, True)}
     t = n_plans = n_contacts = 0
     budget = int(config.budget)
     stop = "budget"
@@ -324,9 +326,9 @@ def explore(truth, camera_grid: OccupancyGrid, planner, gp_tracker: GpTracker | 
         if path.shape[0] == 0:
             stop = "unreachable"
             break
-        for r, c in path:
+        for r, c in path.tolist():
             contact = touch.read(truth[r, c], rng)
-            grid.update((np.array([r]), np.array([c])), *touch.likelihoods(contact))
+            grid.update_cell(r, c, step[contact])
             t += 1
             if gp_tracker is not None:
                 t0 = time.perf_counter()

@@ -111,6 +111,11 @@ class GridSpec:
         return GridSpec((self.rows * factor, self.cols * factor), self.resolution / factor, self.origin)
 
 
+def log_likelihood_ratio(p_z_given_occ, p_z_given_emp):
+    """The log-odds step of Eq. 2, log P(z | occ) - log P(z | emp) (likelihoods floored at 1e-300)."""
+    return np.log(np.maximum(p_z_given_occ, 1e-300)) - np.log(np.maximum(p_z_given_emp, 1e-300))
+
+
 class OccupancyGrid:
     """A traditional occupancy grid (Elfes 1989) kept in log-odds.
 
@@ -155,8 +160,16 @@ class OccupancyGrid:
         pe = np.asarray(p_z_given_emp, dtype=float)
         if np.any(po < 0) or np.any(pe < 0) or np.any(po + pe <= 0):
             raise ScenexError("sensor likelihoods P(z|occ), P(z|emp) must be non-negative and not both zero")
-        delta = np.log(np.maximum(po, 1e-300)) - np.log(np.maximum(pe, 1e-300))
-        self.add_logodds(cells, delta)
+        self.add_logodds(cells, log_likelihood_ratio(po, pe))
+
+    def update_cell(self, row: int, col: int, delta: float) -> None:
+        """Add the log-odds ``delta`` (:func:`log_likelihood_ratio`) to one cell and mark it known.
+
+        The same as :meth:`add_logodds` on one cell, without the array
+        machinery: the synthetic benchmark makes tens of thousands of these.
+        """
+        self.logodds[row, col] = min(max(self.logodds[row, col] + delta, -self.l_max), self.l_max)
+        self.observed[row, col] = True
 
     def update_inverse(self, cells, p_occ_given_z) -> None:
         """Update with an inverse sensor model P(occ | z) (prior 0.5 divided out)."""

@@ -68,6 +68,13 @@ from scenex_drake.errors import ScenexError
 UTILITIES = ("u1", "u2", "u3")
 
 
+def _ranks(counts):
+    """For items counted per segment: each item's segment and its rank 0.. within it."""
+    seg = np.repeat(np.arange(counts.size), counts)
+    first = np.cumsum(counts) - counts
+    return seg, np.arange(seg.size) - first[seg]
+
+
 def supercover_paths(p0: np.ndarray, p1: np.ndarray):
     """Rasterises segments between cells into 4-connected staircases, vectorised.
 
@@ -92,23 +99,24 @@ def supercover_paths(p0: np.ndarray, p1: np.ndarray):
     if steps.sum() == 0:
         return cells, offsets
 
-    def ranks(counts):
-        seg = np.repeat(np.arange(e), counts)
-        first = np.cumsum(counts) - counts
-        return seg, np.arange(seg.size) - first[seg]
-
-    seg_c, k = ranks(ac)
-    seg_r, m = ranks(ar)
-    seg = np.concatenate([seg_c, seg_r])
-    key = np.concatenate([(2 * k + 1) * ar[seg_c], (2 * m + 1) * ac[seg_r]])
-    kind = np.concatenate([np.zeros(seg_c.size, np.int8), np.ones(seg_r.size, np.int8)])
-    order = np.lexsort((kind, key, seg))
-    seg, kind = seg[order], kind[order]
-    delta = np.zeros((seg.size, 2), dtype=np.int64)
-    delta[kind == 0, 1] = np.sign(d[seg[kind == 0], 1])
-    delta[kind == 1, 0] = np.sign(d[seg[kind == 1], 0])
-    run = np.cumsum(delta, axis=0)
+    # Merge the column steps k (at t ~ (2k+1) ar) and row steps m (at t ~ (2m+1) ac) of each
+    # segment by counting, not sorting: column step k comes after the row steps with
+    # (2m+1) ac < (2k+1) ar, row step m after the column steps with (2k+1) ar <= (2m+1) ac
+    # (a corner: the column first).
+    seg_c, k = _ranks(ac)
+    seg_r, m = _ranks(ar)
+    ar_c, ac_c = ar[seg_c], ac[seg_c]
+    x = (2 * k + 1) * ar_c - ac_c
+    pos_c = k + np.clip(-(-x // (2 * ac_c)), 0, ar_c)
+    ar_r, ac_r = ar[seg_r], ac[seg_r]
+    y = (2 * m + 1) * ac_r - ar_r
+    pos_r = m + np.clip(y // (2 * ar_r) + 1, 0, ac_r)
     first_step = np.cumsum(steps) - steps          # index of each segment's first step
+    delta = np.zeros((int(steps.sum()), 2), dtype=np.int64)
+    delta[first_step[seg_c] + pos_c, 1] = np.sign(d[seg_c, 1])
+    delta[first_step[seg_r] + pos_r, 0] = np.sign(d[seg_r, 0])
+    seg = np.repeat(np.arange(e), steps)
+    run = np.cumsum(delta, axis=0)
     base = np.zeros((e, 2), dtype=np.int64)
     has = steps > 0
     base[has] = run[first_step[has]] - delta[first_step[has]]

@@ -88,13 +88,25 @@ class NnKernel(Kernel):
         r, c = self.rc(a)
         return r - self.r0, c - self.c0
 
+    def _features(self, a):
+        """Rows (1, r, c) of the centred coordinates scaled by sqrt(2 S), and 1 + 2 u~' S u~."""
+        r, c = self._xy(a)
+        f = np.stack([np.full(r.shape, np.sqrt(2.0 * self.b2)), np.sqrt(2.0 * self.w2) * r,
+                      np.sqrt(2.0 * self.w2) * c], axis=-1)
+        return f, 1.0 + np.einsum("...i,...i->...", f, f)
+
     def cross(self, a, b):
-        ra, ca = self._xy(a)
-        rb, cb = self._xy(b)
-        qa = 1.0 + 2.0 * (self.b2 + self.w2 * (ra * ra + ca * ca))
-        qb = 1.0 + 2.0 * (self.b2 + self.w2 * (rb * rb + cb * cb))
-        num = 2.0 * (self.b2 + self.w2 * (np.multiply.outer(ra, rb) + np.multiply.outer(ca, cb)))
-        return self.s2 * (2.0 / np.pi) * np.arcsin(num / np.sqrt(np.multiply.outer(qa, qb)))
+        fa, qa = self._features(a)
+        fb, qb = self._features(b)
+        # the (|a|, |b|) product by one BLAS call, then scaled and squashed in place: this kernel
+        # is the camera GP's whole grid against every training cell, tens of millions of entries
+        k = fa @ fb.T
+        k *= (1.0 / np.sqrt(qa))[:, None]
+        k *= 1.0 / np.sqrt(qb)
+        np.clip(k, -1.0, 1.0, out=k)
+        np.arcsin(k, out=k)
+        k *= self.s2 * 2.0 / np.pi
+        return k
 
     def diag(self, a):
         ra, ca = self._xy(a)
