@@ -1,7 +1,16 @@
 import numpy as np
 import pytest
 
-from scenex_drake.core.grid import L_MAX, CoarseFromFine, GridSpec, OccupancyGrid, TwoLevelGrid, expit, logit
+from scenex_drake.core.grid import (
+    L_MAX,
+    CoarseFromFine,
+    GridSpec,
+    OccupancyGrid,
+    TwoLevelGrid,
+    expit,
+    log_likelihood_ratio,
+    logit,
+)
 from scenex_drake.errors import ScenexError
 
 
@@ -21,6 +30,20 @@ def test_bayes_update_matches_eq2():
     p1 = 0.8 / 1.1
     assert g.prob()[0, 1] == pytest.approx(0.8 * p1 / (0.8 * p1 + 0.3 * (1 - p1)), abs=1e-12)
     assert g.known_mask().sum() == 1 and g.prob()[1, 1] == 0.5
+
+
+def test_update_cell_is_eq2_on_one_cell():
+    spec = GridSpec((3, 4), 0.1)
+    a, b = OccupancyGrid(spec), OccupancyGrid(spec)
+    step = log_likelihood_ratio(0.95, 0.05)
+    assert step == pytest.approx(np.log(19.0), abs=1e-12)
+    for _ in range(3):  # the third contact hits the clamp
+        a.update((np.array([1]), np.array([2])), 0.95, 0.05)
+        b.update_cell(1, 2, step)
+    np.testing.assert_array_equal(a.logodds, b.logodds)
+    np.testing.assert_array_equal(a.observed, b.observed)
+    assert b.prob()[1, 2] == pytest.approx(expit(min(3 * np.log(19.0), L_MAX)))
+    assert b.observed.sum() == 1
 
 
 def test_clamping_keeps_cells_revisable():
