@@ -9,7 +9,7 @@ finger sweep measured in cells.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
 from scenex_drake.errors import ScenexError
@@ -56,14 +56,20 @@ def check_plan_inputs(start, unknown, blocked, variance=None, needs_variance=Fal
 def grid_graph(free: np.ndarray) -> csr_matrix:
     """Symmetric 4-connected graph over the free cells, unit weights."""
     rows, cols = free.shape
-    idx = np.arange(rows * cols).reshape(rows, cols)
-    h = free[:, :-1] & free[:, 1:]
-    v = free[:-1, :] & free[1:, :]
-    a = np.concatenate([idx[:, :-1][h], idx[:-1, :][v]])
-    b = np.concatenate([idx[:, 1:][h], idx[1:, :][v]])
     n = rows * cols
-    w = np.ones(2 * a.size)
-    return coo_matrix((w, (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n)).tocsr()
+    f = np.asarray(free, dtype=bool)
+    # each cell's neighbours in increasing node order (up, left, right, down), written
+    # straight into CSR with sorted indices: no COO sort on every plan
+    nb = np.zeros((rows, cols, 4), dtype=bool)
+    nb[1:, :, 0] = f[1:] & f[:-1]
+    nb[:, 1:, 1] = f[:, 1:] & f[:, :-1]
+    nb[:, :-1, 2] = nb[:, 1:, 1]
+    nb[:-1, :, 3] = nb[1:, :, 0]
+    nb = nb.reshape(n, 4)
+    indices = (np.arange(n)[:, None] + np.array([-cols, -1, 1, cols]))[nb]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(nb.sum(axis=1), out=indptr[1:])
+    return csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
 
 
 def reachable_from(graph: csr_matrix, shape, start) -> np.ndarray:
