@@ -144,3 +144,22 @@ def test_a_walled_off_unknown_region_is_reached_by_a_hop_not_the_end():
     s2 = ExplorationSession(shape, (2, 0), np.ones(shape, bool))
     s2.plan(make_planner(PlannerConfig("stc")), prob, np.ones(shape, bool), None, np.random.default_rng(0))
     assert s2.done and s2.n_hops == 0
+
+
+def test_plan_passes_the_gp_probability_to_planners_that_take_it():
+    shape = (6, 6)
+    prob, known = _grid(shape)
+    var = np.ones(shape)
+    p_occ = np.full(shape, 0.5)
+    p_occ[:, 1] = 0.999                      # a wall of likely contacts right of the start column
+    ig = make_planner(PlannerConfig("ig"))
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    got = s.plan(ig, prob, known, var, np.random.default_rng(3), probability=p_occ)
+    want = ig.plan((0, 0), ~known, np.zeros(shape, bool), var, np.random.default_rng(3), probability=p_occ)
+    np.testing.assert_array_equal(got, want)
+    # the first step goes down the free column, not into the likely contact
+    assert tuple(got[0]) == (1, 0)
+    # a planner that takes no probability is called without it
+    s2 = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    assert len(s2.plan(make_planner(PlannerConfig("u3")), prob, known, var, np.random.default_rng(3),
+                       probability=p_occ)) > 0

@@ -108,8 +108,12 @@ class ExplorationSession:
     def budget_left(self) -> bool:
         return self.budget is None or self.n_measurements < self.budget
 
-    def plan(self, planner, prob, known, variance, rng) -> np.ndarray:
-        """Plan the next measurement path from the arm's cell; sets ``done`` when none is left."""
+    def plan(self, planner, prob, known, variance, rng, probability=None) -> np.ndarray:
+        """Plan the next measurement path from the arm's cell; sets ``done`` when none is left.
+
+        ``probability``: the GP's P(occ) per cell, passed on to planners that
+        take it (``needs_probability``, e.g. ``ig``).
+        """
         known = np.asarray(known, bool).reshape(self.shape)
         blocked = self.blocked(np.asarray(prob).reshape(self.shape), known)
         unknown = ~known & ~blocked
@@ -118,7 +122,10 @@ class ExplorationSession:
             self.done, self.path_len, self.path_idx = 1, 0, 0
             return np.zeros((0, 2), dtype=np.int64)
         var = None if variance is None else np.asarray(variance).reshape(self.shape)
-        path = np.asarray(planner.plan((self.row, self.col), unknown, blocked, var, rng), dtype=np.int64)
+        extra = {}
+        if probability is not None and getattr(planner, "needs_probability", False):
+            extra["probability"] = np.asarray(probability, dtype=float).reshape(self.shape)
+        path = np.asarray(planner.plan((self.row, self.col), unknown, blocked, var, rng, **extra), dtype=np.int64)
         path = path.reshape(-1, 2)[: self.max_path]
         self.n_replans += 1
         if len(path) == 0:

@@ -93,7 +93,8 @@ class ExplorationPlanner(LeafSystem):
 
     Input ports:
         coarse_grid: GridBelief of the planning grid.
-        gp_prediction: GpPrediction of the planning grid.
+        gp_prediction: GpPrediction of the planning grid: the variance for the
+            strategies that need it, also P(occ) for those that take it (ig).
         haptic: HapticReading of the current tactile frame; nothing is
             measured before the detector is calibrated.
         controller_status: ControllerStatus of the fingertip controller.
@@ -239,9 +240,10 @@ class ExplorationPlanner(LeafSystem):
                     x, session=s, relooks=x.relooks + 1, relook_due=False, since_relook=0, age=x.age + 1))
                 return EventStatus.Succeeded()
             if ready and quiet:
-                var = self._gp.Eval(context).variance if self._planner.needs_variance else None
+                gp: GpPrediction | None = self._gp.Eval(context) if self._planner.needs_variance else None
                 rng = np.random.default_rng([self._seed, s.n_replans])
-                mutable().plan(self._planner, grid.prob, grid.known, var, rng)
+                mutable().plan(self._planner, grid.prob, grid.known, None if gp is None else gp.variance, rng,
+                               probability=None if gp is None else gp.probability)
         elif s.moving() and settled:
             if new_touch:
                 m = mutable().on_measured(True, 1.0, 1.0, cell=located or self._charged_cell(touch.p_WC, x.yaw))
