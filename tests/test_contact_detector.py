@@ -237,3 +237,38 @@ def test_min_consecutive_frames_rejects_a_lone_outlier():
     assert h.contact and np.isfinite(h.log_p_occ) and np.isfinite(h.log_p_emp) and h.log_p_emp < -1e3
     with pytest.raises(ScenexError, match="min_consecutive"):
         ContactDetector({"a": 2}, min_consecutive=0)
+
+
+def test_a_confirmed_contact_is_latched_with_its_point_and_the_pads_outward_normal():
+    from pydrake.common.value import AbstractValue
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from scenex_drake.core.tactile import TaxelGrid
+
+    grid = TaxelGrid(rows=2, cols=2, pitch=0.01)
+    # the pad's frame P on body 1: normal (P's z) turned to world +y, P's origin 5 cm up body 1's z
+    X_BP = RigidTransform(RollPitchYaw(-np.pi / 2, 0.0, 0.0), [0.0, 0.0, 0.05])
+    det = ContactDetector({"a": 4}, period=0.01, n_calibration=8, pad_frames=[(1, X_BP)], pad_grids=[grid])
+    ctx = det.CreateDefaultContext()
+    X_WB = RigidTransform([0.5, -0.1, 0.7])
+    det.GetInputPort("body_poses").FixValue(ctx, AbstractValue.Make([RigidTransform(), X_WB]))
+    frames = np.random.default_rng(2).normal(10.0, 1.0, (8, 4))
+
+    def event(t):
+        ctx.SetTime(t)
+        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
+
+    for i, f in enumerate(frames):
+        det.GetInputPort("a_pressure").FixValue(ctx, f)
+        event(0.01 * (i + 1))
+    press = frames.mean(axis=0).copy()
+    press[3] += 200.0                      # taxel (1, 1) only: its centre is the centroid
+    ctx.SetTime(0.09)
+    det.GetInputPort("a_pressure").FixValue(ctx, press)
+    event(0.09)
+    touch = _out(det, ctx, "haptic").last_touch
+    assert touch.count == 1 and touch.pad == 0
+    np.testing.assert_allclose(touch.n_W, [0.0, 1.0, 0.0], atol=1e-12)
+    want = X_WB @ X_BP @ np.array([*grid.taxel_center(1, 1), 0.0])
+    np.testing.assert_allclose(touch.p_WC, want, atol=1e-12)
+    assert touch.p_WC[2] == pytest.approx(0.7 + 0.05 - 0.005)    # P's y (along) is world -z

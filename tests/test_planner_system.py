@@ -229,6 +229,12 @@ def test_a_contact_is_charged_to_the_cell_whose_centre_the_face_covers(rig):
     q = c11 + 0.25 * u
     assert rig.planner._charged_cell((q[0], q[1], 0.78), yaw) == beyond
     assert rig.planner._charged_cell((np.nan,) * 3, yaw) is None
+    # a side pad: its outward normal, not the direction of travel, points into the object
+    side = c11 + 0.0075 * np.array([-1.0, 1.0])
+    assert rig.planner._charged_cell((side[0], side[1], 0.78), 0.0) == (1, 1)
+    assert rig.planner._charged_cell((side[0], side[1], 0.78), 0.0, (0.0, 1.0, 0.0)) == (2, 1)
+    # a pad facing down tells nothing about the side: the direction of travel again
+    assert rig.planner._charged_cell((side[0], side[1], 0.78), 0.0, (0.0, 0.3, -0.95)) == (1, 1)
 
 
 def test_every_k_measurements_the_arm_holds_still_for_a_relook():

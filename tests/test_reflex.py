@@ -117,5 +117,6 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     # no pad felt it; the joint torques place it beside the finger, on the box's side (+y), not ahead
     assert report.status == MotionStatus.TORQUE_CONTACT, report.reason
     assert report.p_WC[1] > 0.20 + 0.015 and abs(report.p_WC[0] - 0.55) < 0.01
+    assert report.n_WC[1] > 0.9  # the direction from the fingertip to the box: +y
     moved = np.linalg.norm((station.object_body("box").EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"

@@ -127,8 +127,8 @@ class ContactDetector(LeafSystem):
         # [frames collected, calibrated flag, consecutive exceeding frames up to the last counted
         #  frame, sample index of that frame, contacts confirmed]
         self._meta = self.DeclareDiscreteState([0.0, 0.0, 0.0, -1.0, 0.0])
-        # the latest confirmed contact: [frame, time, pad, log P(h|occ), log P(h|emp), p_WC (3)]
-        self._latch = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, -1.0, 0.0, 0.0], np.full(3, np.nan)]))
+        # the latest confirmed contact: [frame, time, pad, log P(h|occ), log P(h|emp), p_WC (3), n_W (3)]
+        self._latch = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, -1.0, 0.0, 0.0], np.full(6, np.nan)]))
         # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
         self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
@@ -167,7 +167,7 @@ class ContactDetector(LeafSystem):
                 n_contacts += 1
                 discrete_state.set_value(self._latch, np.concatenate(
                     [[self._sample_index(context), self._sample_index(context) * self._period, i, lo[i], le[i]],
-                     self._contact_point(context, i)]))
+                     *self._contact_point(context, i)]))
             discrete_state.set_value(self._meta, [count, 1.0, run, self._sample_index(context), n_contacts])
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
@@ -236,25 +236,27 @@ class ContactDetector(LeafSystem):
         counted = self._sample_index(context) == meta[3]
         return float(meta[2] if counted else meta[2] + 1.0)
 
-    def _contact_point(self, context, pad: int) -> np.ndarray:
-        """World point (m) of the fired taxels' centroid on ``pad``; NaN if unknown."""
+    def _contact_point(self, context, pad: int) -> tuple[np.ndarray, np.ndarray]:
+        """World point (m) of the fired taxels' centroid on ``pad`` and the pad's outward
+        normal there (unit, world); NaN if unknown."""
+        unknown = (np.full(3, np.nan), np.full(3, np.nan))
         if self._pad_frames is None or self._pad_grids is None or not self._poses_in.HasValue(context):
-            return np.full(3, np.nan)
+            return unknown
         profile = self.profiles(context)[pad]
         std = np.sqrt(np.sum(profile.chol ** 2, axis=1))
         xy = fired_centroid(self._inputs[pad].Eval(context), profile.mean, std, self._pad_grids[pad])
         if xy is None:
-            return np.full(3, np.nan)
+            return unknown
         body_index, X_BP = self._pad_frames[pad]
         X_WP = self._poses_in.Eval(context)[int(body_index)] @ X_BP
-        return np.asarray(X_WP @ np.array([xy[0], xy[1], 0.0]))
+        return np.asarray(X_WP @ np.array([xy[0], xy[1], 0.0])), X_WP.rotation().matrix()[:, 2].copy()
 
     def last_touch(self, context) -> TouchEvent:
         """The latest confirmed contact held in ``context``."""
         meta = context.get_discrete_state(self._meta).get_value()
         x = context.get_discrete_state(self._latch).get_value()
         return TouchEvent(int(meta[4]), int(x[0]), float(x[1]), int(x[2]), float(x[3]), float(x[4]),
-                          tuple(float(v) for v in x[5:8]))
+                          tuple(float(v) for v in x[5:8]), tuple(float(v) for v in x[8:11]))
 
     def _confirmed(self, context, ok, d, phi) -> bool:
         """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""

@@ -206,7 +206,8 @@ class FingertipController(LeafSystem):
             if all(math.isfinite(v) for v in report.p_WC):
                 felt = ControllerStatus(MotionStatus.TORQUE_CONTACT, target,
                                         f"contact beside the taxels, placed by the joint torques at "
-                                        f"{np.round(report.p_WC, 3).tolist()}, on the way to {where}", report.p_WC)
+                                        f"{np.round(report.p_WC, 3).tolist()}, on the way to {where}", report.p_WC,
+                                        report.n_WC)
             else:
                 felt = ControllerStatus(MotionStatus.BLOCKED, target, "blocked: contact off the pads "
                                         f"(external joint torques), on the way to {where}")
@@ -214,9 +215,9 @@ class FingertipController(LeafSystem):
         if same and self._new_contact(x.contacts_at_plan, contacts):
             # the reflex: stop where the arm is, now, and back off the way it came
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
-            p_WC = self._locate(q_raw, tau)
+            p_WC, n_WC = self._locate(q_raw, tau)
             return self._set(state, replace(
-                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC),
+                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
                 reference=Shared(self._retreat(x.reference.value, q_raw, t)), stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
@@ -276,17 +277,20 @@ class FingertipController(LeafSystem):
         return reference_from_phases(q_raw, t, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
                                      self.ik.v_max, self._transit, self._transit_tip)
 
-    def _locate(self, q, tau) -> tuple:
-        """Where the joint torques place the obstacle: 2 cm from the fingertip against the
-        horizontal contact force, if tau = J^T f at the fingertip explains them; else NaN."""
+    def _locate(self, q, tau) -> tuple[tuple, tuple]:
+        """Where the joint torques place the obstacle, (p_WC, n_WC): 2 cm from the fingertip
+        against the horizontal contact force, and that direction, if tau = J^T f at the
+        fingertip explains them; else NaN."""
+        unknown = ((math.nan,) * 3, (math.nan,) * 3)
         if len(tau) != self._n:
-            return (math.nan,) * 3
+            return unknown
         f, unexplained = self.ik.tip_force_from_torques(q, tau)
         f_h = np.array([f[0], f[1], 0.0])
         if unexplained > 0.5 or np.linalg.norm(f_h) < 1e-6:
-            return (math.nan,) * 3
+            return unknown
         p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-        return tuple(float(v) for v in p_WF - LOCATE_DISTANCE * f_h / np.linalg.norm(f_h))
+        n = -f_h / np.linalg.norm(f_h)
+        return tuple(float(v) for v in p_WF + LOCATE_DISTANCE * n), tuple(float(v) for v in n)
 
     def _sensing_ready(self, context) -> bool:
         """Every connected contact sensor (pads, joint torques) has its noise profile."""

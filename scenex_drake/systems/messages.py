@@ -56,6 +56,8 @@ class TouchEvent:
         log_p_occ, log_p_emp: the sensor model of that frame (Eq. 3).
         p_WC: contact point in world (m): the pressure-weighted centroid of
             the fired taxels, NaN when the pad's pose was not available.
+        n_W: the deciding pad's outward normal in world (unit), pointing from
+            the finger to what it touched; NaN with ``p_WC``.
     """
 
     count: int = 0
@@ -65,6 +67,7 @@ class TouchEvent:
     log_p_occ: float = 0.0
     log_p_emp: float = 0.0
     p_WC: tuple = (math.nan, math.nan, math.nan)
+    n_W: tuple = (math.nan, math.nan, math.nan)
 
 
 @dataclass(frozen=True)
@@ -196,12 +199,15 @@ class ControllerStatus:
             torques place the obstacle (m, world): the fingertip plus 2 cm
             against the contact force, NaN when the torques do not point at
             the fingertip.
+        n_WC: with ``p_WC``, the horizontal unit direction from the
+            fingertip to the obstacle (against the contact force); else NaN.
     """
 
     status: MotionStatus = MotionStatus.IDLE
     target: FingertipTarget = FingertipTarget()
     reason: str = ""
     p_WC: tuple = (math.nan, math.nan, math.nan)
+    n_WC: tuple = (math.nan, math.nan, math.nan)
 
     def about(self, target: FingertipTarget) -> bool:
         """Is this report about ``target``?"""

@@ -27,6 +27,9 @@ from scenex_drake.systems.messages import (
 
 #: simulated seconds the planner holds the arm for a re-look whose view has not reached the grid
 RELOOK_TIMEOUT = 5.0
+#: a contact direction whose horizontal part is at least this long points into the object
+#: (cos 60 deg); a fingertip pad facing down does not, and the direction of travel is used
+SIDEWAYS = 0.5
 
 log = logging.getLogger("scenex_drake.exploration")
 
@@ -216,7 +219,7 @@ class ExplorationPlanner(LeafSystem):
         # after a contact): nobody takes that as a measurement, so it ends the move after a while
         stuck = about and ctrl.status == MotionStatus.STOPPED and x.age >= self._timeout
         # where the contact was: the joint torques' estimate, else the fired taxels' centroid
-        located = self._charged_cell(ctrl.p_WC, x.yaw) if about else None
+        located = self._charged_cell(ctrl.p_WC, x.yaw, ctrl.n_WC) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
         if not placed and at_target:
@@ -246,7 +249,8 @@ class ExplorationPlanner(LeafSystem):
                                probability=None if gp is None else gp.probability)
         elif s.moving() and settled:
             if new_touch:
-                m = mutable().on_measured(True, 1.0, 1.0, cell=located or self._charged_cell(touch.p_WC, x.yaw))
+                cell = located or self._charged_cell(touch.p_WC, x.yaw, touch.n_W)
+                m = mutable().on_measured(True, 1.0, 1.0, cell=cell)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
                 last = self._measurement(mutable().on_measured(True, 1.0, 1.0, cell=located), h, context)
@@ -317,17 +321,24 @@ class ExplorationPlanner(LeafSystem):
         px, py = self._spec.cell_center(*cell)
         return replace(x, since_relook=since, relook_due=True, relook_point=(float(px), float(py), self._relook_z))
 
-    def _charged_cell(self, p_WC, yaw: float):
-        """The planning cell a contact at ``p_WC`` (on the object's surface, met while moving
-        along ``yaw``) is charged to: the one holding the point half a cell further on, into
-        the object. A cell counts as occupied when the object covers its centre, and a face
-        met at p_WC covers the centre of the cell holding that point only if the point lies
-        in the cell's near half; charged to the cell of p_WC itself, a contact with a face
-        just inside a cell's far half is scored against a free cell. None if unknown."""
+    def _charged_cell(self, p_WC, yaw: float, n_W=(math.nan,) * 3):
+        """The planning cell a contact at ``p_WC`` (on the object's surface) is charged to: the
+        one holding the point half a cell further on, into the object. A cell counts as
+        occupied when the object covers its centre, and a face met at p_WC covers the centre
+        of the cell holding that point only if the point lies in the cell's near half;
+        charged to the cell of p_WC itself, a contact with a face just inside a cell's far
+        half is scored against a free cell. "Into the object" is ``n_W``, the direction from
+        the finger to the contact (a pad's outward normal, the torques' contact direction),
+        when it is known and mostly horizontal: a side pad brushing an object beside the
+        sweep points across it. Else the direction of travel ``yaw``. None if unknown."""
         if not all(math.isfinite(v) for v in p_WC):
             return None
+        ux, uy = math.cos(yaw), math.sin(yaw)
+        if all(math.isfinite(v) for v in n_W) and math.hypot(n_W[0], n_W[1]) >= SIDEWAYS:
+            h = math.hypot(n_W[0], n_W[1])
+            ux, uy = n_W[0] / h, n_W[1] / h
         d = 0.5 * self._spec.resolution
-        return self._cell_of((p_WC[0] + d * math.cos(yaw), p_WC[1] + d * math.sin(yaw), p_WC[2]))
+        return self._cell_of((p_WC[0] + d * ux, p_WC[1] + d * uy, p_WC[2]))
 
     def _cell_of(self, p_W):
         """The planning cell holding a world point, or None (unknown or off the grid)."""
