@@ -128,7 +128,7 @@ def test_coupler_makes_f2_base_follow_f1_base():
     assert q2 == pytest.approx(q1, abs=1e-3)
 
 
-def test_pads_are_compliant_ellipsoids_with_a_few_faces_per_taxel():
+def test_pads_are_compliant_boxes_with_a_few_faces_per_taxel():
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
     hand = M.make_parser(plant).AddModels(url=M.HAND_URL)[0]
@@ -141,7 +141,7 @@ def test_pads_are_compliant_ellipsoids_with_a_few_faces_per_taxel():
         assert props.HasProperty("hydroelastic", "compliance_type")
         assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == pytest.approx(2e5)
         assert props.GetProperty("hydroelastic", "resolution_hint") == pytest.approx(0.008)
-        assert inspector.GetShape(gids[0]).__class__.__name__ == "Ellipsoid"
+        assert inspector.GetShape(gids[0]).__class__.__name__ == "Box"
         assert inspector.GetName(gids[0]).endswith(name)
 
     # a rigid flat face pressed 1 mm into a distal pad: count contact faces per taxel
@@ -152,7 +152,7 @@ def test_pads_are_compliant_ellipsoids_with_a_few_faces_per_taxel():
     pad = GeometryInstance(RigidTransform(), inspector.GetShape(pad_gid), "pad")
     pad.set_proximity_properties(inspector.GetProximityProperties(pad_gid))
     scene.RegisterGeometry(sid, fid, pad)
-    semi_x = inspector.GetShape(pad_gid).a()
+    semi_x = inspector.GetShape(pad_gid).width() / 2
     wall = GeometryInstance(RigidTransform([semi_x - 0.001 + 0.05, 0, 0]), Box(0.1, 0.1, 0.1), "wall")
     props = ProximityProperties()
     AddRigidHydroelasticProperties(props)
@@ -166,11 +166,20 @@ def test_pads_are_compliant_ellipsoids_with_a_few_faces_per_taxel():
         HydroelasticContactRepresentation.kPolygon)
     assert len(surfaces) == 1
     mesh = surfaces[0].poly_mesh_W()
+    field = surfaces[0].poly_e_MN()
     area = sum(mesh.area(i) for i in range(mesh.num_faces()))
-    faces_per_taxel = mesh.num_faces() / (area / M.TAXEL_PITCH ** 2)
-    # measured 2.07 (hint 0.008); the next finer mesh level (hint 0.006) gives 6.6
-    assert 1.8 <= faces_per_taxel <= 4.0
-    # the contact patch covers the taxel area's centre region: at least 20 taxels
+    # a compliant box's pressure field is linear in the depth below its faces (exact on its
+    # coarse mesh; TactileArray subdivides the faces to a quarter taxel): a flat face 1 mm
+    # into the 3 mm half-thickness reads E / 3 everywhere
+    c = np.array([mesh.element_centroid(i) for i in range(mesh.num_faces())])
+    p = np.array([field.EvaluateCartesian(i, c[i]) for i in range(mesh.num_faces())])
+    # everywhere but within 3 mm of the rim, where the depth to a side face is the smaller
+    inner = np.minimum(0.0288499566724 / 2 - np.abs(c[:, 1]), 0.0675 / 2 - np.abs(c[:, 2])) > 0.003 + 1e-6
+    assert inner.sum() >= 10
+    np.testing.assert_allclose(p[inner], 2e5 * 0.001 / 0.003, rtol=0.01)
+    assert np.all(p <= 2e5 * 0.001 / 0.003 * 1.01)
+    # the patch is the pad's whole face, 28.8 mm x 67.5 mm: about 168 taxels' area
+    assert area == pytest.approx(0.02885 * 0.0675, rel=0.02)
     assert area / M.TAXEL_PITCH ** 2 > 20
 
 

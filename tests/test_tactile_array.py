@@ -118,12 +118,14 @@ def test_unknown_pad_geometry_is_reported():
 
 
 def test_sdh2_hand_pad_frame_rows_along_the_finger_cols_across():
-    """The real hand model: a box pressed 1 mm into the tip-side, +y half of
-    f3's distal pad lights only rows >= 6 (towards the tip) and cols >= 3."""
+    """The real hand model: a box pressed 1 mm into the tip end, +y half of f3's
+    distal pad lights only the rows nearest the tip and cols >= 3; the taxel area
+    reaches to within 1 mm of the pad's tip end, 1.5 mm from the fingertip."""
     from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, ProximityProperties
     from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig
 
     from scenex_drake.sim.models import HAND_URL, make_parser
+    from scenex_drake.systems.tactile_array import finger_pads
 
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
@@ -137,11 +139,21 @@ def test_sdh2_hand_pad_frame_rows_along_the_finger_cols_across():
     make_parser(probe).AddModelsFromUrl(HAND_URL)
     probe.WeldFrames(probe.world_frame(), probe.GetFrameByName("palm"))
     probe.Finalize()
-    p_pad = probe.GetFrameByName("f3_distal_pad").CalcPoseInWorld(probe.CreateDefaultContext()).translation()
-    surface_x = p_pad[0] + 0.003  # ellipsoid half-thickness along the outward normal +x
+    pctx0 = probe.CreateDefaultContext()
+    X_WPad = probe.GetFrameByName("f3_distal_pad").CalcPoseInWorld(pctx0)
+    p_pad = X_WPad.translation()
+    # the hand's default posture: the distal pad faces world +x, the finger runs along world +z
+    np.testing.assert_allclose(X_WPad.rotation().matrix()[:, 0], [1, 0, 0], atol=1e-9)
+    tip = probe.GetFrameByName("fingertip").CalcPoseInWorld(pctx0).translation()
+    grid = finger_pads("f3")[1].grid
+    # taxel row 12 (the last along the finger) ends 1 mm before the pad's tip end, 1.5 mm before the tip
+    top = grid.origin[1] + grid.rows * grid.pitch
+    assert p_pad[2] + top == pytest.approx(tip[2] - 0.0015, abs=1e-9)
+    surface_x = p_pad[0] + 0.003  # pad half-thickness along the outward normal +x
+    # a 20 mm (along) x 10 mm (across) face, its near edge 5 mm from the pad's tip end
     plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform([surface_x - 0.001 + 0.01, p_pad[1] + 0.015, p_pad[2] + 0.025]),
-        Box(0.02, 0.03, 0.05), "object", props)
+        plant.world_body(), RigidTransform([surface_x - 0.001 + 0.01, p_pad[1] + 0.005, tip[2] - 0.0155]),
+        Box(0.02, 0.01, 0.02), "object", props)
     plant.Finalize()
     ta = builder.AddSystem(TactileArray(plant, sg.model_inspector(), noise_std=0.0))  # default: finger f3
     builder.Connect(plant.get_contact_results_output_port(), ta.GetInputPort("contact_results"))
@@ -152,10 +164,11 @@ def test_sdh2_hand_pad_frame_rows_along_the_finger_cols_across():
     results = plant.get_contact_results_output_port().Eval(pctx)
     proximal, distal = ta.images(results, plant.get_body_poses_output_port().Eval(pctx))
     assert np.all(proximal == 0.0)
-    assert np.all(distal[:6] == 0.0) and np.all(distal[:, :3] == 0.0)
-    assert np.all(distal[7:11, 3:5] > 5e3)  # pressed area reads kPa
+    # the face spans 4.5-24.5 mm from the taxel area's tip end: rows 5..11 of 13 (row 12 is the tip)
+    assert np.all(distal[:5] == 0.0) and np.all(distal[12] == 0.0) and np.all(distal[:, :3] == 0.0)
+    assert np.all(distal[6:11, 3:5] > 5e3)  # pressed area reads kPa
     surface = results.hydroelastic_contact_info(0).contact_surface()
     mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
     pa = sum(field.EvaluateCartesian(f, mesh.element_centroid(f)) * mesh.area(f) for f in range(mesh.num_faces()))
-    # the box covers only taxel area here, so the taxels carry the whole surface force (sum p*A)
+    # the face lies inside the taxel area, so the taxels carry the whole surface force (sum p*A)
     assert distal.sum() * PITCH**2 == pytest.approx(pa, rel=0.02)

@@ -250,6 +250,9 @@ class ExplorationPlanner(LeafSystem):
         elif s.moving() and settled:
             if new_touch:
                 cell = located or self._charged_cell(touch.p_WC, x.yaw, touch.n_W)
+                log.debug("pad contact on the way to %s: charged to %s (torques: %s toward %s; taxels: %s, "
+                          "pad normal %s)", s.target_cell(), cell, np.round(ctrl.p_WC, 3), np.round(ctrl.n_WC, 2),
+                          np.round(touch.p_WC, 3), np.round(touch.n_W, 2))
                 m = mutable().on_measured(True, 1.0, 1.0, cell=cell)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:

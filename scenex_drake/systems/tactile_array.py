@@ -19,6 +19,11 @@ from scenex_drake.errors import ScenexError
 PAD_PITCH = 3.4e-3
 PROXIMAL_SHAPE = (14, 6)
 DISTAL_SHAPE = (13, 6)
+#: the distal pad of ``models/sdh2_hand.sdf`` is 67.5 mm long and its taxel area
+#: (44.2 mm) lies towards the fingertip, ending this far before the pad's tip end:
+#: a sweep meets low objects with the lowest part of the finger
+DISTAL_PAD_LENGTH = 0.0675
+DISTAL_TIP_MARGIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,8 @@ class PadSpec:
         rows: taxels along the pad.
         cols: taxels across the pad.
         pitch: taxel pitch (m).
+        origin: corner (x, y) of taxel (0, 0) in P (m); None centres the
+            taxel area on P.
         X_GP: pad frame P in the geometry frame G (P: x across, y along, z
             normal). ``None``: for a Box or an Ellipsoid, P sits at its centre
             with z along its thinnest and y along its longest axis (for
@@ -46,10 +53,11 @@ class PadSpec:
     cols: int
     pitch: float = PAD_PITCH
     X_GP: RigidTransform | None = None
+    origin: tuple | None = None
 
     @property
     def grid(self) -> TaxelGrid:
-        return TaxelGrid(self.rows, self.cols, self.pitch)
+        return TaxelGrid(self.rows, self.cols, self.pitch, self.origin)
 
 
 def finger_pads(finger: str = "f3") -> tuple[PadSpec, PadSpec]:
@@ -58,7 +66,9 @@ def finger_pads(finger: str = "f3") -> tuple[PadSpec, PadSpec]:
     is the exploring finger of ``models/sdh2_hand.sdf``."""
     return (
         PadSpec("proximal", f"{finger}_proximal_pad", *PROXIMAL_SHAPE),
-        PadSpec("distal", f"{finger}_distal_pad", *DISTAL_SHAPE),
+        PadSpec("distal", f"{finger}_distal_pad", *DISTAL_SHAPE,
+                origin=(-0.5 * DISTAL_SHAPE[1] * PAD_PITCH,
+                        0.5 * DISTAL_PAD_LENGTH - DISTAL_TIP_MARGIN - DISTAL_SHAPE[0] * PAD_PITCH)),
     )
 
 
