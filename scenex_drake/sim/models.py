@@ -15,10 +15,12 @@ Model files (``package://scenex/<file>``):
   Bodies: ``sdh_palm``; per finger ``fN``
   (N = 1, 2, 3): ``fN_knuckle``, ``fN_proximal``, ``fN_distal`` and the tactile pad
   bodies ``fN_proximal_pad`` (6 x 14 taxels) and ``fN_distal_pad`` (6 x 13 taxels),
-  3.4 mm pitch; each pad body carries one compliant-hydroelastic ellipsoid collision
-  geometry with the pad's name. Pad frame: origin at the centre of the taxel area,
+  3.4 mm pitch; each pad body carries one compliant-hydroelastic box collision
+  geometry with the pad's name, 3 mm proud of the phalanx (the distal ones 67.5 mm
+  long, to within 0.5 mm of the fingertip). Pad frame: origin at the pad's centre,
   +x = outward pad normal, +y across the finger (6 taxels), +z along the finger
-  towards the tip. Joints: ``f1_base`` (actuated) and ``f2_base`` (a
+  towards the tip; the distal taxel area lies towards the tip
+  (``systems.tactile_array.finger_pads``). Joints: ``f1_base`` (actuated) and ``f2_base`` (a
   ``drake:mimic`` of ``f1_base``, i.e. a coupler constraint, unactuated), and per
   finger ``fN_proximal_joint``, ``fN_distal_joint``: 8 joint positions, 7 degrees of
   freedom, 7 actuators with plant-side PD gains. ``f3`` is the thumb (fixed base)

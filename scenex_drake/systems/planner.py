@@ -256,9 +256,12 @@ class ExplorationPlanner(LeafSystem):
                 m = mutable().on_measured(True, 1.0, 1.0, cell=cell)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, touch.log_p_occ, touch.log_p_emp, touch.time)
             elif h.contact:
+                log.debug("pad contact (unlatched) on the way to %s: charged to %s", s.target_cell(), located)
                 last = self._measurement(mutable().on_measured(True, 1.0, 1.0, cell=located), h, context)
             elif felt:
                 # the joint torques placed it, with the collision detector's sensor model
+                log.debug("contact off the pads on the way to %s: charged to %s (torques: %s toward %s, yaw %.2f)",
+                          s.target_cell(), located, np.round(ctrl.p_WC, 3), np.round(ctrl.n_WC, 2), x.yaw)
                 c: HapticReading = self._collision.Eval(context)
                 m = mutable().on_measured(True, 1.0, 1.0, cell=located)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
