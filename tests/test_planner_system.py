@@ -10,6 +10,7 @@ from scenex_drake.systems.messages import (
     GridBelief,
     HapticReading,
     MotionStatus,
+    TouchEvent,
 )
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
 
@@ -329,3 +330,34 @@ def test_an_exploration_ending_on_a_contact_looks_once_more_before_it_is_done():
     assert rig.out("relook_request")[0] == 1 and not rig.out("status").done
     rig.grid(1, relooks=1)
     assert rig.out("status").done
+
+
+def _pocket_grid(rig):
+    # everything seen free but (2, 3), walled in by (1, 3) and (2, 2) found occupied
+    prob = np.full(SPEC.shape, 0.1)
+    known = np.ones(SPEC.shape, bool)
+    prob[1, 3] = prob[2, 2] = 0.9
+    known[2, 3], prob[2, 3] = False, 0.5
+    rig.planner.GetInputPort("coarse_grid").FixValue(rig.ctx, GridBelief(prob, known, 0, 0))
+
+
+@pytest.mark.parametrize("met", [False, True])
+def test_a_walled_in_unknown_cell_is_probed_from_above(met):
+    rig = Rig()
+    _pocket_grid(rig)
+    rig.tick(4)                                     # plan: nothing to slide to, so a probe
+    st = rig.out("status")
+    target = rig.out("fingertip_target")
+    assert target.approach and st.n_measurements == 0
+    np.testing.assert_allclose(target.p_WF[:2], SPEC.cell_center(2, 3))
+    if met:
+        rig.motion = MotionStatus.BLOCKED           # stopped on the way down by what is in the cell
+        rig.haptic(HapticReading(calibrated=True, contact=False, log_p_occ=np.log(0.01), log_p_emp=np.log(0.9),
+                                 frame=9, last_touch=TouchEvent(count=1, frame=9, time=0.1, pad=0,
+                                                                log_p_occ=np.log(0.9), log_p_emp=np.log(0.05))))
+    rig.tick(3)
+    m = rig.out("measurement")
+    assert (m.seq, m.cell, m.contact) == (1, (2, 3), met)
+    want = (np.log(0.9), np.log(0.05)) if met else (np.log(0.01), np.log(0.9))
+    assert (m.log_p_occ, m.log_p_emp) == pytest.approx(want)
+    assert rig.out("status").n_measurements == 1

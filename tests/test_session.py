@@ -163,3 +163,34 @@ def test_plan_passes_the_gp_probability_to_planners_that_take_it():
     s2 = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
     assert len(s2.plan(make_planner(PlannerConfig("u3")), prob, known, var, np.random.default_rng(3),
                        probability=p_occ)) > 0
+
+
+def test_an_unknown_pocket_walled_in_by_occupied_cells_is_probed_from_above():
+    # a 5 x 5 table, all seen free but a ring of occupied cells around two unknown ones
+    shape = (5, 5)
+    prob = np.full(shape, 0.1)
+    known = np.ones(shape, bool)
+    ring = [(1, 1), (1, 2), (1, 3), (2, 1), (2, 4), (3, 1), (3, 2), (3, 3), (2, 0)]
+    for rc in ring:
+        prob[rc] = 0.9
+    known[2, 2] = known[2, 3] = False   # the pocket: (2, 2), (2, 3); (2, 4) closes it on the right
+    prob[2, 2] = prob[2, 3] = 0.5
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    stc = make_planner(PlannerConfig("stc"))
+    path = s.plan(stc, prob, known, None, np.random.default_rng(0))
+    # nothing reachable by sliding, no free cell beside the pocket: the arm's cell becomes the nearest
+    # pocket cell, to be lowered into
+    assert len(path) == 0 and s.needs_plan == 1 and not s.done
+    assert (s.row, s.col) == (2, 2) and s.probing == 1 and s.n_hops == 1
+    m = s.on_probe(True, 0.9, 0.1)
+    assert (m.row, m.col, m.contact, m.seq) == (2, 2, True, 1) and s.n_contacts == 1 and s.probing == 0
+    prob[2, 2], known[2, 2] = 0.9, True          # the grid took the contact
+    # the arm's cell is occupied now: the next plan hops again, into the other pocket cell
+    assert len(s.plan(stc, prob, known, None, np.random.default_rng(0))) == 0
+    assert (s.row, s.col) == (2, 3) and s.probing == 1 and s.n_hops == 2
+    m = s.on_probe(False, 0.1, 0.9)
+    assert (m.row, m.col, m.contact) == (2, 3, False) and s.n_measurements == 2
+    prob[2, 3], known[2, 3] = 0.1, True
+    assert len(s.plan(stc, prob, known, None, np.random.default_rng(0))) == 0 and s.done
+    with pytest.raises(RuntimeError):
+        s.on_probe(False, 0.1, 0.9)

@@ -22,7 +22,12 @@ One step of Algorithm 1 maps onto the methods as follows:
 A real finger can also be lifted: ``choose_start`` puts the arm's first cell
 where vision saw free space, and when objects wall the arm's part of the
 table off from the unknown cells left, ``plan`` hops to a free cell beside
-them (``hop``) instead of ending.
+them (``hop``) instead of ending. Unknown cells with no known-free cell
+beside them (a pocket walled in by cells found occupied, typically the
+inside of an object touched from all sides) are probed from above: the arm's
+cell becomes the unknown cell itself, the finger is lowered into it, and
+``on_probe`` records what the descent met (a contact: occupied; the sweep
+height reached: free).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from scenex_drake.errors import ScenexError
 
 # scalar slots of the state vector, in order
 _SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_contacts",
-            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops")
+            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops", "probing")
 
 
 @dataclass
@@ -80,6 +85,7 @@ class ExplorationSession:
         self.path_len = self.path_idx = 0
         self.seq = self.n_measurements = self.n_contacts = self.n_replans = self.n_unreachable = 0
         self.n_blocked = self.n_hops = 0
+        self.probing = 0   # the arm's cell is an unknown cell the finger is being lowered into
         self.needs_plan = 1
         self.done = 0
 
@@ -120,6 +126,14 @@ class ExplorationSession:
         self.needs_plan = 0
         if not self.budget_left() or not unknown.any():
             self.done, self.path_len, self.path_idx = 1, 0, 0
+            return np.zeros((0, 2), dtype=np.int64)
+        if blocked[self.row, self.col]:
+            # the arm's cell was found occupied (a probe met an object): no path starts there
+            self.path_len, self.path_idx = 0, 0
+            if self.hop(np.asarray(prob).reshape(self.shape), known):
+                self.needs_plan = 1
+            else:
+                self.done = 1
             return np.zeros((0, 2), dtype=np.int64)
         var = None if variance is None else np.asarray(variance).reshape(self.shape)
         extra = {}
@@ -215,9 +229,31 @@ class ExplorationSession:
         beside = binary_dilation(left, structure=generate_binary_structure(2, 1))  # left's 4-neighbours
         here = (self.row, self.col)
         if self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
-            return False
+            # no known-free cell beside any of them: lower the finger into the nearest one itself
+            cells = np.argwhere(left)
+            if here != (self.row, self.col) or len(cells) == 0:
+                return False
+            d = np.hypot(*(cells - np.array(here)).T)
+            self.row, self.col = (int(v) for v in cells[np.argmin(d)])
+            self.probing = 1
         self.n_hops += 1
         return True
+
+    def on_probe(self, contact: bool, p_z_given_occ: float, p_z_given_emp: float) -> Measurement:
+        """The finger was lowered into the arm's (unknown) cell from above and met something
+        (``contact``) or reached the sweep height: a measurement of that cell. After a
+        contact the arm's cell is occupied and the next :meth:`plan` hops away from it."""
+        if not self.probing:
+            raise RuntimeError("on_probe called with no probe under way")
+        self.probing = 0
+        self.seq += 1
+        self.n_measurements += 1
+        if contact:
+            self.n_contacts += 1
+        self.needs_plan = 1
+        if not self.budget_left():
+            self.done = 1
+        return Measurement(self.seq, self.row, self.col, bool(contact), float(p_z_given_occ), float(p_z_given_emp))
 
     def _nearest_clear(self, prob, known, allowed, occupied_threshold) -> tuple[int, int]:
         """Sets the arm's cell to the nearest ``allowed`` known-free cell, by
@@ -254,6 +290,7 @@ class ExplorationSession:
     def _move_off(self, r: int, c: int) -> None:
         """The arm's own cell (r, c) cannot be reached: its cell becomes the
         nearest cell not yet found unreachable; with none left the session is done."""
+        self.probing = 0
         free = np.argwhere(~self.unreachable)
         if len(free) == 0:
             self.done = 1

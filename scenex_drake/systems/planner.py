@@ -222,10 +222,19 @@ class ExplorationPlanner(LeafSystem):
         located = self._charged_cell(ctrl.p_WC, x.yaw, ctrl.n_WC) if about else None
         settled = x.age >= self._settle and h.calibrated
         moving_before = s.moving()
-        if not placed and at_target:
+        if not placed and at_target and (settled or not s.probing):
             placed = True
+            if s.probing:  # lowered into an unknown cell and nothing in the way: it is free
+                last = self._measurement(mutable().on_probe(False, 1.0, 1.0), h, context)
         if s.needs_plan and settled and ik_failed:
             mutable().on_unreachable()  # the arm cannot even reach its own cell
+        elif s.needs_plan and not placed and (blocked or felt) and s.probing:
+            # lowered into an unknown cell and stopped on the way down: something is there
+            # the detector that fired: the one whose latest confirmed contact says more for occupied
+            src = max((touch, self._collision_reading(context).last_touch), key=lambda e: e.log_p_occ - e.log_p_emp)
+            m = mutable().on_probe(True, 1.0, 1.0)
+            log.debug("probe from above into %s: contact", (m.row, m.col))
+            last = HapticMeasurement(m.seq, (m.row, m.col), True, src.log_p_occ, src.log_p_emp, context.get_time())
         elif s.needs_plan and not placed and (blocked or felt):
             mutable().on_blocked()  # stopped on the way down into its first cell: another one
         elif s.needs_plan:
@@ -262,7 +271,7 @@ class ExplorationPlanner(LeafSystem):
                 # the joint torques placed it, with the collision detector's sensor model
                 log.debug("contact off the pads on the way to %s: charged to %s (torques: %s toward %s, yaw %.2f)",
                           s.target_cell(), located, np.round(ctrl.p_WC, 3), np.round(ctrl.n_WC, 2), x.yaw)
-                c: HapticReading = self._collision.Eval(context)
+                c = self._collision_reading(context)
                 m = mutable().on_measured(True, 1.0, 1.0, cell=located)
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
                                          c.last_touch.log_p_emp, context.get_time())
@@ -326,6 +335,10 @@ class ExplorationPlanner(LeafSystem):
         cell = located or (tuple(x.last.cell) if measured else tuple(before.target_cell))
         px, py = self._spec.cell_center(*cell)
         return replace(x, since_relook=since, relook_due=True, relook_point=(float(px), float(py), self._relook_z))
+
+    def _collision_reading(self, context) -> HapticReading:
+        """The collision detector's reading; an empty one when it is not connected."""
+        return self._collision.Eval(context) if self._collision.HasValue(context) else HapticReading()
 
     def _charged_cell(self, p_WC, yaw: float, n_W=(math.nan,) * 3):
         """The planning cell a contact at ``p_WC`` (on the object's surface) is charged to: the
