@@ -108,7 +108,10 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
         return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()[1]
 
     y_stop = tip_y()
-    sim.AdvanceTo(root.get_time() + 0.3)
+    sim.AdvanceTo(root.get_time() + 0.02)
+    # it holds first (retreat_delay, 30 ms): the pads, slower to confirm than the torques, may feel it
+    assert abs(tip_y() - y_stop) < 0.0015, (y_stop, tip_y())
+    sim.AdvanceTo(root.get_time() + 0.28)
     y_after = tip_y()
     # it backed off the way it came (-y) instead of pressing on
     assert y_stop - y_after == pytest.approx(0.008, abs=0.003), (y_stop, y_after)

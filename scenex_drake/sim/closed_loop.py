@@ -117,9 +117,13 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.Connect(planner.GetOutputPort("relook_request"), vision.sequencer.GetInputPort("relook_request"))
 
     ik = fingertip_ik(arm, scenario, ik_ctx)
+    # a reflex stop holds while the pad detector can confirm the contact (its frames in a row,
+    # plus one for the sampling) and waits a little longer than that for it before it is "blocked"
+    retreat_delay = (t.consecutive_frames + 1) / t.sample_rate
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
                                                  block_distance=e.block_distance,
-                                                 approach_z=scenario.table.height + e.approach_height))
+                                                 approach_z=scenario.table.height + e.approach_height,
+                                                 retreat_delay=retreat_delay, grace=max(0.05, retreat_delay + 0.02)))
     builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))

@@ -100,7 +100,7 @@ class FingertipController(LeafSystem):
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
                  block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
                  transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0,
-                 approach_z: float | None = None):
+                 approach_z: float | None = None, retreat_delay: float = 0.03):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -122,6 +122,10 @@ class FingertipController(LeafSystem):
             approach_z: world height (m) above every object at which a target
                 marked ``approach`` is crossed to from above; None = slide
                 to it at the sweep height like any other.
+            retreat_delay: seconds a reflex stop holds before backing off, so
+                that the pads, slower to confirm than the joint torques, get to
+                feel what stopped the arm (the frames their detector needs);
+                0 = back off at once.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -143,6 +147,9 @@ class FingertipController(LeafSystem):
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
         self._grace = float(grace)
+        if not 0 <= retreat_delay < grace:
+            raise ScenexError(f"ik retreat_delay must be in [0, grace = {grace}) s, got {retreat_delay}")
+        self._retreat_delay = float(retreat_delay)
         self._approach_z = None if approach_z is None else float(approach_z)
         self._transit = max(float(transit_speed_fraction), self._speed)
         self._transit_tip = float(transit_tip_factor) * self._tip_speed
@@ -218,7 +225,8 @@ class FingertipController(LeafSystem):
             p_WC, n_WC = self._locate(q_raw, tau)
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
-                reference=Shared(self._retreat(x.reference.value, q_raw, t)), stopped_at=t, tau_at_stop=tau))
+                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay)),
+                stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -253,10 +261,10 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts))
 
-    def _retreat(self, ref: JointReference, q_raw, t: float) -> JointReference:
-        """The reference after a reflex stop at ``q_raw``: back ``RETREAT_DISTANCE``
-        against the direction the fingertip was commanded along (the way it
-        came, which was free), at the transit speeds. Holding where it stopped
+    def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float) -> JointReference:
+        """The reference after a reflex stop at ``q_raw`` at time ``t``: hold until
+        ``t_back``, then back ``RETREAT_DISTANCE`` against the direction the fingertip
+        was commanded along (the way it came, which was free), at the transit speeds. Holding where it stopped
         would keep the arm pressing on the object, harder as the arm
         controller's integral term winds up, and a light object slides away.
         Turning in place, or no IK for the point: hold."""
@@ -274,7 +282,7 @@ class FingertipController(LeafSystem):
         ok, qs, _ = self.ik.solve_chain(q_now, [(p_back, self.ik.pad_yaw(q_now))])
         if not ok:
             return JointReference.hold(q_raw, t)
-        return reference_from_phases(q_raw, t, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
+        return reference_from_phases(q_raw, t_back, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
                                      self.ik.v_max, self._transit, self._transit_tip)
 
     def _locate(self, q, tau) -> tuple[tuple, tuple]:

@@ -258,7 +258,8 @@ class ExplorationPlanner(LeafSystem):
                                probability=None if gp is None else gp.probability)
         elif s.moving() and settled:
             if new_touch:
-                cell = located or self._charged_cell(touch.p_WC, x.yaw, touch.n_W)
+                # the pads measure the point itself; the torques only a direction from the fingertip
+                cell = self._charged_cell(touch.p_WC, x.yaw, touch.n_W) or located
                 log.debug("pad contact on the way to %s: charged to %s (torques: %s toward %s; taxels: %s, "
                           "pad normal %s)", s.target_cell(), cell, np.round(ctrl.p_WC, 3), np.round(ctrl.n_WC, 2),
                           np.round(touch.p_WC, 3), np.round(touch.n_W, 2))
