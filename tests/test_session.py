@@ -194,3 +194,30 @@ def test_an_unknown_pocket_walled_in_by_occupied_cells_is_probed_from_above():
     assert len(s.plan(stc, prob, known, None, np.random.default_rng(0))) == 0 and s.done
     with pytest.raises(RuntimeError):
         s.on_probe(False, 0.1, 0.9)
+
+
+def test_a_cell_given_up_beside_a_contact_is_probed_from_above_at_the_end():
+    shape = (1, 4)
+    prob, known = np.full(shape, 0.5), np.zeros(shape, bool)
+    prob[0, 0], known[0, 0] = 0.1, True
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    stc = make_planner(PlannerConfig("stc"))
+    assert [tuple(c) for c in s.plan(stc, prob, known, None, np.random.default_rng(0))][0] == (0, 1)
+    # on the way into (0, 1) the finger met something it places in (0, 2): (0, 1) is given up
+    m = s.on_measured(True, 0.9, 0.1, cell=(0, 2))
+    assert (m.row, m.col) == (0, 2) and s.sidestepped[0, 1] and s.unreachable[0, 1]
+    prob[0, 2], known[0, 2] = 0.9, True
+    # (0, 3) lies beyond the contact: nothing left to slide to, so (0, 1) is probed from above
+    assert len(s.plan(stc, prob, known, None, np.random.default_rng(0))) == 0
+    assert (s.row, s.col) == (0, 1) and s.probing == 1
+    v = s.to_vector()                                  # the state vector keeps the mask
+    t = ExplorationSession(shape, (0, 0), np.ones(shape, bool)).from_vector(v)
+    assert t.sidestepped[0, 1] and t.probing == 1 and (t.row, t.col) == (0, 1)
+    m = s.on_probe(False, 0.1, 0.9)
+    assert (m.row, m.col, m.contact) == (0, 1, False) and not s.sidestepped.any() and not s.unreachable[0, 1]
+    prob[0, 1], known[0, 1] = 0.1, True
+    # (0, 3) is walled off by the occupied (0, 2), with no free cell beside it: probed too
+    s.plan(stc, prob, known, None, np.random.default_rng(0))
+    assert (s.row, s.col) == (0, 3) and s.probing == 1
+    s.on_unreachable()                                 # IK cannot lower the finger there
+    assert not s.sidestepped.any() and s.probing == 0

@@ -86,16 +86,20 @@ class ExplorationSession:
         self.seq = self.n_measurements = self.n_contacts = self.n_replans = self.n_unreachable = 0
         self.n_blocked = self.n_hops = 0
         self.probing = 0   # the arm's cell is an unknown cell the finger is being lowered into
+        # cells given up because a contact on the way in lay beside them: no sweep reaches them,
+        # a probe from above may
+        self.sidestepped = np.zeros(self.shape, dtype=bool)
         self.needs_plan = 1
         self.done = 0
 
     # --- state vector ------------------------------------------------------------
     def vector_size(self) -> int:
-        return len(_SCALARS) + 2 * self.max_path + self.unreachable.size
+        return len(_SCALARS) + 2 * self.max_path + 2 * self.unreachable.size
 
     def to_vector(self) -> np.ndarray:
         scalars = np.array([getattr(self, k) for k in _SCALARS], dtype=float)
-        return np.concatenate([scalars, self.path.ravel().astype(float), self.unreachable.ravel().astype(float)])
+        return np.concatenate([scalars, self.path.ravel().astype(float), self.unreachable.ravel().astype(float),
+                               self.sidestepped.ravel().astype(float)])
 
     def from_vector(self, v) -> ExplorationSession:
         v = np.asarray(v, dtype=float)
@@ -103,7 +107,10 @@ class ExplorationSession:
         for k, x in zip(_SCALARS, v[:ns]):
             setattr(self, k, int(round(x)))
         self.path = v[ns:ns + 2 * self.max_path].reshape(self.max_path, 2).round().astype(np.int64)
-        self.unreachable = v[ns + 2 * self.max_path:].reshape(self.shape) > 0.5
+        n = self.shape[0] * self.shape[1]
+        o = ns + 2 * self.max_path
+        self.unreachable = v[o:o + n].reshape(self.shape) > 0.5
+        self.sidestepped = v[o + n:o + 2 * n].reshape(self.shape) > 0.5
         return self
 
     # --- Algorithm 1 ---------------------------------------------------------------
@@ -124,11 +131,12 @@ class ExplorationSession:
         blocked = self.blocked(np.asarray(prob).reshape(self.shape), known)
         unknown = ~known & ~blocked
         self.needs_plan = 0
-        if not self.budget_left() or not unknown.any():
+        if not self.budget_left():
             self.done, self.path_len, self.path_idx = 1, 0, 0
             return np.zeros((0, 2), dtype=np.int64)
-        if blocked[self.row, self.col]:
-            # the arm's cell was found occupied (a probe met an object): no path starts there
+        if blocked[self.row, self.col] or not unknown.any():
+            # the arm's cell was found occupied (a probe met an object), or no cell is left to
+            # sweep into: no path starts there; a hop or a probe may still be made
             self.path_len, self.path_idx = 0, 0
             if self.hop(np.asarray(prob).reshape(self.shape), known):
                 self.needs_plan = 1
@@ -183,6 +191,7 @@ class ExplorationSession:
                 # the obstacle is beside the way into the target, not in it: the target stays
                 # unmeasured and is given up, or the same path would meet the same obstacle again
                 self.unreachable[r, c] = True
+                self.sidestepped[r, c] = True
                 r, c = cr, cc
         self.seq += 1
         self.n_measurements += 1
@@ -224,13 +233,15 @@ class ExplorationSession:
         blocked = self.blocked(prob, known, occupied_threshold)
         reach = reachable_from(grid_graph(~blocked), self.shape, (self.row, self.col))
         left = ~known & ~blocked & ~reach
-        if not left.any():
+        # cells no sweep reaches, a probe from above may: given up beside a contact
+        pocket = left | (~known & self.sidestepped & ~(known & (prob > occupied_threshold)))
+        if not pocket.any():
             return False
         beside = binary_dilation(left, structure=generate_binary_structure(2, 1))  # left's 4-neighbours
         here = (self.row, self.col)
-        if self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
+        if not left.any() or self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
             # no known-free cell beside any of them: lower the finger into the nearest one itself
-            cells = np.argwhere(left)
+            cells = np.argwhere(pocket)
             if here != (self.row, self.col) or len(cells) == 0:
                 return False
             d = np.hypot(*(cells - np.array(here)).T)
@@ -246,6 +257,8 @@ class ExplorationSession:
         if not self.probing:
             raise RuntimeError("on_probe called with no probe under way")
         self.probing = 0
+        self.sidestepped[self.row, self.col] = False
+        self.unreachable[self.row, self.col] = False   # measured now: known, free or occupied
         self.seq += 1
         self.n_measurements += 1
         if contact:
@@ -307,6 +320,7 @@ class ExplorationSession:
         """
         r, c = self.target_cell()
         self.unreachable[r, c] = True
+        self.sidestepped[r, c] = False   # not even from above
         self.n_unreachable += 1
         self.needs_plan = 1
         if (r, c) == (self.row, self.col):
