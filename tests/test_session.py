@@ -196,7 +196,7 @@ def test_an_unknown_pocket_walled_in_by_occupied_cells_is_probed_from_above():
         s.on_probe(False, 0.1, 0.9)
 
 
-def test_a_cell_given_up_beside_a_contact_is_probed_from_above_at_the_end():
+def test_a_cell_given_up_beside_a_contact_is_probed_from_above_when_walled_in():
     shape = (1, 4)
     prob, known = np.full(shape, 0.5), np.zeros(shape, bool)
     prob[0, 0], known[0, 0] = 0.1, True
@@ -207,17 +207,31 @@ def test_a_cell_given_up_beside_a_contact_is_probed_from_above_at_the_end():
     m = s.on_measured(True, 0.9, 0.1, cell=(0, 2))
     assert (m.row, m.col) == (0, 2) and s.sidestepped[0, 1] and s.unreachable[0, 1]
     prob[0, 2], known[0, 2] = 0.9, True
-    # (0, 3) lies beyond the contact: nothing left to slide to, so (0, 1) is probed from above
+    # (0, 3), walled off by the occupied (0, 2) with no free cell beside it, is probed; (0, 1) is
+    # not: beside the free (0, 0), the contact was (0, 2)'s
     assert len(s.plan(stc, prob, known, None, np.random.default_rng(0))) == 0
-    assert (s.row, s.col) == (0, 1) and s.probing == 1
+    assert (s.row, s.col) == (0, 3) and s.probing == 1
+    s.on_probe(True, 0.9, 0.1)
+    prob[0, 3], known[0, 3] = 0.9, True
+    s.plan(stc, prob, known, None, np.random.default_rng(0))
+    assert s.done and s.sidestepped[0, 1]
+
+
+def test_the_inside_of_an_object_touched_from_every_side_is_probed_from_above():
+    shape = (3, 3)
+    prob, known = np.full(shape, 0.1), np.ones(shape, bool)
+    for rc in ((0, 1), (1, 0), (1, 2), (2, 1)):
+        prob[rc] = 0.9                             # found occupied on every side of (1, 1)
+    prob[1, 1], known[1, 1] = 0.5, False
+    s = ExplorationSession(shape, (0, 0), np.ones(shape, bool))
+    s.sidestepped[1, 1] = s.unreachable[1, 1] = True   # given up when a contact was charged beside it
+    assert len(s.plan(make_planner(PlannerConfig("stc")), prob, known, None, np.random.default_rng(0))) == 0
+    assert (s.row, s.col) == (1, 1) and s.probing == 1
     v = s.to_vector()                                  # the state vector keeps the mask
     t = ExplorationSession(shape, (0, 0), np.ones(shape, bool)).from_vector(v)
-    assert t.sidestepped[0, 1] and t.probing == 1 and (t.row, t.col) == (0, 1)
-    m = s.on_probe(False, 0.1, 0.9)
-    assert (m.row, m.col, m.contact) == (0, 1, False) and not s.sidestepped.any() and not s.unreachable[0, 1]
-    prob[0, 1], known[0, 1] = 0.1, True
-    # (0, 3) is walled off by the occupied (0, 2), with no free cell beside it: probed too
-    s.plan(stc, prob, known, None, np.random.default_rng(0))
-    assert (s.row, s.col) == (0, 3) and s.probing == 1
-    s.on_unreachable()                                 # IK cannot lower the finger there
-    assert not s.sidestepped.any() and s.probing == 0
+    assert t.sidestepped[1, 1] and t.probing == 1 and (t.row, t.col) == (1, 1)
+    m = s.on_probe(True, 0.9, 0.1)
+    assert (m.row, m.col, m.contact) == (1, 1, True) and not s.sidestepped.any() and not s.unreachable[1, 1]
+    s2 = ExplorationSession(shape, (0, 0), np.ones(shape, bool)).from_vector(v)
+    s2.on_unreachable()                                # IK cannot lower the finger there
+    assert not s2.sidestepped.any() and s2.probing == 0 and s2.unreachable[1, 1]

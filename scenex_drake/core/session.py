@@ -233,11 +233,16 @@ class ExplorationSession:
         blocked = self.blocked(prob, known, occupied_threshold)
         reach = reachable_from(grid_graph(~blocked), self.shape, (self.row, self.col))
         left = ~known & ~blocked & ~reach
-        # cells no sweep reaches, a probe from above may: given up beside a contact
-        pocket = left | (~known & self.sidestepped & ~(known & (prob > occupied_threshold)))
+        # cells no sweep reaches, a probe from above may: given up beside a contact and walled
+        # in, with no known-free cell beside them (the inside of an object touched from all
+        # sides). Beside a free cell, the contact was the neighbour's, and a finger lowered
+        # there would meet it with the rest of the hand (demo: 3 such probes, all wrong)
+        cross = generate_binary_structure(2, 1)
+        known_free = known & ~(prob > occupied_threshold)
+        pocket = left | (~known & self.sidestepped & ~binary_dilation(known_free, structure=cross))
         if not pocket.any():
             return False
-        beside = binary_dilation(left, structure=generate_binary_structure(2, 1))  # left's 4-neighbours
+        beside = binary_dilation(left, structure=cross)  # left's 4-neighbours
         here = (self.row, self.col)
         if not left.any() or self._nearest_clear(prob, known, beside & ~reach, occupied_threshold) == here:
             # no known-free cell beside any of them: lower the finger into the nearest one itself
