@@ -9,6 +9,7 @@ from scenex_drake.core.infogain import (
     calibrated_occupancy,
     cell_gain,
     fallback_occupancy,
+    occupancy_after_free,
     path_value,
 )
 from scenex_drake.core.planners import PlannerConfig, make_planner
@@ -63,10 +64,13 @@ def _corridor():
 
 
 def _scored(path, start, gain, left, q):
-    """(G, C) of a path by hand: each cell's gain times the share its predecessor leaves, survival-weighted."""
+    """(G, C) of a path by hand: each cell's gain times the share its predecessor leaves, survival-weighted.
+
+    ``q``: P(contact) per cell [rows, cols], or a function (cells, prev) -> P(contact) per path cell.
+    """
     prev = np.vstack([np.asarray(start)[None], path[:-1]])
     g = gain[path[:, 0], path[:, 1]] * left[prev[:, 0], prev[:, 1]]
-    return path_value(g, q[path[:, 0], path[:, 1]])
+    return path_value(g, q(path, prev) if callable(q) else q[path[:, 0], path[:, 1]])
 
 
 def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
@@ -106,6 +110,47 @@ def test_after_previous_is_the_variance_share_an_adjacent_measurement_leaves():
     assert left[0] == pytest.approx([1 - rho2 / 1.05, 1 - rho2 * 0.5 / 0.55, 1.0, 1.0])
 
 
+def test_occupancy_after_free_is_the_gp_update_for_a_free_predecessor():
+    prob, var, unknown = np.full((3, 3), 0.5), np.ones((3, 3)), np.ones((3, 3), bool)
+    cells, prev = np.array([[1, 1]]), np.array([[1, 0]])
+    # mu = 0, V = 1: the mean moves by rho_1 (-1 - 0) / (1 + 0.05), rho_1 = exp(-1/32) = 0.96923
+    q = occupancy_after_free(prob, var, unknown, cells, prev, 4.0, 0.05)
+    assert q == pytest.approx([0.177983], abs=1e-6)             # Phi(-0.92308)
+    # the predecessor already known, or below min_var (it does not join the GP): no change
+    known = unknown.copy()
+    known[1, 0] = False
+    assert occupancy_after_free(prob, var, known, cells, prev, 4.0, 0.05) == pytest.approx([0.5])
+    assert occupancy_after_free(prob, var, unknown, cells, prev, 4.0, 0.05, min_var=1.0) == pytest.approx([0.5])
+    # a predecessor the GP thought occupied (mu_p = Phi^-1(0.8) = 0.8416) found free pulls harder:
+    # mu_c = 0 - 1.8416 rho_1 / 1.05 = -1.69993
+    prob[1, 0] = 0.8
+    assert occupancy_after_free(prob, var, unknown, cells, prev, 4.0, 0.05) == pytest.approx([0.044572], abs=1e-5)
+
+
+def test_given_previous_lets_a_sweep_run_on_after_free_cells():
+    # 1 x 12 corridor, arm at the left end, the GP at its prior (P(occ) 0.5, V = 1) everywhere else
+    shape = (1, 12)
+    unknown = np.ones(shape, bool)
+    unknown[0, 0] = False
+    var, prob = np.ones(shape), np.full(shape, 0.5)
+    planner = InfoGainPlanner(plan_cost=1.5, n_samples=5, sweep_length=11, prior_occ=0.5, given_previous=True)
+    path = planner.plan((0, 0), unknown, np.zeros(shape, bool), var, np.random.default_rng(0), probability=prob)
+    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
+    share = 1 - np.exp(-1.0 / 16.0) / 1.05
+    # the first cell stops the path with P 0.5 (its predecessor, the start, is known), every later one with
+    # 0.177983 (its predecessor was just found free); the best prefix scores the planner's score
+    q = np.r_[0.5, np.full(10, 0.177983)]
+    rates = []
+    for j in range(1, 12):
+        g, c = path_value(np.r_[gain[0, 1], share * gain[0, 2:j + 1]], q[:j])
+        rates.append(g / (c + 1.5))
+    assert planner.last_score == pytest.approx(max(rates), rel=1e-5)
+    assert path.shape[0] == int(np.argmax(rates)) + 1
+    # expected measurements of the 4-cell prefix: 1 + 0.5 (1 + 0.822017 + 0.822017^2) = 2.248864; with the
+    # unconditioned P(occ) 0.5 at every cell it would be 1 + 0.5 + 0.25 + 0.125 = 1.875
+    assert path_value(np.zeros(4), q[:4])[1] == pytest.approx(2.248864, abs=1e-6)
+
+
 def test_a_sweep_into_the_unknown_counts_its_first_cell_fully_and_the_rest_reduced():
     # 1 x 9 corridor, arm at the left end, uniform variance, no contact expected
     unknown = np.ones((1, 9), bool)
@@ -138,12 +183,21 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     unknown = (rng.random(shape) < 0.7) & ~blocked
     var = np.where(unknown, rng.random(shape), 0.01)
     prob = rng.random(shape)
-    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0, ig_prior_occ=0.2))
+    given = bool(seed % 2)                         # both survival models
+    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0, ig_prior_occ=0.2,
+                                         ig_plan_cost=3.0, ig_given_previous=given))
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
     assert _valid(path, start, blocked)
     gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
     left = after_previous(var, unknown, 4.0, 0.05, 0.2)
-    g, c = _scored(path, start, gain, left, np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0))
+
+    def q_given(cells, prev):
+        q = occupancy_after_free(prob, var, unknown, cells, prev, 4.0, 0.05, 0.2)
+        return np.where(unknown[cells[:, 0], cells[:, 1]], calibrated_occupancy(q, var[cells[:, 0], cells[:, 1]],
+                                                                                0.2), 0.0)
+
+    q = q_given if given else np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0)
+    g, c = _scored(path, start, gain, left, q)
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
     # the positional call of the Drake loop (no probability) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))

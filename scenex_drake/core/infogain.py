@@ -158,6 +158,36 @@ def after_previous(variance: np.ndarray, unknown: np.ndarray, length_scale: floa
     return 1.0 - np.exp(-1.0 / length_scale ** 2) * a
 
 
+def occupancy_after_free(probability: np.ndarray, variance: np.ndarray, unknown: np.ndarray, cells: np.ndarray,
+                         prev: np.ndarray, length_scale: float, noise_var: float, min_var: float = 0.0) -> np.ndarray:
+    """The GP's P(occ) of each cell in ``cells`` once the 4-neighbour ``prev`` before it was measured free.
+
+    The path only reaches a cell after the one before it was found free; the
+    GP's rank-one update for the target -1 at ``p`` moves the latent mean of
+    ``c`` by ``rho_1 sqrt(V_c V_p) (-1 - mu_p) / (V_p + noise_var)`` (``mu =
+    Phi^-1(P(occ))``, Eq. 7; ``rho_1 = exp(-1 / (2 l^2))``). No change where
+    ``prev`` is known or would not join the GP (``V_p <= min_var``).
+
+    Args:
+        probability, variance: the GP's P(occ) and latent variance per cell, [rows, cols].
+        unknown: bool [rows, cols], the unknown set.
+        cells, prev: int (K, 2) cells and the cell measured just before each.
+        length_scale, noise_var, min_var: as :func:`cell_gain`.
+
+    Returns:
+        float (K,), P(occ) of ``cells`` given ``prev`` free.
+    """
+    p_all = np.clip(np.asarray(probability, dtype=float), 1e-12, 1.0 - 1e-12)
+    v_all = np.clip(np.asarray(variance, dtype=float), 0.0, None)
+    c, p = np.asarray(cells).reshape(-1, 2), np.asarray(prev).reshape(-1, 2)
+    mu_c = scipy.special.ndtri(p_all[c[:, 0], c[:, 1]])
+    mu_p = scipy.special.ndtri(p_all[p[:, 0], p[:, 1]])
+    v_c, v_p = v_all[c[:, 0], c[:, 1]], v_all[p[:, 0], p[:, 1]]
+    joins = np.asarray(unknown, bool)[p[:, 0], p[:, 1]] & (v_p > min_var)
+    shift = np.exp(-0.5 / length_scale ** 2) * np.sqrt(v_c * v_p) * (-1.0 - mu_p) / (v_p + noise_var)
+    return scipy.special.ndtr(mu_c + np.where(joins, shift, 0.0))
+
+
 def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
     """(G, C) of one path: expected gain and expected measurements, given per-cell gains and P(contact)."""
     g = np.asarray(gain_cells, dtype=float)
@@ -205,7 +235,8 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0, prior_occ: float = 0.5):
+                 plan_cost: float = 3.0, prior_occ: float = 0.5,
+                 given_previous: bool = False):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
@@ -219,6 +250,7 @@ class InfoGainPlanner:
         self.n_samples, self.connect_radius = int(n_samples), float(connect_radius)
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
         self.prior_occ = float(prior_occ)
+        self.given_previous = bool(given_previous)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
@@ -247,7 +279,20 @@ class InfoGainPlanner:
         q = self.contact_probability(unknown, ~free, variance, probability)
         gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
-        log_s = np.log1p(-q)
+        pair = self.given_previous and probability is not None
+
+        def terms(cells, prev):
+            """Gain and log-survival of each path cell given the cell before it."""
+            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            if pair:
+                qc = occupancy_after_free(probability, variance, unknown, cells, prev, self.length_scale,
+                                          self.noise_var, self.min_var)
+                qc = calibrated_occupancy(qc, variance[cells[:, 0], cells[:, 1]], self.prior_occ)
+                qc = np.where(unknown[cells[:, 0], cells[:, 1]], np.clip(qc, 0.0, _Q_MAX), 0.0)
+            else:
+                qc = q[cells[:, 0], cells[:, 1]]
+            return g, np.log1p(-qc)
+
         best = (-np.inf, None)
         # straight sweeps from the start
         for d in NEIGHBOURS:
@@ -258,8 +303,7 @@ class InfoGainPlanner:
             if cells.shape[0] == 0:
                 continue
             prev = np.vstack([np.asarray(start)[None], cells[:-1]])
-            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
-            ls = log_s[cells[:, 0], cells[:, 1]]
+            g, ls = terms(cells, prev)
             w = np.exp(np.concatenate([[0.0], np.cumsum(ls)[:-1]]))
             score = np.cumsum(w * g) / (np.cumsum(w) + self.plan_cost)
             k = int(np.argmax(score))
@@ -275,8 +319,7 @@ class InfoGainPlanner:
             # the cell before each: the previous one on its edge, the parent node's for an edge's first
             prev = np.vstack([cells[:1], cells[:-1]])
             prev[off[:-1]] = rm.nodes[parent]
-            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
-            ls = log_s[cells[:, 0], cells[:, 1]]
+            g, ls = terms(cells, prev)
             # survival within an edge up to (excluding) each cell, then the cumulative sums per edge
             cum_ls = np.cumsum(ls)
             start_ls = np.r_[0.0, cum_ls][off[:-1]][seg]

@@ -103,6 +103,7 @@ class PlannerConfig:
     ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
     ig_prior_occ: float = 0.5
+    ig_given_previous: bool = False
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -215,7 +216,7 @@ REGISTRY: dict[str, Strategy] = {
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
                    lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
                                              c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
-                                             c.ig_prior_occ)),
+                                             c.ig_prior_occ, c.ig_given_previous)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
