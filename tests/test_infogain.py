@@ -216,6 +216,8 @@ def test_nothing_reachable_and_bad_inputs():
                      np.random.default_rng(0), probability=np.ones((2, 2)))
     with pytest.raises(ScenexError, match="ig_plan_cost"):
         InfoGainPlanner(plan_cost=-1.0)
+    with pytest.raises(ScenexError, match="ig_given_previous"):
+        PlannerConfig(strategy="ig", ig_given_previous="yes")
 
 
 def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():

@@ -6,23 +6,38 @@ first cell that is occupied. This planner scores a candidate path
 
     G(p) = sum_k w_k g_k,   C(p) = sum_k w_k,   score = G / (C + plan_cost)
 
-* ``w_k = prod_{i<k} (1 - q(c_i))`` is the probability that the finger is
+* ``w_k = prod_{i<k} (1 - q_i)`` is the probability that the finger is
   still moving when it reaches ``c_k`` (cell ``c_k`` itself is measured
-  whether it is free or not; a contact ends the path). ``q`` is the GP's
-  P(occ) on unknown cells, optionally calibrated (:func:`calibrated_occupancy`), and 0
-  on known free ones (the path never enters a known occupied cell). The
-  calibration: far from any data the GP's latent mean is its prior 0, so
-  Eq. 7 gives 0.5 there, yet of the unknown cells the GP put at 0.48-0.52
-  after the camera only 17 % were occupied (20 scenes of seeds 1 and 2;
-  above 0.55 its P(occ) was about right: 0.49 at 0.55-0.6, 0.97 above
-  0.95). A prior occupied fraction ``p0`` enters as a prior mean ``m0 =
+  whether it is free or not; a contact ends the path). ``q_i`` is the
+  chance that ``c_i`` stops the path *given that the path got there*, i.e.
+  that ``c_{i-1}`` was just found free: the GP's P(occ) of ``c_i`` after
+  its rank-one update for a -1 target at ``c_{i-1}``
+  (:func:`occupancy_after_free`; ``given_previous``), calibrated
+  (:func:`calibrated_occupancy`), 0 on known free cells (the path never
+  enters a known occupied one). Why: the GP's marginal P(occ) is 0.5 where
+  it knows nothing, so the earlier ``ig`` expected a sweep into unexplored
+  space to stop after about two cells and preferred short hops near the
+  known cells; but objects are blobs, so after a free cell the next one is
+  rarely occupied. Measured after the camera (seeds 1 and 2, 20 scenes
+  each, 346 291 pairs of 4-adjacent unknown cells with the first free): the
+  second was occupied in 2.8 % (2.3 % where the GP is at its prior,
+  P(occ) 0.48-0.52); the GP's after-free update says 0.18 there.
+* The calibration: far from any data the GP's latent mean is its prior 0,
+  so Eq. 7 gives 0.5 there, yet of the unknown cells the GP put at
+  0.48-0.52 after the camera only 17 % were occupied (same scenes; above
+  0.55 its P(occ) was about right: 0.49 at 0.55-0.6, 0.97 above 0.95). A
+  prior occupied fraction ``p0`` enters as a prior mean ``m0 =
   Phi^-1(p0)`` of the latent, whose weight in the posterior mean is about
   the posterior variance ``V`` (signal variance 1), so ``q = Phi(mu + m0
   V)``, ``mu = Phi^-1(P(occ))``: unchanged where the GP is sure, ``p0``
-  where it knows nothing. Off by default (``prior_occ = 0.5``): with 0.2
-  the synthetic tuning seeds were no better (GP AUC 0.95 after 329 / 346
-  touches against 309 / 362) and the user maps, 4-18 % occupied, worse
-  (860 against 716).
+  where it knows nothing. ``prior_occ = 0.05`` (default) puts the
+  after-free stopping chance at the GP's prior at 0.007 (0.1: 0.015, 0.2:
+  0.04, against the true 0.023; Brier score over all pairs 0.0291 / 0.0294
+  / 0.0303, uncalibrated 0.0505); 0.05, 0.1 and 0.2 tied on the tuning
+  seeds (GP AUC 0.95 after 298-307 touches of 40 scenes of seed 1, 314-319
+  of seed 2, with plan cost 1.5). Without ``given_previous`` a calibration
+  alone (0.2) had not helped (0.95 after 329 / 346 touches against 309 /
+  362 on 20 scenes of seeds 1 / 2) and cost 20 % more on the user maps.
 * ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
   is the expected reduction of the GP's integrated predictive variance over
   the unknown set when cell n is measured (the information
@@ -71,6 +86,30 @@ variance (GP AUC 0.95 after 371 / 476 touches on seeds 1 / 2 against 351 /
 422) and was 3x slower: an expected contact is by definition not a
 surprise, so it steered away from the contacts that pay. Kept: the
 variance, with the along-path correction above.
+
+Measured with ``given_previous`` and ``prior_occ = 0.05`` (plan cost 3, the
+rest unchanged) against the earlier ``ig`` (marginal q, no calibration),
+touches to GP-map AUC 0.95 on the mean curve (interpolated), budget 800:
+tuning seeds 1 / 2, 40 scenes: 315 / 319 against 313 / 332 (U3 331 / 336);
+seeds 3 / 4 / 5, 40 scenes, run after tuning: 320 / 298 / 284 against 346 /
+328 / 323 (U3 346 / 325 / 331, i.e. 8 / 8 / 14 % fewer touches than U3);
+user maps 638 against 716 (U3 689). With plan cost 1.5 as well it was
+better on the tuning seeds (298 / 314) and the same on seeds 3-5 (309 /
+288 / 307) but worse on the user maps (847), so the plan cost stayed 3.
+
+Tried and rejected here as well: crediting a contact with what it does to
+the map, ``lambda q_n (1 - mu_n)_+ sqrt(V_n) / (V_n + noise) sum_j rho(j,
+n) sqrt(V_j)`` (the GP mean's expected rise over the unknown set, also with
+only cells below P(occ) 0.55 counted): with lambda 0.3-3 it made more or
+fewer contacts but reached 0.95 15-30 % later on both tuning seeds -- the
+contacts it bought were at cells the GP already ranked high. A ceiling for
+this kind of planner: an oracle that knows where the unknown occupied
+cells with P(occ) < 0.55 are and walks to the nearest through truly free
+cells reaches 0.95 after 191 touches on seed 1 (U3 319): even perfect
+knowledge of where the informative contacts are gives 40 % fewer. Without
+it, U3 and ``ig`` alike made 7-9 contacts at P(occ) < 0.55 in the first
+400 touches of seed 1 (of 23 / 14 contacts), about what the 2.3 %
+after-free rate gives 400 touches in unexplored space.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``, nodes sampled by variance), plus straight sweeps from
@@ -227,6 +266,8 @@ class InfoGainPlanner:
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.
         prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
+        given_previous: stopping probability of a path cell given the cell before it found free
+            (:func:`occupancy_after_free`); False: the GP's marginal P(occ).
     """
 
     name = "ig"
@@ -235,8 +276,7 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0, prior_occ: float = 0.5,
-                 given_previous: bool = False):
+                 plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),

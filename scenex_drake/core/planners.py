@@ -83,10 +83,14 @@ class PlannerConfig:
         ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
         ig_prior_occ: occupied fraction ``ig`` assumes where the GP knows nothing
             when it calibrates the GP's P(occ) for its survival weights; 0.5
-            (default) leaves P(occ) as it is. On the synthetic scenes of seeds
-            1 and 2 the cells at the GP's prior were 17 % occupied, but 0.2 did
-            not help there (0.95 after 329 / 346 touches against 309 / 362) and
-            cost 20 % more touches to 0.95 on the four user maps.
+            leaves P(occ) as it is. Default 0.05: with ``ig_given_previous``
+            it brings the chance that a sweep stops at its next cell near the
+            measured one (0.007 against a true 0.023 where the GP is at its
+            prior; 0.5 gives 0.18; see core/infogain.py).
+        ig_given_previous: ``ig`` takes each path cell's stopping probability
+            from the GP updated for the cell before it found free
+            (``occupancy_after_free``), as the path only gets there then; False:
+            the GP's marginal P(occ).
     """
 
     strategy: str = "stc"
@@ -102,8 +106,8 @@ class PlannerConfig:
     ig_min_var: float = 0.2
     ig_sweep_length: int = 25
     ig_plan_cost: float = 3.0
-    ig_prior_occ: float = 0.5
-    ig_given_previous: bool = False
+    ig_prior_occ: float = 0.05
+    ig_given_previous: bool = True
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -139,6 +143,8 @@ class PlannerConfig:
                 raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
         if not 0.0 < self.ig_prior_occ < 1.0:
             raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
+        if not isinstance(self.ig_given_previous, (bool, np.bool_)):
+            raise ScenexError(f"ig_given_previous must be true or false, got {self.ig_given_previous!r}")
 
 
 class RandomWalkPlanner:
