@@ -102,7 +102,11 @@ the map, ``lambda q_n (1 - mu_n)_+ sqrt(V_n) / (V_n + noise) sum_j rho(j,
 n) sqrt(V_j)`` (the GP mean's expected rise over the unknown set, also with
 only cells below P(occ) 0.55 counted): with lambda 0.3-3 it made more or
 fewer contacts but reached 0.95 15-30 % later on both tuning seeds -- the
-contacts it bought were at cells the GP already ranked high. A ceiling for
+contacts it bought were at cells the GP already ranked high. A flat value
+``lambda q_k V_k`` for a contact at an unknown cell the GP puts below 0.55
+(lambda 3 variance units) was better on 20 scenes of both tuning seeds
+(272 / 342 against 278 / 393) but not on 40 (288 / 324 against 315 / 319;
+0.97 later on seed 2), lambda 1, 10, 30 worse: not kept. A ceiling for
 this kind of planner: an oracle that knows where the unknown occupied
 cells with P(occ) < 0.55 are and walks to the nearest through truly free
 cells reaches 0.95 after 191 touches on seed 1 (U3 319): even perfect
