@@ -361,3 +361,16 @@ def test_a_walled_in_unknown_cell_is_probed_from_above(met):
     want = (np.log(0.9), np.log(0.05)) if met else (np.log(0.01), np.log(0.9))
     assert (m.log_p_occ, m.log_p_emp) == pytest.approx(want)
     assert rig.out("status").n_measurements == 1
+
+
+def test_an_exploration_that_stops_measuring_ends_after_the_stall_timeout(caplog):
+    rig = Rig(stall_timeout=1.0)
+    rig.tick(6)
+    assert rig.out("status").n_measurements >= 1 and not rig.out("status").done
+    rig.motion = MotionStatus.MOVING                 # the arm never gets anywhere again
+    rig.tick(40)                                     # 0.8 s: not yet
+    assert not rig.out("status").done
+    with caplog.at_level("WARNING", logger="scenex_drake.exploration"):
+        rig.tick(15)
+    assert rig.out("status").done
+    assert "no measurement for 1 s" in caplog.text

@@ -27,6 +27,9 @@ from scenex_drake.systems.messages import (
 
 #: simulated seconds the planner holds the arm for a re-look whose view has not reached the grid
 RELOOK_TIMEOUT = 5.0
+#: simulated seconds without a measurement after which the exploration ends (a guard: some
+#: sequence of hops, probes, blocks and re-looks can keep the arm busy without measuring)
+STALL_TIMEOUT = 60.0
 #: a contact direction whose horizontal part is at least this long points into the object
 #: (cos 60 deg); a fingertip pad facing down does not, and the direction of travel is used
 SIDEWAYS = 0.5
@@ -63,6 +66,7 @@ class _State:
     relook_wait: int = 0          # ticks the current re-look has been waited for
     relooks_lost: int = 0         # re-looks given up on (their view never reached the grid)
     held: bool = False            # the target was held back for a re-look mid-path
+    progress_at: float = 0.0      # simulated time of the last measurement (or of the first target)
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -116,7 +120,7 @@ class ExplorationPlanner(LeafSystem):
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
                  budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
                  contact_timeout: float = 1.0, relook_every: int = 0, relook_after_contact: bool = False,
-                 relook_z: float | None = None):
+                 relook_z: float | None = None, stall_timeout: float = STALL_TIMEOUT):
         super().__init__()
         self.set_name("exploration_planner")
         self._spec, self._planner, self._seed = spec, planner, int(seed)
@@ -127,6 +131,7 @@ class ExplorationPlanner(LeafSystem):
         self._timeout = max(self._settle, int(round(contact_timeout / period)))
         self._period = float(period)
         self._relook_timeout = int(round(RELOOK_TIMEOUT / period))
+        self._stall = float(stall_timeout)
         start = (int(start_cell[0]), int(start_cell[1]))
         self._state = self.DeclareAbstractState(abstract_port_model(
             _State(ExplorationSession(spec.shape, start, reachable, budget), start)))
@@ -187,6 +192,16 @@ class ExplorationPlanner(LeafSystem):
                 state.get_mutable_abstract_state(self._state).set_value(self._last_relook(context, x))
                 return EventStatus.Succeeded()
             return EventStatus.DidNothing()
+        if x.started and context.get_time() - x.progress_at > self._stall:
+            ctrl_now: ControllerStatus = self._ctrl.Eval(context)
+            log.warning("exploration: no measurement for %.0f s simulated; ending it (arm cell %s, probing %d, "
+                        "needs_plan %d, placed %s, hops %d, blocked %d, re-looks %d, controller %s: %s)",
+                        self._stall, (s.row, s.col), s.probing, s.needs_plan, x.placed, s.n_hops, s.n_blocked,
+                        x.relooks, ctrl_now.status.name, ctrl_now.reason)
+            s = copy.deepcopy(s)
+            s.done = 1
+            state.get_mutable_abstract_state(self._state).set_value(replace(x, session=s, relook_due=False))
+            return EventStatus.Succeeded()
         if x.held:  # the re-look made mid-path is in the grid: on to the next cell
             state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s))
             return EventStatus.Succeeded()
@@ -202,7 +217,7 @@ class ExplorationPlanner(LeafSystem):
             s = copy.deepcopy(s)
             cell = s.choose_start(grid.prob, grid.known)
             state.get_mutable_abstract_state(self._state).set_value(replace(
-                x, session=s, target_cell=cell, age=0, started=True))
+                x, session=s, target_cell=cell, age=0, started=True, progress_at=context.get_time()))
             return EventStatus.Succeeded()
         last = x.last
         placed = x.placed
@@ -287,7 +302,8 @@ class ExplorationPlanner(LeafSystem):
         seen = touch.count if (last is not x.last or not moving_before) else x.touches_seen
         if s.n_hops != x.session.n_hops:
             placed = False  # the finger is lifted over to another part of the table
-        x2 = replace(x, session=s, last=last, touches_seen=seen, placed=placed)
+        progress_at = context.get_time() if s.n_measurements != x.session.n_measurements else x.progress_at
+        x2 = replace(x, session=s, last=last, touches_seen=seen, placed=placed, progress_at=progress_at)
         if self._relook_every > 0 or self._relook_contact:
             x2 = self._schedule_relook(x2, x, located, blocked and s.n_blocked > x.session.n_blocked)
             if x2.relook_due and last is not x.last and not last.contact and not s.needs_plan:
