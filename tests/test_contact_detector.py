@@ -15,6 +15,18 @@ def _out(det, ctx, name):
     return det.GetOutputPort(name).Eval(ctx)
 
 
+def _calibrate(det, ctx, frames, period=0.01):
+    """Feeds ``frames`` to pad ``a`` one detector tick each; returns ``event(t)``, one more tick at t."""
+    def event(t):
+        ctx.SetTime(t)
+        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
+
+    for i, f in enumerate(frames):
+        det.GetInputPort("a_pressure").FixValue(ctx, f)
+        event(period * (i + 1))
+    return event
+
+
 def test_calibrates_then_reports_distances_and_likelihoods():
     det = ContactDetector({"a": 3, "b": 2}, period=0.01, n_calibration=10)
     assert det.get_name() == "contact_detector"
@@ -190,14 +202,7 @@ def test_min_consecutive_frames_rejects_a_lone_outlier():
     det = ContactDetector({"a": 2}, period=0.01, n_calibration=8, min_consecutive=2)
     ctx = det.CreateDefaultContext()
     frames = np.random.default_rng(1).normal(50.0, 3.0, (8, 2))
-
-    def event(t):
-        ctx.SetTime(t)
-        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
-
-    for i, f in enumerate(frames):
-        det.GetInputPort("a_pressure").FixValue(ctx, f)
-        event(0.01 * (i + 1))
+    event = _calibrate(det, ctx, frames)
     outlier = frames.mean(axis=0) + np.array([20.0 * frames[:, 0].std(ddof=1), 0.0])
     det.GetInputPort("a_pressure").FixValue(ctx, outlier)
     assert _out(det, ctx, "pad_contact")[0] == 1.0          # the pad exceeds phi ...
@@ -253,14 +258,7 @@ def test_a_confirmed_contact_is_latched_with_its_point_and_the_pads_outward_norm
     X_WB = RigidTransform([0.5, -0.1, 0.7])
     det.GetInputPort("body_poses").FixValue(ctx, AbstractValue.Make([RigidTransform(), X_WB]))
     frames = np.random.default_rng(2).normal(10.0, 1.0, (8, 4))
-
-    def event(t):
-        ctx.SetTime(t)
-        ctx.get_mutable_discrete_state().SetFrom(det.EvalUniquePeriodicDiscreteUpdate(ctx))
-
-    for i, f in enumerate(frames):
-        det.GetInputPort("a_pressure").FixValue(ctx, f)
-        event(0.01 * (i + 1))
+    event = _calibrate(det, ctx, frames)
     press = frames.mean(axis=0).copy()
     press[3] += 200.0                      # taxel (1, 1) only: its centre is the centroid
     ctx.SetTime(0.09)

@@ -137,12 +137,7 @@ class ExplorationSession:
         if blocked[self.row, self.col] or not unknown.any():
             # the arm's cell was found occupied (a probe met an object), or no cell is left to
             # sweep into: no path starts there; a hop or a probe may still be made
-            self.path_len, self.path_idx = 0, 0
-            if self.hop(np.asarray(prob).reshape(self.shape), known):
-                self.needs_plan = 1
-            else:
-                self.done = 1
-            return np.zeros((0, 2), dtype=np.int64)
+            return self._hop_or_end(prob, known)
         var = None if variance is None else np.asarray(variance).reshape(self.shape)
         extra = {}
         if probability is not None and getattr(planner, "needs_probability", False):
@@ -151,15 +146,19 @@ class ExplorationSession:
         path = path.reshape(-1, 2)[: self.max_path]
         self.n_replans += 1
         if len(path) == 0:
-            self.path_len, self.path_idx = 0, 0
-            if self.hop(np.asarray(prob).reshape(self.shape), known):
-                self.needs_plan = 1
-            else:
-                self.done = 1
-            return path
+            return self._hop_or_end(prob, known)
         self.path[: len(path)] = path
         self.path_len, self.path_idx = len(path), 0
         return path
+
+    def _hop_or_end(self, prob, known) -> np.ndarray:
+        """No path from the arm's cell: hop (or probe) elsewhere and plan again, else done."""
+        self.path_len, self.path_idx = 0, 0
+        if self.hop(np.asarray(prob).reshape(self.shape), known):
+            self.needs_plan = 1
+        else:
+            self.done = 1
+        return np.zeros((0, 2), dtype=np.int64)
 
     def current_path(self) -> np.ndarray:
         return self.path[self.path_idx: self.path_len].copy()
