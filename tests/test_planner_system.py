@@ -374,3 +374,24 @@ def test_an_exploration_that_stops_measuring_ends_after_the_stall_timeout(caplog
         rig.tick(15)
     assert rig.out("status").done
     assert "no measurement for 1 s" in caplog.text
+
+
+def test_a_probe_stopped_late_in_a_long_descent_is_a_contact_not_a_replan():
+    # the descent from the approach height outlasts the contact timeout (1 s); the reflex
+    # stop at its end must wait for the controller's verdict, not re-plan (and hop) mid-stop
+    rig = Rig()
+    _pocket_grid(rig)
+    rig.tick(4)
+    assert rig.out("fingertip_target").approach
+    plans = rig.out("status").n_replans
+    rig.motion = MotionStatus.MOVING
+    rig.tick(100)                                   # 2 s on the way down
+    rig.motion = MotionStatus.STOPPED               # the reflex: within the controller's grace
+    rig.tick(3)
+    st = rig.out("status")
+    assert (st.n_measurements, st.n_replans) == (0, plans)
+    np.testing.assert_allclose(rig.out("fingertip_target").p_WF[:2], SPEC.cell_center(2, 3))
+    rig.motion = MotionStatus.BLOCKED               # the controller's verdict after the grace
+    rig.tick(2)
+    m = rig.out("measurement")
+    assert (m.seq, m.cell, m.contact) == (1, (2, 3), True)
