@@ -231,6 +231,21 @@ def occupancy_after_free(probability: np.ndarray, variance: np.ndarray, unknown:
     return scipy.special.ndtr(mu_c + np.where(joins, shift, 0.0))
 
 
+def occlusion_prior(known_occupied: np.ndarray, far: float, near: float, power: float) -> np.ndarray:
+    """Chance that an unknown cell stops a path after a free predecessor, from its distance to known occupied cells.
+
+    ``far + near d^-power``, d the Euclidean distance in cells to the nearest
+    known occupied cell (:func:`scipy.ndimage.distance_transform_edt`; at
+    d < 1, on the known occupied cells themselves, d is taken as 1); ``far``
+    alone when no cell is known occupied. Float [rows, cols].
+    """
+    occ = np.asarray(known_occupied, bool)
+    if not occ.any():
+        return np.full(occ.shape, float(far))
+    d = np.maximum(scipy.ndimage.distance_transform_edt(~occ), 1.0)
+    return far + near * d ** -power
+
+
 def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
     """(G, C) of one path: expected gain and expected measurements, given per-cell gains and P(contact)."""
     g = np.asarray(gain_cells, dtype=float)
@@ -280,7 +295,11 @@ class InfoGainPlanner:
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True):
+                 plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
+                 occ_far: float = 0.0, occ_near: float = 0.0, occ_power: float = 1.5,
+                 contact_value: float = 0.0, contact_below: float = 0.55, contact_var: bool = False,
+                 run_disk: bool = False, strip_after: bool = True, node_floor: float = 0.0,
+                 route_below: float = 1.0):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
@@ -295,6 +314,12 @@ class InfoGainPlanner:
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
         self.prior_occ = float(prior_occ)
         self.given_previous = bool(given_previous)
+        self.occ_far, self.occ_near, self.occ_power = float(occ_far), float(occ_near), float(occ_power)
+        self.contact_value, self.contact_below = float(contact_value), float(contact_below)
+        self.contact_var = bool(contact_var)
+        self.run_disk, self.strip_after = bool(run_disk), bool(strip_after)
+        self.node_floor = float(node_floor)
+        self.route_below = float(route_below)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
@@ -324,10 +349,23 @@ class InfoGainPlanner:
         gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         pair = self.given_previous and probability is not None
+        kk = np.arange(-int(np.ceil(4 * self.length_scale / np.sqrt(2))), int(np.ceil(4 * self.length_scale / np.sqrt(2))) + 1)
+        s1 = np.exp(-(kk / self.length_scale) ** 2).sum()
+        floor = None
+        if self.occ_far > 0 or self.occ_near > 0:
+            floor = occlusion_prior(~free & ~unknown, self.occ_far, self.occ_near, self.occ_power)
+        low = None
+        if self.contact_value > 0 and probability is not None:
+            low = (np.asarray(probability, float) < self.contact_below) * (variance if self.contact_var else 1.0)
 
         def terms(cells, prev):
             """Gain and log-survival of each path cell given the cell before it."""
-            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            lp = left[prev[:, 0], prev[:, 1]]
+            own = np.where(unknown[cells[:, 0], cells[:, 1]], np.clip(variance[cells[:, 0], cells[:, 1]], 0, None), 0.0)
+            nb = gain[cells[:, 0], cells[:, 1]] - own
+            if self.run_disk:
+                nb = nb * np.where(lp < 1.0, 1.0, s1)
+            g = own * lp + nb * (lp if self.strip_after else 1.0)
             if pair:
                 qc = occupancy_after_free(probability, variance, unknown, cells, prev, self.length_scale,
                                           self.noise_var, self.min_var)
@@ -335,6 +373,11 @@ class InfoGainPlanner:
                 qc = np.where(unknown[cells[:, 0], cells[:, 1]], np.clip(qc, 0.0, _Q_MAX), 0.0)
             else:
                 qc = q[cells[:, 0], cells[:, 1]]
+            inside = unknown[cells[:, 0], cells[:, 1]]
+            if floor is not None:
+                qc = np.where(inside, np.clip(np.maximum(qc, floor[cells[:, 0], cells[:, 1]]), 0.0, _Q_MAX), 0.0)
+            if low is not None:
+                g = g + self.contact_value * qc * low[cells[:, 0], cells[:, 1]] * inside
             return g, np.log1p(-qc)
 
         best = (-np.inf, None)
@@ -354,7 +397,14 @@ class InfoGainPlanner:
             if score[k] > best[0]:
                 best = (float(score[k]), cells[: k + 1])
         # every prefix of every PRM tree path
-        rm = build_roadmap(start, free, reach, targets, variance, self.n_samples, self.connect_radius, rng)
+        weight = variance
+        if self.node_floor > 0:
+            weight = np.clip(variance, 0.0, None) + self.node_floor * max(float(np.clip(variance, 0, None)[reach].mean()), 1e-9)
+        edge_free = free
+        if self.route_below < 1.0:
+            edge_free = free & ~(q > self.route_below)
+            edge_free[start] = True
+        rm = build_roadmap(start, edge_free, reach, targets, weight, self.n_samples, self.connect_radius, rng)
         self.last_roadmap = rm
         child, parent, idx, off = _tree_edges(rm)
         if idx.size:
