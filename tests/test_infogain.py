@@ -9,6 +9,7 @@ from scenex_drake.core.infogain import (
     calibrated_occupancy,
     cell_gain,
     fallback_occupancy,
+    node_weights,
     occupancy_after_free,
     path_value,
 )
@@ -63,13 +64,19 @@ def _corridor():
     return (0, 10), unknown, np.zeros((1, 21), bool), var, prob
 
 
-def _scored(path, start, gain, left, q):
-    """(G, C) of a path by hand: each cell's gain times the share its predecessor leaves, survival-weighted.
+def _scored(path, start, var, unknown, q, min_var=0.2):
+    """(G, C) of a path by hand, survival-weighted: each cell's own variance times the share its predecessor
+    leaves, plus its neighbour term -- the strip if the predecessor joined the GP, else the whole disk.
 
     ``q``: P(contact) per cell [rows, cols], or a function (cells, prev) -> P(contact) per path cell.
     """
     prev = np.vstack([np.asarray(start)[None], path[:-1]])
-    g = gain[path[:, 0], path[:, 1]] * left[prev[:, 0], prev[:, 1]]
+    own = np.where(unknown, var, 0.0)
+    strip = cell_gain(var, unknown, 4.0, 0.05, min_var) - own
+    disk = cell_gain(var, unknown, 4.0, 0.05, min_var, along=False) - own
+    left = after_previous(var, unknown, 4.0, 0.05, min_var)[prev[:, 0], prev[:, 1]]
+    r, c = path[:, 0], path[:, 1]
+    g = own[r, c] * left + np.where(left < 1.0, strip[r, c], disk[r, c])
     return path_value(g, q(path, prev) if callable(q) else q[path[:, 0], path[:, 1]])
 
 
@@ -135,14 +142,15 @@ def test_given_previous_lets_a_sweep_run_on_after_free_cells():
     var, prob = np.ones(shape), np.full(shape, 0.5)
     planner = InfoGainPlanner(plan_cost=1.5, n_samples=5, sweep_length=11, prior_occ=0.5, given_previous=True)
     path = planner.plan((0, 0), unknown, np.zeros(shape, bool), var, np.random.default_rng(0), probability=prob)
-    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
-    share = 1 - np.exp(-1.0 / 16.0) / 1.05
+    disk = cell_gain(var, unknown, 4.0, 0.05, 0.2, along=False)   # the first cell: start known, the whole disk
+    strip = cell_gain(var, unknown, 4.0, 0.05, 0.2) - 1.0           # later ones: the strip term ...
+    share = 1 - np.exp(-1.0 / 16.0) / 1.05                          # ... and the share of V = 1 left
     # the first cell stops the path with P 0.5 (its predecessor, the start, is known), every later one with
     # 0.177983 (its predecessor was just found free); the best prefix scores the planner's score
     q = np.r_[0.5, np.full(10, 0.177983)]
     rates = []
     for j in range(1, 12):
-        g, c = path_value(np.r_[gain[0, 1], share * gain[0, 2:j + 1]], q[:j])
+        g, c = path_value(np.r_[disk[0, 1], share + strip[0, 2:j + 1]], q[:j])
         rates.append(g / (c + 1.5))
     assert planner.last_score == pytest.approx(max(rates), rel=1e-5)
     assert path.shape[0] == int(np.argmax(rates)) + 1
@@ -151,7 +159,7 @@ def test_given_previous_lets_a_sweep_run_on_after_free_cells():
     assert path_value(np.zeros(4), q[:4])[1] == pytest.approx(2.248864, abs=1e-6)
 
 
-def test_a_sweep_into_the_unknown_counts_its_first_cell_fully_and_the_rest_reduced():
+def test_a_sweep_into_the_unknown_counts_the_disk_of_its_first_cell_and_the_strip_of_the_rest():
     # 1 x 9 corridor, arm at the left end, uniform variance, no contact expected
     unknown = np.ones((1, 9), bool)
     unknown[0, 0] = False
@@ -159,14 +167,15 @@ def test_a_sweep_into_the_unknown_counts_its_first_cell_fully_and_the_rest_reduc
     planner = InfoGainPlanner(plan_cost=3.0, n_samples=5, sweep_length=8, length_scale=4.0, min_var=0.2)
     path = planner.plan((0, 0), unknown, np.zeros((1, 9), bool), var, np.random.default_rng(1),
                         probability=np.zeros((1, 9)))
-    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
-    share = 1 - np.exp(-1.0 / 16.0) / 1.05          # ~0.107 of a cell's gain once its predecessor was measured
+    disk = cell_gain(var, unknown, 4.0, 0.05, 0.2, along=False)
+    strip = cell_gain(var, unknown, 4.0, 0.05, 0.2) - 1.0
+    share = 1 - np.exp(-1.0 / 16.0) / 1.05          # ~0.107 of a cell's own variance once its predecessor was measured
     k = path.shape[0]
-    expected = (gain[0, 1] + share * gain[0, 2:k + 1].sum()) / (k + 3.0)
+    expected = (disk[0, 1] + (share + strip[0, 2:k + 1]).sum()) / (k + 3.0)
     assert planner.last_score == pytest.approx(expected)
     # the best prefix: adding a cell pays only while its reduced gain beats the running rate
     for j in range(1, 9):
-        rate = (gain[0, 1] + share * gain[0, 2:j + 1].sum()) / (j + 3.0)
+        rate = (disk[0, 1] + (share + strip[0, 2:j + 1]).sum()) / (j + 3.0)
         assert rate <= planner.last_score + 1e-12
 
 
@@ -188,8 +197,6 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
                                          ig_plan_cost=3.0, ig_given_previous=given))
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
     assert _valid(path, start, blocked)
-    gain = cell_gain(var, unknown, 4.0, 0.05, 0.2)
-    left = after_previous(var, unknown, 4.0, 0.05, 0.2)
 
     def q_given(cells, prev):
         q = occupancy_after_free(prob, var, unknown, cells, prev, 4.0, 0.05, 0.2)
@@ -197,7 +204,7 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
                                                                                 0.2), 0.0)
 
     q = q_given if given else np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0)
-    g, c = _scored(path, start, gain, left, q)
+    g, c = _scored(path, start, var, unknown, q)
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
     # the positional call of the Drake loop (no probability) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))
@@ -218,6 +225,14 @@ def test_nothing_reachable_and_bad_inputs():
         InfoGainPlanner(plan_cost=-1.0)
     with pytest.raises(ScenexError, match="ig_given_previous"):
         PlannerConfig(strategy="ig", ig_given_previous="yes")
+    with pytest.raises(ScenexError, match="ig_route_below"):
+        PlannerConfig(strategy="ig", ig_route_below=0.0)
+    with pytest.raises(ScenexError, match="ig_node_floor"):
+        PlannerConfig(strategy="ig", ig_node_floor=-1.0)
+    with pytest.raises(ScenexError, match="ig_route_below"):
+        InfoGainPlanner(route_below=1.5)
+    planner = make_planner(PlannerConfig(strategy="ig", ig_node_floor=0.25, ig_route_below=0.7))
+    assert (planner.node_floor, planner.route_below) == (0.25, 0.7)
 
 
 def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():
@@ -236,3 +251,91 @@ def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():
     # ExplorationPlanner passes the grid's P(occ), the known mask and the GP variance as flat vectors
     path = session.plan(planner, prob.ravel(), known.ravel(), np.ones(shape).ravel(), np.random.default_rng(0))
     assert _valid(path, (0, 0), ~reachable) and session.path_len == len(path) and not session.done
+
+
+def _exact_sweep_reduction(length, shape=(41, 80), l=4.0, noise=0.05, min_var=0.2):
+    """Integrated variance removed from the unknown set by a straight sweep of ``length`` cells, by the exact GP.
+
+    SE kernel (signal variance 1), every cell unknown at the start; a measured cell joins the GP only when its
+    variance is above ``min_var`` (the tracker's rule); the sweep runs along the middle row from column 5.
+    """
+    rr, cc = np.mgrid[:shape[0], :shape[1]]
+    x = np.c_[rr.ravel(), cc.ravel()].astype(float)
+    var, unknown, train = np.ones(x.shape[0]), np.ones(x.shape[0], bool), []
+    total0 = var.sum()
+    for j in range(length):
+        n = (shape[0] // 2) * shape[1] + 5 + j
+        unknown[n] = False
+        if var[n] > min_var:
+            train.append(x[n])
+            t = np.array(train)
+            k_tt = np.exp(-((t[:, None] - t[None]) ** 2).sum(-1) / (2 * l * l)) + noise * np.eye(len(t))
+            k_xt = np.exp(-((x[:, None] - t[None]) ** 2).sum(-1) / (2 * l * l))
+            var = 1.0 - np.einsum("ij,ji->i", k_xt, np.linalg.solve(k_tt, k_xt.T))
+    return total0 - (var * unknown).sum()
+
+
+def test_a_lone_measurement_removes_the_disk_and_a_sweep_cell_the_strip():
+    var, unknown = np.ones((41, 41)), np.ones((41, 41), bool)
+    s1 = np.exp(-(np.arange(-12, 13) / 4.0) ** 2).sum()          # 7.0898 = sqrt(16 pi)
+    assert s1 == pytest.approx(7.0898, abs=1e-4)
+    # far from the border the normalised filter of a uniform field is 1: sum_j rho^2 V_j = s1^2 = 50.27
+    assert cell_gain(var, unknown, 4.0, 0.05, along=False)[20, 20] == pytest.approx(1 + (s1 ** 2 - 1) / 1.05)  # 47.92
+    assert cell_gain(var, unknown, 4.0, 0.05)[20, 20] == pytest.approx(1 + (s1 - 1) / 1.05)                   # 6.800
+
+
+def test_the_sweep_value_follows_the_exact_gp():
+    # the planner's value of a straight sweep of K cells into fresh space: the first cell the disk, every
+    # later one its own variance left by its predecessor (1 - rho_1^2 a = 0.105) plus the strip term 5.80
+    var, unknown = np.ones((41, 80)), np.ones((41, 80), bool)
+    disk = cell_gain(var, unknown, 4.0, 0.05, 0.2, along=False)[20, 40]
+    strip = cell_gain(var, unknown, 4.0, 0.05, 0.2)[20, 40] - 1.0
+    share = after_previous(var, unknown, 4.0, 0.05, 0.2)[20, 40]
+    assert share == pytest.approx(1 - np.exp(-1 / 16) / 1.05)
+    for k, exact in ((1, 46.71), (5, 66.97), (20, 170.42)):
+        model = disk + (k - 1) * (share + strip)
+        assert _exact_sweep_reduction(k) == pytest.approx(exact, abs=0.01)
+        assert model == pytest.approx(exact, rel=0.08)           # 47.9 / 71.5 / 160.1
+    # the earlier model (every cell the strip value, all but the first scaled by the share): 20.4 for K = 20, 12 %
+    assert (strip + 1) * (1 + 19 * share) == pytest.approx(20.41, abs=0.01)
+
+
+def test_node_weights_add_a_floor_of_the_mean_reachable_variance():
+    var = np.array([[0.0, 0.5], [1.0, -0.1]])
+    reach = np.array([[True, True], [True, False]])               # mean over reach 0.5
+    np.testing.assert_allclose(node_weights(var, reach, 1.0), [[0.5, 1.0], [1.5, 0.5]])
+    np.testing.assert_allclose(node_weights(var, reach, 0.0), [[0.0, 0.5], [1.0, 0.0]])
+
+
+def _banded():
+    """20 x 45 map: an unknown pocket (cols 0-5) with the arm, a known free band (cols 6-29, variance 0), and an
+    unknown region (cols 30-44, variance 1) beyond the roadmap's 10-cell edge radius."""
+    unknown = np.zeros((20, 45), bool)
+    unknown[:, :6] = unknown[:, 30:] = True
+    unknown[10, 2] = False
+    var = np.where(unknown, 1.0, 0.0)
+    var[:, :6] = 0.3
+    return (10, 2), unknown, np.zeros((20, 45), bool), var
+
+
+def test_roadmap_nodes_in_known_space_connect_the_arm_to_a_far_region():
+    start, unknown, blocked, var = _banded()
+    for floor, reaches in ((0.0, False), (1.0, True)):
+        planner = InfoGainPlanner(node_floor=floor, n_samples=80)
+        planner.plan(start, unknown, blocked, var, np.random.default_rng(3), probability=np.full(var.shape, 0.02))
+        rm = planner.last_roadmap
+        far = np.isfinite(rm.dist) & (rm.nodes[:, 1] >= 30)
+        assert far.any() == reaches
+
+
+def test_roadmap_edges_avoid_cells_that_would_likely_stop_the_path():
+    start, unknown, blocked, var = _banded()
+    prob = np.full(var.shape, 0.02)
+    prob[5:15, 15:20] = 0.9                                       # a likely hidden object in the band's middle ...
+    unknown[5:15, 15:20] = True                                   # ... not yet measured
+    for route_below, crosses in ((0.5, False), (1.0, True)):
+        planner = InfoGainPlanner(route_below=route_below, n_samples=120)
+        path = planner.plan(start, unknown, blocked, var, np.random.default_rng(5), probability=prob)
+        cells = planner.last_roadmap.edge_cells
+        assert bool((prob[cells[:, 0], cells[:, 1]] > 0.5).any()) == crosses
+        assert _valid(path, start, blocked)

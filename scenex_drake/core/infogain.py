@@ -136,7 +136,7 @@ _Q_MAX = 1.0 - 1e-9
 
 
 def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
-              min_var: float = 0.0) -> np.ndarray:
+              min_var: float = 0.0, along: bool = True) -> np.ndarray:
     """Expected integrated-variance reduction over the unknown set from measuring each cell (module docstring).
 
     Args:
@@ -145,6 +145,8 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
         length_scale: SE length scale l of the GP, in cells.
         noise_var: the GP's noise variance (its diagonal term).
         min_var: cells with variance at or below this do not update the GP.
+        along: True: the share of one cell of a straight sweep (the neighbour
+            term divided by ``s1``); False: a lone measurement (the whole disk).
 
     Returns:
         float [rows, cols], 0 on known cells.
@@ -154,9 +156,19 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
     k = np.arange(-int(np.ceil(4 * sigma)), int(np.ceil(4 * sigma)) + 1)
     s1 = np.exp(-(k / length_scale) ** 2).sum()
     # normalised filter * s1^2 = sum_j rho^2 V_j; divided by s1 for the overlap along a sweep
-    spread = s1 * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
+    spread = (s1 if along else s1 ** 2) * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
     a = np.where(v > min_var, v / (v + noise_var), 0.0)
     return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
+
+
+def node_weights(variance: np.ndarray, reach: np.ndarray, floor: float) -> np.ndarray:
+    """Roadmap sampling weight per cell: ``V + floor * mean(V over reach)`` (module docstring, roadmap).
+
+    ``floor = 0`` gives the variance alone (clipped at 0), as U1-U3 sample.
+    """
+    v = np.clip(np.asarray(variance, dtype=float), 0.0, None)
+    reach = np.asarray(reach, bool)
+    return v + floor * (float(v[reach].mean()) if reach.any() else 0.0)
 
 
 def calibrated_occupancy(probability: np.ndarray, variance: np.ndarray, prior_occ: float) -> np.ndarray:
@@ -231,21 +243,6 @@ def occupancy_after_free(probability: np.ndarray, variance: np.ndarray, unknown:
     return scipy.special.ndtr(mu_c + np.where(joins, shift, 0.0))
 
 
-def occlusion_prior(known_occupied: np.ndarray, far: float, near: float, power: float) -> np.ndarray:
-    """Chance that an unknown cell stops a path after a free predecessor, from its distance to known occupied cells.
-
-    ``far + near d^-power``, d the Euclidean distance in cells to the nearest
-    known occupied cell (:func:`scipy.ndimage.distance_transform_edt`; at
-    d < 1, on the known occupied cells themselves, d is taken as 1); ``far``
-    alone when no cell is known occupied. Float [rows, cols].
-    """
-    occ = np.asarray(known_occupied, bool)
-    if not occ.any():
-        return np.full(occ.shape, float(far))
-    d = np.maximum(scipy.ndimage.distance_transform_edt(~occ), 1.0)
-    return far + near * d ** -power
-
-
 def path_value(gain_cells: np.ndarray, q_cells: np.ndarray) -> tuple[float, float]:
     """(G, C) of one path: expected gain and expected measurements, given per-cell gains and P(contact)."""
     g = np.asarray(gain_cells, dtype=float)
@@ -287,6 +284,8 @@ class InfoGainPlanner:
         prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
         given_previous: stopping probability of a path cell given the cell before it found free
             (:func:`occupancy_after_free`); False: the GP's marginal P(occ).
+        node_floor: PRM nodes are drawn in proportion to ``V + node_floor * mean(V)`` (:func:`node_weights`).
+        route_below: PRM edges avoid unknown cells whose P(contact) is above this (1: none avoided).
     """
 
     name = "ig"
@@ -296,17 +295,16 @@ class InfoGainPlanner:
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
                  plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
-                 occ_far: float = 0.0, occ_near: float = 0.0, occ_power: float = 1.5,
-                 contact_value: float = 0.0, contact_below: float = 0.55, contact_var: bool = False,
-                 run_disk: bool = False, strip_after: bool = True, node_floor: float = 0.0,
-                 route_below: float = 1.0):
+                 node_floor: float = 1.0, route_below: float = 0.5):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
                              ("connect_radius", connect_radius, connect_radius >= 1.0),
                              ("ig_sweep_length", sweep_length, int(sweep_length) >= 1),
                              ("ig_plan_cost", plan_cost, plan_cost >= 0),
-                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0)):
+                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0),
+                             ("ig_node_floor", node_floor, node_floor >= 0),
+                             ("ig_route_below", route_below, 0.0 < route_below <= 1.0)):
             if not ok:
                 raise ScenexError(f"{field} out of range, got {v!r}")
         self.length_scale, self.noise_var, self.min_var = float(length_scale), float(noise_var), float(min_var)
@@ -314,12 +312,7 @@ class InfoGainPlanner:
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
         self.prior_occ = float(prior_occ)
         self.given_previous = bool(given_previous)
-        self.occ_far, self.occ_near, self.occ_power = float(occ_far), float(occ_near), float(occ_power)
-        self.contact_value, self.contact_below = float(contact_value), float(contact_below)
-        self.contact_var = bool(contact_var)
-        self.run_disk, self.strip_after = bool(run_disk), bool(strip_after)
-        self.node_floor = float(node_floor)
-        self.route_below = float(route_below)
+        self.node_floor, self.route_below = float(node_floor), float(route_below)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
@@ -346,26 +339,17 @@ class InfoGainPlanner:
         if not targets.any():
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
-        gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
+        own = np.where(unknown, np.clip(variance, 0.0, None), 0.0)
+        # neighbour terms: per cell of a sweep, and of a lone measurement (the first cell of a run)
+        strip = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var) - own
+        disk = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var, along=False) - own
         left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         pair = self.given_previous and probability is not None
-        kk = np.arange(-int(np.ceil(4 * self.length_scale / np.sqrt(2))), int(np.ceil(4 * self.length_scale / np.sqrt(2))) + 1)
-        s1 = np.exp(-(kk / self.length_scale) ** 2).sum()
-        floor = None
-        if self.occ_far > 0 or self.occ_near > 0:
-            floor = occlusion_prior(~free & ~unknown, self.occ_far, self.occ_near, self.occ_power)
-        low = None
-        if self.contact_value > 0 and probability is not None:
-            low = (np.asarray(probability, float) < self.contact_below) * (variance if self.contact_var else 1.0)
 
         def terms(cells, prev):
             """Gain and log-survival of each path cell given the cell before it."""
-            lp = left[prev[:, 0], prev[:, 1]]
-            own = np.where(unknown[cells[:, 0], cells[:, 1]], np.clip(variance[cells[:, 0], cells[:, 1]], 0, None), 0.0)
-            nb = gain[cells[:, 0], cells[:, 1]] - own
-            if self.run_disk:
-                nb = nb * np.where(lp < 1.0, 1.0, s1)
-            g = own * lp + nb * (lp if self.strip_after else 1.0)
+            r, c, lp = cells[:, 0], cells[:, 1], left[prev[:, 0], prev[:, 1]]
+            g = own[r, c] * lp + np.where(lp < 1.0, strip[r, c], disk[r, c])
             if pair:
                 qc = occupancy_after_free(probability, variance, unknown, cells, prev, self.length_scale,
                                           self.noise_var, self.min_var)
@@ -373,11 +357,6 @@ class InfoGainPlanner:
                 qc = np.where(unknown[cells[:, 0], cells[:, 1]], np.clip(qc, 0.0, _Q_MAX), 0.0)
             else:
                 qc = q[cells[:, 0], cells[:, 1]]
-            inside = unknown[cells[:, 0], cells[:, 1]]
-            if floor is not None:
-                qc = np.where(inside, np.clip(np.maximum(qc, floor[cells[:, 0], cells[:, 1]]), 0.0, _Q_MAX), 0.0)
-            if low is not None:
-                g = g + self.contact_value * qc * low[cells[:, 0], cells[:, 1]] * inside
             return g, np.log1p(-qc)
 
         best = (-np.inf, None)
@@ -397,14 +376,11 @@ class InfoGainPlanner:
             if score[k] > best[0]:
                 best = (float(score[k]), cells[: k + 1])
         # every prefix of every PRM tree path
-        weight = variance
-        if self.node_floor > 0:
-            weight = np.clip(variance, 0.0, None) + self.node_floor * max(float(np.clip(variance, 0, None)[reach].mean()), 1e-9)
-        edge_free = free
-        if self.route_below < 1.0:
-            edge_free = free & ~(q > self.route_below)
-            edge_free[start] = True
-        rm = build_roadmap(start, edge_free, reach, targets, weight, self.n_samples, self.connect_radius, rng)
+        # edges keep off cells that would likely end the path; nodes also in known space (module docstring)
+        edge_free = free & ~(q > self.route_below)
+        edge_free[start] = True
+        rm = build_roadmap(start, edge_free, reach, targets, node_weights(variance, reach, self.node_floor),
+                           self.n_samples, self.connect_radius, rng)
         self.last_roadmap = rm
         child, parent, idx, off = _tree_edges(rm)
         if idx.size:

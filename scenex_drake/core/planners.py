@@ -91,6 +91,12 @@ class PlannerConfig:
             from the GP updated for the cell before it found free
             (``occupancy_after_free``), as the path only gets there then; False:
             the GP's marginal P(occ).
+        ig_node_floor: ``ig`` draws its roadmap nodes in proportion to the variance
+            plus this times the mean variance of the reachable cells, so that
+            nodes also fall in known space and the roadmap spans it (1; 0: by
+            variance alone, as U1-U3; see core/infogain.py).
+        ig_route_below: ``ig``'s roadmap edges avoid unknown cells whose chance
+            to stop the path is above this (0.5; 1: none avoided).
     """
 
     strategy: str = "stc"
@@ -108,6 +114,8 @@ class PlannerConfig:
     ig_plan_cost: float = 3.0
     ig_prior_occ: float = 0.05
     ig_given_previous: bool = True
+    ig_node_floor: float = 1.0
+    ig_route_below: float = 0.5
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -119,7 +127,7 @@ class PlannerConfig:
                 raise ScenexError(f"{field} must be a finite number, got {value!r}")
 
         for f in ("alpha", "delta", "connect_radius", "random_unknown_weight", "ig_length_scale", "ig_noise_var",
-                  "ig_min_var", "ig_plan_cost", "ig_prior_occ"):
+                  "ig_min_var", "ig_plan_cost", "ig_prior_occ", "ig_node_floor", "ig_route_below"):
             number(f, getattr(self, f))
         if not 0.0 < self.alpha < 1.0:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
@@ -138,11 +146,13 @@ class PlannerConfig:
         for f in ("ig_length_scale", "ig_noise_var"):
             if not getattr(self, f) > 0:
                 raise ScenexError(f"{f} must be > 0, got {getattr(self, f)!r}")
-        for f in ("ig_min_var", "ig_plan_cost"):
+        for f in ("ig_min_var", "ig_plan_cost", "ig_node_floor"):
             if not getattr(self, f) >= 0:
                 raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
         if not 0.0 < self.ig_prior_occ < 1.0:
             raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
+        if not 0.0 < self.ig_route_below <= 1.0:
+            raise ScenexError(f"ig_route_below must lie in (0, 1], got {self.ig_route_below!r}")
         if not isinstance(self.ig_given_previous, (bool, np.bool_)):
             raise ScenexError(f"ig_given_previous must be true or false, got {self.ig_given_previous!r}")
 
@@ -222,7 +232,8 @@ REGISTRY: dict[str, Strategy] = {
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
                    lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
                                              c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
-                                             c.ig_prior_occ, c.ig_given_previous)),
+                                             c.ig_prior_occ, c.ig_given_previous, c.ig_node_floor,
+                                             c.ig_route_below)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
