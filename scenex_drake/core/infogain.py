@@ -38,8 +38,8 @@ first cell that is occupied. This planner scores a candidate path
   of seed 2, with plan cost 1.5). Without ``given_previous`` a calibration
   alone (0.2) had not helped (0.95 after 329 / 346 touches against 309 /
   362 on 20 scenes of seeds 1 / 2) and cost 20 % more on the user maps.
-* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
-  is the expected reduction of the GP's integrated predictive variance over
+* ``g_k`` (next-but-one item) is built from ``g(n)``, the expected
+  reduction of the GP's integrated predictive variance over
   the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
   error of the map the AUC scores, so reducing it is what improves the GP
@@ -48,26 +48,37 @@ first cell that is occupied. This planner scores a candidate path
   lowers each unknown cell j by ``cov(j, n)^2 / (V_n + noise_var)``. The
   planner sees only the marginal variances, so ``cov(j, n)`` is taken as
   ``rho(j, n) sqrt(V_j V_n)`` with ``rho`` the SE kernel's correlation
-  (Eq. 6), giving ``a_n sum_j rho(j, n)^2 V_j``, ``a_n = V_n / (V_n +
-  noise_var)``: a Gaussian filtering of ``V`` over the unknown set. Consecutive
-  cells of a sweep share most of their neighbours, so the neighbour term is
+  (Eq. 6), giving the *disk* term ``a_n sum_j rho(j, n)^2 V_j``, ``a_n = V_n /
+  (V_n + noise_var)``: a Gaussian filtering of ``V`` over the unknown set
+  (``cell_gain(along=False)``). Consecutive cells of a sweep share most of
+  their neighbours, so for a cell inside a sweep the neighbour term is
   divided by ``s1 = sum_k exp(-k^2 / l^2)``, the number of cells one
-  neighbour is counted for along a straight sweep: the term is then the
-  variance removed from a one-cell strip across the path. A cell with ``V_n
-  <= min_var`` does not join the GP (``ExplorationConfig.gp_min_var``), so
-  it has no neighbour term. Known cells have ``g = 0``.
+  neighbour is counted for along a straight sweep: the *strip* term, the
+  variance removed from a one-cell strip across the path (``cell_gain``).
+  A cell with ``V_n <= min_var`` does not join the GP
+  (``ExplorationConfig.gp_min_var``), so it has no neighbour term. Known
+  cells have ``g = 0``.
 * The cells of a path are measured one after the other, and the path only
   reaches ``c_k`` if ``c_{k-1}`` was just measured (and found free). With
   the SE correlation of two adjacent cells ``rho_1 = exp(-1 / (2 l^2))``
   (0.97 at l = 4), measuring ``c_{k-1}`` has already removed the share
-  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance, so ``c_k``'s gain is counted
-  as ``g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (:func:`after_previous`; ``a`` is 0
-  where the previous cell is known or does not join the GP). Without it a
-  sweep along a line of unknown cells is valued as if every cell informed
-  the GP, yet measured the GP takes about every second or third of them
-  (the others fall below ``min_var``): in six scenes of seed 1, 1 400 of
-  2 400 measurements of U3 and of the earlier ``ig`` were unknown cells
-  that did not change the GP at all.
+  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance (:func:`after_previous`; ``a``
+  is 0 where the previous cell is known or does not join the GP). So ``g_k
+  = V(c_k) (1 - rho_1^2 a(c_{k-1}))`` plus the strip term of ``c_k`` if
+  ``c_{k-1}`` joined the GP (the sweep goes on), else its disk term (the
+  first cell of a run into unknown space). Checked against the exact GP (a
+  straight sweep of K cells into fresh space, l = 4, 41 x 80 cells; the
+  test suite recomputes it): K = 1 / 5 / 20 remove 46.7 / 67.0 / 170.4 of
+  integrated variance; this model says 47.9 / 71.5 / 160.1. The earlier
+  model (strip term for every cell, all of ``g`` after the first cell scaled
+  by ``1 - rho_1^2 a``, 0.105) said 6.6 / 9.5 / 20.4: it undervalued every
+  run into fresh space 7-8x against work in nearly measured pockets (in
+  seed 2 scene 17 it swept a 15 x 15 corner cell by cell for 250 touches
+  while a fresh region of V 0.87 lay 30 cells away). Why the correction was
+  wanted at all: the GP takes only about every second or third cell of a
+  sweep (the others fall below ``min_var``; in six scenes of seed 1, 1 400
+  of 2 400 measurements of U3 and the earliest ``ig`` did not change the
+  GP), which the own-variance share and the strip term now model.
 * ``C`` is the expected number of measurements the path costs (every cell
   entered is measured), ``plan_cost`` a fixed cost per plan in measurements
   (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
@@ -116,9 +127,22 @@ it, U3 and ``ig`` alike made 7-9 contacts at P(occ) < 0.55 in the first
 after-free rate gives 400 touches in unexplored space.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
-(``core.roadmap``, nodes sampled by variance), plus straight sweeps from
-the start in the four grid directions up to ``sweep_length`` cells. All are
-scored by cumulative sums along the tree, O(cells of the tree).
+(``core.roadmap``), plus straight sweeps from the start in the four grid
+directions up to ``sweep_length`` cells. All are scored by cumulative sums
+along the tree, O(cells of the tree). Two changes to the roadmap, both
+because the best path was not among the candidates:
+
+* Nodes are drawn in proportion to ``V + node_floor mean(V over the
+  reachable cells)`` (:func:`node_weights`, ``node_floor = 1``), not ``V``
+  alone as U1-U3 draw them: known free space has ``V ~ 0`` and got no nodes,
+  so where a known band wider than the 10-cell edge radius lay between the
+  arm and the unknown, the tree held only the arm's pocket (seed 2 scene
+  17: 2-3 of 151 nodes connected in 20 plans in a row).
+* Edges avoid unknown cells whose marginal P(contact) ``q`` is above
+  ``route_below = 0.5``: the tree is by length, so its path to a region ran
+  through cells likely occupied (in the same scene every path's survival
+  was 0.02 at its end) where a detour through free cells existed. The
+  straight sweeps still enter such cells.
 """
 
 from __future__ import annotations
