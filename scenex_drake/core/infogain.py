@@ -319,7 +319,7 @@ class InfoGainPlanner:
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
                  plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
-                 node_floor: float = 1.0, route_below: float = 0.5):
+                 node_floor: float = 1.0, route_below: float = 1.0):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),

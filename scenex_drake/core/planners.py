@@ -96,7 +96,9 @@ class PlannerConfig:
             nodes also fall in known space and the roadmap spans it (1; 0: by
             variance alone, as U1-U3; see core/infogain.py).
         ig_route_below: ``ig``'s roadmap edges avoid unknown cells whose chance
-            to stop the path is above this (0.5; 1: none avoided).
+            to stop the path is above this (1: none avoided, the default; 0.5
+            helped on the synthetic tuning seeds' crossings but doubled the
+            touches to 0.95 on the user maps; see core/infogain.py).
     """
 
     strategy: str = "stc"
@@ -115,7 +117,7 @@ class PlannerConfig:
     ig_prior_occ: float = 0.05
     ig_given_previous: bool = True
     ig_node_floor: float = 1.0
-    ig_route_below: float = 0.5
+    ig_route_below: float = 1.0
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
