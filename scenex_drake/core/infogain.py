@@ -129,20 +129,53 @@ after-free rate gives 400 touches in unexplored space.
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``), plus straight sweeps from the start in the four grid
 directions up to ``sweep_length`` cells. All are scored by cumulative sums
-along the tree, O(cells of the tree). Two changes to the roadmap, both
-because the best path was not among the candidates:
+along the tree, O(cells of the tree). The PRM's nodes are drawn in
+proportion to ``V + node_floor mean(V over the reachable cells)``
+(:func:`node_weights`, ``node_floor = 1``), not ``V`` alone as U1-U3 draw
+them: known free space has ``V ~ 0`` and got no nodes, so where a known band
+wider than the 10-cell edge radius lay between the arm and the unknown, the
+tree held only the arm's pocket (seed 2 scene 17: 2-3 of 151 nodes
+connected in 20 plans in a row). Optional, off by default: edges that avoid
+unknown cells whose marginal P(contact) is above ``route_below`` (the tree
+is by length, so its path to a region could run through cells likely
+occupied where a detour through free cells existed).
 
-* Nodes are drawn in proportion to ``V + node_floor mean(V over the
-  reachable cells)`` (:func:`node_weights`, ``node_floor = 1``), not ``V``
-  alone as U1-U3 draw them: known free space has ``V ~ 0`` and got no nodes,
-  so where a known band wider than the 10-cell edge radius lay between the
-  arm and the unknown, the tree held only the arm's pocket (seed 2 scene
-  17: 2-3 of 151 nodes connected in 20 plans in a row).
-* Edges avoid unknown cells whose marginal P(contact) ``q`` is above
-  ``route_below = 0.5``: the tree is by length, so its path to a region ran
-  through cells likely occupied (in the same scene every path's survival
-  was 0.02 at its end) where a detour through free cells existed. The
-  straight sweeps still enter such cells.
+Round 3 (touches to GP AUC 0.90 / 0.95 / 0.97 as above; 40 scenes of the
+tuning seeds 1 / 2): U3 81 / 331 / 586 and 81 / 336 / 539; the round-2
+``ig`` 100 / 315 / 530 and 78 / 319 / 506; now (disk / strip gain, node
+floor 1) 91 / 307 / 486 and 70 / 282 / 451 (mean GP AUC over touches
+50-600 +3.5 +- 2.4 and +5.1 +- 2.0 x 1e-3 above the round-2 ``ig``). Held-out seeds 6 / 7 / 8, 20
+scenes each (run after the choice): 120 / 293 / 486, 108 / 299 / 454, 127 /
+306 / 484 (round-2 ``ig`` 102 / 352 / 593, 97 / 309 / 471, 157 / 427 / 586;
+U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582), the 60 pooled 118 /
+300 / 476 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 13 % fewer
+touches than U3 to 0.95 (15 / -8 / 25 % per seed), 16 % to 0.97, 9 % more
+to 0.90. Seed 0, 50 scenes: 109 / 342 / 511 (U3 133 / 390 / 605: 18 / 12
+/ 16 % fewer). User maps (budget 2000): 226 / 744 / 1541, worse than the
+round-2 ``ig`` (277 / 581 / 975; U3 496 / 921 / 1470). The parts, on 20 tuning scenes at 0.95
+(round-2 ``ig`` 278 / 393): node floor alone 309 / 352, disk / strip alone
+277 / 362. Variants measured on 40 tuning scenes and not kept (mean GP AUC
+over touches 50-600, paired per scene, against the kept one, x 1e-3):
+``route_below`` 0.5: 86 / 291 / 471 and 67 / 270 / 476 (+0.5 +- 1.8, -0.4
++- 1.6), but on the user maps 218 / 1221 / 1739 against 226 / 744 / 1541:
+it keeps the tree out of the regions the GP smears occupied, e.g. the
+inside of the ring, where free measurements pay; the same only within 3
+cells of known occupied ones: 95 / 286 / 465, 67 / 289 / 490 (+0.8 +-
+1.7, -2.0 +- 1.6), user maps 203 / 600 / 1106; plan cost 6 (with ``route_below`` 0.5): 93 / 337 / 520,
+68 / 293 / 465 (-3.9 +- 1.8, -1.7 +- 1.8), user maps 224 / 597 / 882.
+Rejected on 20 tuning scenes (round-2 ``ig`` 57 / 278 / 456, 104 / 393 /
+559): an occlusion prior -- after the camera, the chance that an unknown
+cell under P(occ) 0.55 stops a path after a free predecessor falls with
+its distance d to the nearest known occupied cell, 0.39 (d = 1), 0.15 (2),
+0.08 (3-4), 0.03 (6-8), 0.017 (> 12), about ``0.017 + 0.37 d^-1.5``
+(seeds 1, 2, 40 scenes) -- as a floor on q: 55 / 283 / 471, 104 / 353 /
+583, within the noise (mean AUC -0.4 +- 1.0, +2.0 +- 1.4 x 1e-3); the
+cells next to known occupied ones are often occupied (85 % at d = 1) but
+have V 0.06-0.14, so contacts there hardly move the GP. A contact value
+``lambda q`` for cells under P(occ) 0.55 with that q: lambda 3: 77 / 278 /
+531, 104 / 372 / 567; 10: 77 / 425 / 722, 129 / 543 / -; 30 worse (it
+bought contacts next to known objects); ``lambda q V``, lambda 30: 91 /
+310 / 535, 109 / 413 / 590.
 """
 
 from __future__ import annotations
