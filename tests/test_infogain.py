@@ -193,7 +193,7 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     var = np.where(unknown, rng.random(shape), 0.01)
     prob = rng.random(shape)
     given = bool(seed % 2)                         # both survival models
-    planner = make_planner(PlannerConfig(strategy="ig", n_samples=60, connect_radius=8.0, ig_prior_occ=0.2,
+    planner = make_planner(PlannerConfig(strategy="ig", ig_n_samples=60, connect_radius=8.0, ig_prior_occ=0.2,
                                          ig_plan_cost=3.0, ig_given_previous=given))
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed), probability=prob)
     assert _valid(path, start, blocked)
@@ -246,7 +246,7 @@ def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():
     known = np.zeros(shape, bool)
     known[0, :3] = True
     prob[0, :3] = 0.1
-    planner = make_planner(PlannerConfig(strategy="ig", n_samples=30))
+    planner = make_planner(PlannerConfig(strategy="ig", ig_n_samples=30))
     assert planner.needs_variance
     # ExplorationPlanner passes the grid's P(occ), the known mask and the GP variance as flat vectors
     path = session.plan(planner, prob.ravel(), known.ravel(), np.ones(shape).ravel(), np.random.default_rng(0))

@@ -39,8 +39,9 @@ def test_factory_builds_each_strategy():
         assert p.needs_variance == (s in ("u1", "u2", "u3", "ig"))
         if isinstance(p, RoadmapPlanner):
             assert (p.alpha, p.delta, p.n_samples, p.connect_radius) == (0.3, 0.7, 77, 6.0)
-        if isinstance(p, InfoGainPlanner):
-            assert (p.n_samples, p.connect_radius) == (77, 6.0)
+        if isinstance(p, InfoGainPlanner):                # ig has its own node count
+            assert (p.n_samples, p.connect_radius) == (200, 6.0)
+    assert make_planner(PlannerConfig(strategy="ig", ig_n_samples=55)).n_samples == 55
     assert make_planner(PlannerConfig(stc_mst="scipy")).mst == "scipy"
     with pytest.raises(ScenexError):
         make_planner({"strategy": "stc"})

@@ -350,7 +350,7 @@ class InfoGainPlanner:
     needs_probability = True
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
-                 n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
+                 n_samples: int = 200, connect_radius: float = 10.0, sweep_length: int = 25,
                  plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
                  node_floor: float = 1.0, route_below: float = 1.0):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),

@@ -91,6 +91,10 @@ class PlannerConfig:
             from the GP updated for the cell before it found free
             (``occupancy_after_free``), as the path only gets there then; False:
             the GP's marginal P(occ).
+        ig_n_samples: ``ig``'s PRM nodes (200; ``n_samples`` is U1-U3's): with
+            its paths' finer scoring more candidates paid on the tuning seeds
+            (150 -> 200: 8 / 5 % fewer touches to GP AUC 0.95), at about 1.2x
+            the plan time.
         ig_node_floor: ``ig`` draws its roadmap nodes in proportion to the variance
             plus this times the mean variance of the reachable cells, so that
             nodes also fall in known space and the roadmap spans it (1; 0: by
@@ -116,6 +120,7 @@ class PlannerConfig:
     ig_plan_cost: float = 3.0
     ig_prior_occ: float = 0.05
     ig_given_previous: bool = True
+    ig_n_samples: int = 200
     ig_node_floor: float = 1.0
     ig_route_below: float = 1.0
 
@@ -135,7 +140,7 @@ class PlannerConfig:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
         if not 0.0 < self.delta < 1.0:
             raise ScenexError(f"delta must lie strictly between 0 and 1 (Eq. 10), got {self.delta!r}")
-        for f in ("n_samples", "random_walk_length", "ig_sweep_length"):
+        for f in ("n_samples", "random_walk_length", "ig_sweep_length", "ig_n_samples"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ScenexError(f"{f} must be a positive integer, got {v!r}")
@@ -232,7 +237,7 @@ REGISTRY: dict[str, Strategy] = {
     "random": Strategy("random walk", "tab:gray", lambda c: RandomWalkPlanner(c.random_walk_length,
                                                                              c.random_unknown_weight)),
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
-                   lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
+                   lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.ig_n_samples,
                                              c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
                                              c.ig_prior_occ, c.ig_given_previous, c.ig_node_floor,
                                              c.ig_route_below)),
