@@ -24,6 +24,8 @@ from scenex_drake.errors import ScenexError
     ({"ig_length_scale": 0.0}, "ig_length_scale"), ({"ig_noise_var": -1.0}, "ig_noise_var"),
     ({"ig_plan_cost": -1.0}, "ig_plan_cost"), ({"ig_sweep_length": 0}, "ig_sweep_length"),
     ({"ig_prior_occ": 1.0}, "ig_prior_occ"),
+    ({"ig_n_samples": 0}, "ig_n_samples"), ({"ig_node_floor": float("inf")}, "ig_node_floor"),
+    ({"ig_route_below": 1.5}, "ig_route_below"),
 ])
 def test_config_rejects_bad_fields_naming_them(kw, field):
     with pytest.raises(ScenexError, match=field):

@@ -142,27 +142,33 @@ occupied where a detour through free cells existed).
 
 Round 3 (touches to GP AUC 0.90 / 0.95 / 0.97 as above; 40 scenes of the
 tuning seeds 1 / 2): U3 81 / 331 / 586 and 81 / 336 / 539; the round-2
-``ig`` 100 / 315 / 530 and 78 / 319 / 506; now (disk / strip gain, node
-floor 1) 91 / 307 / 486 and 70 / 282 / 451 (mean GP AUC over touches
-50-600 +3.5 +- 2.4 and +5.1 +- 2.0 x 1e-3 above the round-2 ``ig``). Held-out seeds 6 / 7 / 8, 20
-scenes each (run after the choice): 120 / 293 / 486, 108 / 299 / 454, 127 /
-306 / 484 (round-2 ``ig`` 102 / 352 / 593, 97 / 309 / 471, 157 / 427 / 586;
-U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582), the 60 pooled 118 /
-300 / 476 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 13 % fewer
-touches than U3 to 0.95 (15 / -8 / 25 % per seed), 16 % to 0.97, 9 % more
-to 0.90. Seed 0, 50 scenes: 109 / 342 / 511 (U3 133 / 390 / 605: 18 / 12
-/ 16 % fewer). User maps (budget 2000): 226 / 744 / 1541, worse than the
-round-2 ``ig`` (277 / 581 / 975; U3 496 / 921 / 1470). The parts, on 20 tuning scenes at 0.95
+``ig`` 100 / 315 / 530 and 78 / 319 / 506; the disk / strip gain with node
+floor 1 (150 nodes) 91 / 307 / 486 and 70 / 282 / 451 (mean GP AUC over
+touches 50-600 +3.5 +- 2.4 and +5.1 +- 2.0 x 1e-3 above the round-2
+``ig``); with 200 nodes (kept; 250: the same, 1.5x the time) 85 / 281 /
+447 and 71 / 267 / 410 (+2.5 +- 2.0, +2.9 +- 1.8 above 150). Held-out
+seeds 6 / 7 / 8, 20 scenes each: 131 / 309 / 464, 90 / 276 / 419, 122 /
+305 / 466 (round-2 ``ig`` 102 / 352 / 593, 97 / 309 / 471, 157 / 427 / 586;
+U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582); the 60 pooled 111 /
+298 / 452 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 14 % fewer
+touches than U3 to 0.95 (11 / 0 / 26 % per seed), 20 % to 0.97, 3 % more
+to 0.90. Seed 0, 50 scenes: 103 / 297 / 447 (U3 133 / 390 / 605: 22 / 24
+/ 26 % fewer). User maps (budget 2000): 215 / 643 / 1036 (round-2 ``ig``
+277 / 581 / 975; U3 496 / 921 / 1470). The 150-node version had been run
+on the held-out seeds first: pooled 118 / 300 / 476, seed 0 109 / 342 /
+511, user maps 226 / 744 / 1541. The parts, on 20 tuning scenes at 0.95
 (round-2 ``ig`` 278 / 393): node floor alone 309 / 352, disk / strip alone
 277 / 362. Variants measured on 40 tuning scenes and not kept (mean GP AUC
-over touches 50-600, paired per scene, against the kept one, x 1e-3):
+over touches 50-600, paired per scene, against the 150-node one, x 1e-3):
 ``route_below`` 0.5: 86 / 291 / 471 and 67 / 270 / 476 (+0.5 +- 1.8, -0.4
 +- 1.6), but on the user maps 218 / 1221 / 1739 against 226 / 744 / 1541:
 it keeps the tree out of the regions the GP smears occupied, e.g. the
 inside of the ring, where free measurements pay; the same only within 3
 cells of known occupied ones: 95 / 286 / 465, 67 / 289 / 490 (+0.8 +-
-1.7, -2.0 +- 1.6), user maps 203 / 600 / 1106; plan cost 6 (with ``route_below`` 0.5): 93 / 337 / 520,
-68 / 293 / 465 (-3.9 +- 1.8, -1.7 +- 1.8), user maps 224 / 597 / 882.
+1.7, -2.0 +- 1.6), user maps 203 / 600 / 1106; plan cost 6 (with
+``route_below`` 0.5): 93 / 337 / 520, 68 / 293 / 465 (-3.9 +- 1.8, -1.7
++- 1.8), user maps 224 / 597 / 882; 40-cell sweeps: 93 / 287 / 464, 69 /
+276 / 444 (+1.5 +- 1.5, +1.0 +- 0.5; with 250 nodes no gain on top).
 Rejected on 20 tuning scenes (round-2 ``ig`` 57 / 278 / 456, 104 / 393 /
 559): an occlusion prior -- after the camera, the chance that an unknown
 cell under P(occ) 0.55 stops a path after a free predecessor falls with
@@ -334,7 +340,7 @@ class InfoGainPlanner:
         length_scale: SE length scale of the GP, in cells (GpConfig's default 4).
         noise_var: the GP's noise variance (GpConfig's default 0.05).
         min_var: variance at or below which a measured cell does not join the GP.
-        n_samples: PRM nodes, drawn in proportion to variance.
+        n_samples: PRM nodes (PlannerConfig.ig_n_samples, 200), drawn by :func:`node_weights`.
         connect_radius: PRM edge radius in cells.
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.

@@ -65,8 +65,9 @@ class PlannerConfig:
             path length (Eq. 9), 0 < alpha < 1; 0.5 weighs them equally.
         delta: U3 discount per measurement (Eq. 10), 0 < delta < 1; 0.9 halves
             a cell's weight about every 6.6 cells.
-        n_samples: PRM nodes drawn in proportion to predictive variance (150:
-            about one node per 33 cells of a 70x70 grid, ~5.7 cells apart).
+        n_samples: U1-U3's PRM nodes (``ig``: ``ig_n_samples``), drawn in
+            proportion to predictive variance (150: about one node per 33
+            cells of a 70x70 grid, ~5.7 cells apart).
         connect_radius: PRM edge radius in cells (10: ~10 neighbours per node
             at the default density).
         random_walk_length: steps of one random-walk path.
