@@ -73,8 +73,9 @@ first cell that is occupied. This planner scores a candidate path
   model (strip term for every cell, all of ``g`` after the first cell scaled
   by ``1 - rho_1^2 a``, 0.105) said 6.6 / 9.5 / 20.4: it undervalued every
   run into fresh space 7-8x against work in nearly measured pockets (in
-  seed 2 scene 17 it swept a 15 x 15 corner cell by cell for 250 touches
-  while a fresh region of V 0.87 lay 30 cells away). Why the correction was
+  seed 2 scene 17, with the roadmap gap below, it swept a 15 x 15 corner
+  cell by cell for 250 touches while a fresh region of V 0.87 lay 30 cells
+  away). Why the correction was
   wanted at all: the GP takes only about every second or third cell of a
   sweep (the others fall below ``min_var``; in six scenes of seed 1, 1 400
   of 2 400 measurements of U3 and the earliest ``ig`` did not change the
@@ -439,7 +440,7 @@ class InfoGainPlanner:
             if score[k] > best[0]:
                 best = (float(score[k]), cells[: k + 1])
         # every prefix of every PRM tree path
-        # edges keep off cells that would likely end the path; nodes also in known space (module docstring)
+        # nodes also in known space; edges off cells likely to end the path only if route_below < 1 (module docstring)
         edge_free = free & ~(q > self.route_below)
         edge_free[start] = True
         rm = build_roadmap(start, edge_free, reach, targets, node_weights(variance, reach, self.node_floor),
