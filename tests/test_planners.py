@@ -24,6 +24,8 @@ from scenex_drake.errors import ScenexError
     ({"ig_length_scale": 0.0}, "ig_length_scale"), ({"ig_noise_var": -1.0}, "ig_noise_var"),
     ({"ig_plan_cost": -1.0}, "ig_plan_cost"), ({"ig_sweep_length": 0}, "ig_sweep_length"),
     ({"ig_prior_occ": 1.0}, "ig_prior_occ"),
+    ({"ig_n_samples": 0}, "ig_n_samples"), ({"ig_node_floor": float("inf")}, "ig_node_floor"),
+    ({"ig_route_below": 1.5}, "ig_route_below"),
 ])
 def test_config_rejects_bad_fields_naming_them(kw, field):
     with pytest.raises(ScenexError, match=field):
@@ -39,8 +41,9 @@ def test_factory_builds_each_strategy():
         assert p.needs_variance == (s in ("u1", "u2", "u3", "ig"))
         if isinstance(p, RoadmapPlanner):
             assert (p.alpha, p.delta, p.n_samples, p.connect_radius) == (0.3, 0.7, 77, 6.0)
-        if isinstance(p, InfoGainPlanner):
-            assert (p.n_samples, p.connect_radius) == (77, 6.0)
+        if isinstance(p, InfoGainPlanner):                # ig has its own node count
+            assert (p.n_samples, p.connect_radius) == (200, 6.0)
+    assert make_planner(PlannerConfig(strategy="ig", ig_n_samples=55)).n_samples == 55
     assert make_planner(PlannerConfig(stc_mst="scipy")).mst == "scipy"
     with pytest.raises(ScenexError):
         make_planner({"strategy": "stc"})

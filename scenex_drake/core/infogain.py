@@ -38,8 +38,8 @@ first cell that is occupied. This planner scores a candidate path
   of seed 2, with plan cost 1.5). Without ``given_previous`` a calibration
   alone (0.2) had not helped (0.95 after 329 / 346 touches against 309 /
   362 on 20 scenes of seeds 1 / 2) and cost 20 % more on the user maps.
-* ``g_k = g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (next-but-one item); ``g(n)``
-  is the expected reduction of the GP's integrated predictive variance over
+* ``g_k`` (next-but-one item) is built from ``g(n)``, the expected
+  reduction of the GP's integrated predictive variance over
   the unknown set when cell n is measured (the information
   measure: for a Gaussian the integrated variance is the expected squared
   error of the map the AUC scores, so reducing it is what improves the GP
@@ -48,26 +48,38 @@ first cell that is occupied. This planner scores a candidate path
   lowers each unknown cell j by ``cov(j, n)^2 / (V_n + noise_var)``. The
   planner sees only the marginal variances, so ``cov(j, n)`` is taken as
   ``rho(j, n) sqrt(V_j V_n)`` with ``rho`` the SE kernel's correlation
-  (Eq. 6), giving ``a_n sum_j rho(j, n)^2 V_j``, ``a_n = V_n / (V_n +
-  noise_var)``: a Gaussian filtering of ``V`` over the unknown set. Consecutive
-  cells of a sweep share most of their neighbours, so the neighbour term is
+  (Eq. 6), giving the *disk* term ``a_n sum_j rho(j, n)^2 V_j``, ``a_n = V_n /
+  (V_n + noise_var)``: a Gaussian filtering of ``V`` over the unknown set
+  (``cell_gain(along=False)``). Consecutive cells of a sweep share most of
+  their neighbours, so for a cell inside a sweep the neighbour term is
   divided by ``s1 = sum_k exp(-k^2 / l^2)``, the number of cells one
-  neighbour is counted for along a straight sweep: the term is then the
-  variance removed from a one-cell strip across the path. A cell with ``V_n
-  <= min_var`` does not join the GP (``ExplorationConfig.gp_min_var``), so
-  it has no neighbour term. Known cells have ``g = 0``.
+  neighbour is counted for along a straight sweep: the *strip* term, the
+  variance removed from a one-cell strip across the path (``cell_gain``).
+  A cell with ``V_n <= min_var`` does not join the GP
+  (``ExplorationConfig.gp_min_var``), so it has no neighbour term. Known
+  cells have ``g = 0``.
 * The cells of a path are measured one after the other, and the path only
   reaches ``c_k`` if ``c_{k-1}`` was just measured (and found free). With
   the SE correlation of two adjacent cells ``rho_1 = exp(-1 / (2 l^2))``
   (0.97 at l = 4), measuring ``c_{k-1}`` has already removed the share
-  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance, so ``c_k``'s gain is counted
-  as ``g(c_k) (1 - rho_1^2 a(c_{k-1}))`` (:func:`after_previous`; ``a`` is 0
-  where the previous cell is known or does not join the GP). Without it a
-  sweep along a line of unknown cells is valued as if every cell informed
-  the GP, yet measured the GP takes about every second or third of them
-  (the others fall below ``min_var``): in six scenes of seed 1, 1 400 of
-  2 400 measurements of U3 and of the earlier ``ig`` were unknown cells
-  that did not change the GP at all.
+  ``rho_1^2 a_{k-1}`` of ``c_k``'s variance (:func:`after_previous`; ``a``
+  is 0 where the previous cell is known or does not join the GP). So ``g_k
+  = V(c_k) (1 - rho_1^2 a(c_{k-1}))`` plus the strip term of ``c_k`` if
+  ``c_{k-1}`` joined the GP (the sweep goes on), else its disk term (the
+  first cell of a run into unknown space). Checked against the exact GP (a
+  straight sweep of K cells into fresh space, l = 4, 41 x 80 cells; the
+  test suite recomputes it): K = 1 / 5 / 20 remove 46.7 / 67.0 / 170.4 of
+  integrated variance; this model says 47.9 / 71.5 / 160.1. The earlier
+  model (strip term for every cell, all of ``g`` after the first cell scaled
+  by ``1 - rho_1^2 a``, 0.105) said 6.6 / 9.5 / 20.4: it undervalued every
+  run into fresh space 7-8x against work in nearly measured pockets (in
+  seed 2 scene 17, with the roadmap gap below, it swept a 15 x 15 corner
+  cell by cell for 250 touches while a fresh region of V 0.87 lay 30 cells
+  away). Why the correction was
+  wanted at all: the GP takes only about every second or third cell of a
+  sweep (the others fall below ``min_var``; in six scenes of seed 1, 1 400
+  of 2 400 measurements of U3 and the earliest ``ig`` did not change the
+  GP), which the own-variance share and the strip term now model.
 * ``C`` is the expected number of measurements the path costs (every cell
   entered is measured), ``plan_cost`` a fixed cost per plan in measurements
   (a re-plan stops the arm; it also keeps paths from shrinking to one cell).
@@ -116,9 +128,61 @@ it, U3 and ``ig`` alike made 7-9 contacts at P(occ) < 0.55 in the first
 after-free rate gives 400 touches in unexplored space.
 
 Candidates: every prefix of every path of the PRM's Dijkstra tree
-(``core.roadmap``, nodes sampled by variance), plus straight sweeps from
-the start in the four grid directions up to ``sweep_length`` cells. All are
-scored by cumulative sums along the tree, O(cells of the tree).
+(``core.roadmap``), plus straight sweeps from the start in the four grid
+directions up to ``sweep_length`` cells. All are scored by cumulative sums
+along the tree, O(cells of the tree). The PRM's nodes are drawn in
+proportion to ``V + node_floor mean(V over the reachable cells)``
+(:func:`node_weights`, ``node_floor = 1``), not ``V`` alone as U1-U3 draw
+them: known free space has ``V ~ 0`` and got no nodes, so where a known band
+wider than the 10-cell edge radius lay between the arm and the unknown, the
+tree held only the arm's pocket (seed 2 scene 17: 2-3 of 151 nodes
+connected in 20 plans in a row). Optional, off by default: edges that avoid
+unknown cells whose marginal P(contact) is above ``route_below`` (the tree
+is by length, so its path to a region could run through cells likely
+occupied where a detour through free cells existed).
+
+Round 3 (touches to GP AUC 0.90 / 0.95 / 0.97 as above; 40 scenes of the
+tuning seeds 1 / 2): U3 81 / 331 / 586 and 81 / 336 / 539; the round-2
+``ig`` 100 / 315 / 530 and 78 / 319 / 506; the disk / strip gain with node
+floor 1 (150 nodes) 91 / 307 / 486 and 70 / 282 / 451 (mean GP AUC over
+touches 50-600 +3.5 +- 2.4 and +5.1 +- 2.0 x 1e-3 above the round-2
+``ig``); with 200 nodes (kept; 250: the same, 1.5x the time) 85 / 281 /
+447 and 71 / 267 / 410 (+2.5 +- 2.0, +2.9 +- 1.8 above 150). Held-out
+seeds 6 / 7 / 8, 20 scenes each: 131 / 309 / 464, 90 / 276 / 419, 122 /
+305 / 466 (round-2 ``ig`` 102 / 352 / 593, 97 / 309 / 471, 157 / 427 / 586;
+U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582); the 60 pooled 111 /
+298 / 452 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 14 % fewer
+touches than U3 to 0.95 (11 / 0 / 26 % per seed), 20 % to 0.97, 3 % more
+to 0.90. Seed 0, 50 scenes: 103 / 297 / 447 (U3 133 / 390 / 605: 22 / 24
+/ 26 % fewer). User maps (budget 2000): 215 / 643 / 1036 (round-2 ``ig``
+277 / 581 / 975; U3 496 / 921 / 1470). The 150-node version had been run
+on the held-out seeds first: pooled 118 / 300 / 476, seed 0 109 / 342 /
+511, user maps 226 / 744 / 1541. The parts, on 20 tuning scenes at 0.95
+(round-2 ``ig`` 278 / 393): node floor alone 309 / 352, disk / strip alone
+277 / 362. Variants measured on 40 tuning scenes and not kept (mean GP AUC
+over touches 50-600, paired per scene, against the 150-node one, x 1e-3):
+``route_below`` 0.5: 86 / 291 / 471 and 67 / 270 / 476 (+0.5 +- 1.8, -0.4
++- 1.6), but on the user maps 218 / 1221 / 1739 against 226 / 744 / 1541:
+it keeps the tree out of the regions the GP smears occupied, e.g. the
+inside of the ring, where free measurements pay; the same only within 3
+cells of known occupied ones: 95 / 286 / 465, 67 / 289 / 490 (+0.8 +-
+1.7, -2.0 +- 1.6), user maps 203 / 600 / 1106; plan cost 6 (with
+``route_below`` 0.5): 93 / 337 / 520, 68 / 293 / 465 (-3.9 +- 1.8, -1.7
++- 1.8), user maps 224 / 597 / 882; 40-cell sweeps: 93 / 287 / 464, 69 /
+276 / 444 (+1.5 +- 1.5, +1.0 +- 0.5; with 250 nodes no gain on top).
+Rejected on 20 tuning scenes (round-2 ``ig`` 57 / 278 / 456, 104 / 393 /
+559): an occlusion prior -- after the camera, the chance that an unknown
+cell under P(occ) 0.55 stops a path after a free predecessor falls with
+its distance d to the nearest known occupied cell, 0.39 (d = 1), 0.15 (2),
+0.08 (3-4), 0.03 (6-8), 0.017 (> 12), about ``0.017 + 0.37 d^-1.5``
+(seeds 1, 2, 40 scenes) -- as a floor on q: 55 / 283 / 471, 104 / 353 /
+583, within the noise (mean AUC -0.4 +- 1.0, +2.0 +- 1.4 x 1e-3); the
+cells next to known occupied ones are often occupied (85 % at d = 1) but
+have V 0.06-0.14, so contacts there hardly move the GP. A contact value
+``lambda q`` for cells under P(occ) 0.55 with that q: lambda 3: 77 / 278 /
+531, 104 / 372 / 567; 10: 77 / 425 / 722, 129 / 543 / -; 30 worse (it
+bought contacts next to known objects); ``lambda q V``, lambda 30: 91 /
+310 / 535, 109 / 413 / 590.
 """
 
 from __future__ import annotations
@@ -136,7 +200,7 @@ _Q_MAX = 1.0 - 1e-9
 
 
 def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
-              min_var: float = 0.0) -> np.ndarray:
+              min_var: float = 0.0, along: bool = True) -> np.ndarray:
     """Expected integrated-variance reduction over the unknown set from measuring each cell (module docstring).
 
     Args:
@@ -145,6 +209,8 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
         length_scale: SE length scale l of the GP, in cells.
         noise_var: the GP's noise variance (its diagonal term).
         min_var: cells with variance at or below this do not update the GP.
+        along: True: the share of one cell of a straight sweep (the neighbour
+            term divided by ``s1``); False: a lone measurement (the whole disk).
 
     Returns:
         float [rows, cols], 0 on known cells.
@@ -154,9 +220,19 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
     k = np.arange(-int(np.ceil(4 * sigma)), int(np.ceil(4 * sigma)) + 1)
     s1 = np.exp(-(k / length_scale) ** 2).sum()
     # normalised filter * s1^2 = sum_j rho^2 V_j; divided by s1 for the overlap along a sweep
-    spread = s1 * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
+    spread = (s1 if along else s1 ** 2) * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
     a = np.where(v > min_var, v / (v + noise_var), 0.0)
     return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
+
+
+def node_weights(variance: np.ndarray, reach: np.ndarray, floor: float) -> np.ndarray:
+    """Roadmap sampling weight per cell: ``V + floor * mean(V over reach)`` (module docstring, roadmap).
+
+    ``floor = 0`` gives the variance alone (clipped at 0), as U1-U3 sample.
+    """
+    v = np.clip(np.asarray(variance, dtype=float), 0.0, None)
+    reach = np.asarray(reach, bool)
+    return v + floor * (float(v[reach].mean()) if reach.any() else 0.0)
 
 
 def calibrated_occupancy(probability: np.ndarray, variance: np.ndarray, prior_occ: float) -> np.ndarray:
@@ -265,13 +341,15 @@ class InfoGainPlanner:
         length_scale: SE length scale of the GP, in cells (GpConfig's default 4).
         noise_var: the GP's noise variance (GpConfig's default 0.05).
         min_var: variance at or below which a measured cell does not join the GP.
-        n_samples: PRM nodes, drawn in proportion to variance.
+        n_samples: PRM nodes (PlannerConfig.ig_n_samples, 200), drawn by :func:`node_weights`.
         connect_radius: PRM edge radius in cells.
         sweep_length: longest straight sweep from the start, in cells.
         plan_cost: fixed cost of a plan, in measurements.
         prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
         given_previous: stopping probability of a path cell given the cell before it found free
             (:func:`occupancy_after_free`); False: the GP's marginal P(occ).
+        node_floor: PRM nodes are drawn in proportion to ``V + node_floor * mean(V)`` (:func:`node_weights`).
+        route_below: PRM edges avoid unknown cells whose P(contact) is above this (1: none avoided).
     """
 
     name = "ig"
@@ -279,15 +357,18 @@ class InfoGainPlanner:
     needs_probability = True
 
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
-                 n_samples: int = 150, connect_radius: float = 10.0, sweep_length: int = 25,
-                 plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True):
+                 n_samples: int = 200, connect_radius: float = 10.0, sweep_length: int = 25,
+                 plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
+                 node_floor: float = 1.0, route_below: float = 1.0):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
                              ("connect_radius", connect_radius, connect_radius >= 1.0),
                              ("ig_sweep_length", sweep_length, int(sweep_length) >= 1),
                              ("ig_plan_cost", plan_cost, plan_cost >= 0),
-                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0)):
+                             ("ig_prior_occ", prior_occ, 0.0 < prior_occ < 1.0),
+                             ("ig_node_floor", node_floor, node_floor >= 0),
+                             ("ig_route_below", route_below, 0.0 < route_below <= 1.0)):
             if not ok:
                 raise ScenexError(f"{field} out of range, got {v!r}")
         self.length_scale, self.noise_var, self.min_var = float(length_scale), float(noise_var), float(min_var)
@@ -295,6 +376,7 @@ class InfoGainPlanner:
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
         self.prior_occ = float(prior_occ)
         self.given_previous = bool(given_previous)
+        self.node_floor, self.route_below = float(node_floor), float(route_below)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
 
@@ -321,13 +403,17 @@ class InfoGainPlanner:
         if not targets.any():
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
-        gain = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var)
+        own = np.where(unknown, np.clip(variance, 0.0, None), 0.0)
+        # neighbour terms: per cell of a sweep, and of a lone measurement (the first cell of a run)
+        strip = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var) - own
+        disk = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var, along=False) - own
         left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         pair = self.given_previous and probability is not None
 
         def terms(cells, prev):
             """Gain and log-survival of each path cell given the cell before it."""
-            g = gain[cells[:, 0], cells[:, 1]] * left[prev[:, 0], prev[:, 1]]
+            r, c, lp = cells[:, 0], cells[:, 1], left[prev[:, 0], prev[:, 1]]
+            g = own[r, c] * lp + np.where(lp < 1.0, strip[r, c], disk[r, c])
             if pair:
                 qc = occupancy_after_free(probability, variance, unknown, cells, prev, self.length_scale,
                                           self.noise_var, self.min_var)
@@ -354,7 +440,11 @@ class InfoGainPlanner:
             if score[k] > best[0]:
                 best = (float(score[k]), cells[: k + 1])
         # every prefix of every PRM tree path
-        rm = build_roadmap(start, free, reach, targets, variance, self.n_samples, self.connect_radius, rng)
+        # nodes also in known space; edges off cells likely to end the path only if route_below < 1 (module docstring)
+        edge_free = free & ~(q > self.route_below)
+        edge_free[start] = True
+        rm = build_roadmap(start, edge_free, reach, targets, node_weights(variance, reach, self.node_floor),
+                           self.n_samples, self.connect_radius, rng)
         self.last_roadmap = rm
         child, parent, idx, off = _tree_edges(rm)
         if idx.size:

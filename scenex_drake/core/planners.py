@@ -65,8 +65,9 @@ class PlannerConfig:
             path length (Eq. 9), 0 < alpha < 1; 0.5 weighs them equally.
         delta: U3 discount per measurement (Eq. 10), 0 < delta < 1; 0.9 halves
             a cell's weight about every 6.6 cells.
-        n_samples: PRM nodes drawn in proportion to predictive variance (150:
-            about one node per 33 cells of a 70x70 grid, ~5.7 cells apart).
+        n_samples: U1-U3's PRM nodes (``ig``: ``ig_n_samples``), drawn in
+            proportion to predictive variance (150: about one node per 33
+            cells of a 70x70 grid, ~5.7 cells apart).
         connect_radius: PRM edge radius in cells (10: ~10 neighbours per node
             at the default density).
         random_walk_length: steps of one random-walk path.
@@ -91,6 +92,18 @@ class PlannerConfig:
             from the GP updated for the cell before it found free
             (``occupancy_after_free``), as the path only gets there then; False:
             the GP's marginal P(occ).
+        ig_n_samples: ``ig``'s PRM nodes (200; ``n_samples`` is U1-U3's): with
+            its paths' finer scoring more candidates paid on the tuning seeds
+            (150 -> 200: 8 / 5 % fewer touches to GP AUC 0.95), at about 1.2x
+            the plan time.
+        ig_node_floor: ``ig`` draws its roadmap nodes in proportion to the variance
+            plus this times the mean variance of the reachable cells, so that
+            nodes also fall in known space and the roadmap spans it (1; 0: by
+            variance alone, as U1-U3; see core/infogain.py).
+        ig_route_below: ``ig``'s roadmap edges avoid unknown cells whose chance
+            to stop the path is above this (1: none avoided, the default; 0.5
+            helped on the synthetic tuning seeds' crossings but doubled the
+            touches to 0.95 on the user maps; see core/infogain.py).
     """
 
     strategy: str = "stc"
@@ -108,6 +121,9 @@ class PlannerConfig:
     ig_plan_cost: float = 3.0
     ig_prior_occ: float = 0.05
     ig_given_previous: bool = True
+    ig_n_samples: int = 200
+    ig_node_floor: float = 1.0
+    ig_route_below: float = 1.0
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
@@ -119,13 +135,13 @@ class PlannerConfig:
                 raise ScenexError(f"{field} must be a finite number, got {value!r}")
 
         for f in ("alpha", "delta", "connect_radius", "random_unknown_weight", "ig_length_scale", "ig_noise_var",
-                  "ig_min_var", "ig_plan_cost", "ig_prior_occ"):
+                  "ig_min_var", "ig_plan_cost", "ig_prior_occ", "ig_node_floor", "ig_route_below"):
             number(f, getattr(self, f))
         if not 0.0 < self.alpha < 1.0:
             raise ScenexError(f"alpha must lie strictly between 0 and 1 (Eq. 9), got {self.alpha!r}")
         if not 0.0 < self.delta < 1.0:
             raise ScenexError(f"delta must lie strictly between 0 and 1 (Eq. 10), got {self.delta!r}")
-        for f in ("n_samples", "random_walk_length", "ig_sweep_length"):
+        for f in ("n_samples", "random_walk_length", "ig_sweep_length", "ig_n_samples"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ScenexError(f"{f} must be a positive integer, got {v!r}")
@@ -138,11 +154,13 @@ class PlannerConfig:
         for f in ("ig_length_scale", "ig_noise_var"):
             if not getattr(self, f) > 0:
                 raise ScenexError(f"{f} must be > 0, got {getattr(self, f)!r}")
-        for f in ("ig_min_var", "ig_plan_cost"):
+        for f in ("ig_min_var", "ig_plan_cost", "ig_node_floor"):
             if not getattr(self, f) >= 0:
                 raise ScenexError(f"{f} must be >= 0, got {getattr(self, f)!r}")
         if not 0.0 < self.ig_prior_occ < 1.0:
             raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
+        if not 0.0 < self.ig_route_below <= 1.0:
+            raise ScenexError(f"ig_route_below must lie in (0, 1], got {self.ig_route_below!r}")
         if not isinstance(self.ig_given_previous, (bool, np.bool_)):
             raise ScenexError(f"ig_given_previous must be true or false, got {self.ig_given_previous!r}")
 
@@ -220,9 +238,10 @@ REGISTRY: dict[str, Strategy] = {
     "random": Strategy("random walk", "tab:gray", lambda c: RandomWalkPlanner(c.random_walk_length,
                                                                              c.random_unknown_weight)),
     "ig": Strategy("IG (information per travel, stops at contact)", "tab:purple",
-                   lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.n_samples,
+                   lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.ig_n_samples,
                                              c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
-                                             c.ig_prior_occ, c.ig_given_previous)),
+                                             c.ig_prior_occ, c.ig_given_previous, c.ig_node_floor,
+                                             c.ig_route_below)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
