@@ -101,7 +101,9 @@ def main(argv=None) -> int:
         ratio("forest prim/scipy", map_name, tp / ts)
         for strategy in ("u1", "u2", "u3", "ig"):
             for n in n_samples:
-                planner = make_planner(PlannerConfig(strategy=strategy, n_samples=n))
+                # ig has its own roadmap size (ig_n_samples); vary that one for it
+                size = {"ig_n_samples": n} if strategy == "ig" else {"n_samples": n}
+                planner = make_planner(PlannerConfig(strategy=strategy, **size))
                 seeds = iter(range(10 ** 9))
                 path = planner.plan(start, unknown, blocked, var, np.random.default_rng(args.seed))
                 n_edges = len(planner.last_roadmap.edges)

@@ -253,7 +253,7 @@ def test_ig_plugs_into_the_drake_loops_session_as_the_planner_system_calls_it():
     assert _valid(path, (0, 0), ~reachable) and session.path_len == len(path) and not session.done
 
 
-def _exact_sweep_reduction(length, shape=(41, 80), l=4.0, noise=0.05, min_var=0.2):
+def _exact_sweep_reduction(length, shape=(41, 80), ell=4.0, noise=0.05, min_var=0.2):
     """Integrated variance removed from the unknown set by a straight sweep of ``length`` cells, by the exact GP.
 
     SE kernel (signal variance 1), every cell unknown at the start; a measured cell joins the GP only when its
@@ -269,8 +269,8 @@ def _exact_sweep_reduction(length, shape=(41, 80), l=4.0, noise=0.05, min_var=0.
         if var[n] > min_var:
             train.append(x[n])
             t = np.array(train)
-            k_tt = np.exp(-((t[:, None] - t[None]) ** 2).sum(-1) / (2 * l * l)) + noise * np.eye(len(t))
-            k_xt = np.exp(-((x[:, None] - t[None]) ** 2).sum(-1) / (2 * l * l))
+            k_tt = np.exp(-((t[:, None] - t[None]) ** 2).sum(-1) / (2 * ell * ell)) + noise * np.eye(len(t))
+            k_xt = np.exp(-((x[:, None] - t[None]) ** 2).sum(-1) / (2 * ell * ell))
             var = 1.0 - np.einsum("ij,ji->i", k_xt, np.linalg.solve(k_tt, k_xt.T))
     return total0 - (var * unknown).sum()
 
