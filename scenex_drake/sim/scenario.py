@@ -215,7 +215,8 @@ class ExplorationConfig:
         alpha: U2 weight of the predictive variance against the path length
             (Eq. 9), in (0, 1); see core.planners.PlannerConfig.
         delta: discount of U3 in (0, 1].
-        n_samples: PRM samples.
+        n_samples: PRM samples of U1-U3 (``ig`` keeps its own roadmap size,
+            core.planners.PlannerConfig.ig_n_samples).
         seed: seed of the PRM sampling and the GP's training-cell draws; None
             (the default) = derived from the scenario's ``random_seed``.
         gp_length_scale: squared-exponential length scale (m).

@@ -233,9 +233,9 @@ class ExplorationPlanner(LeafSystem):
         # stopped by a contact on the way to a cell it does not measure (back to its own cell
         # after a contact): nobody takes that as a measurement, so it ends the move after a while.
         # Not while the finger is being put down (a probe, a hop): that stop becomes BLOCKED or
-        # TORQUE_CONTACT within the controller's grace, and the descent alone can outlast the
-        # timeout (seed 3 of the random tables: two probes re-planned mid-stop, hopping to each
-        # other for ever)
+        # TORQUE_CONTACT within the controller's grace, and the age, counted from the target,
+        # can pass the timeout during the descent alone (re-planned mid-stop, two probes
+        # hopped to each other for ever)
         stuck = about and ctrl.status == MotionStatus.STOPPED and x.placed and x.age >= self._timeout
         # where the contact was: the joint torques' estimate, else the fired taxels' centroid
         located = self._charged_cell(ctrl.p_WC, x.yaw, ctrl.n_WC) if about else None
