@@ -57,3 +57,5 @@ grid:
   fine_factor: 3
 exploration:
   strategy: stc
+  # the links keep 1 cm from the segmented objects (planning.clearance)
+  link_clearance: 0.01

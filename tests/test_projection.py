@@ -24,6 +24,7 @@ from scenex_drake.vision.projection import (
     remove_outliers,
     unpack_grid,
     view_evidence,
+    view_heights,
 )
 from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 
@@ -191,6 +192,39 @@ def test_grid_projection_system_adds_one_update_per_view():
     project_view(ref, view, on_box, np.eye(4), INTR)
     assert np.allclose(sys.GetOutputPort("vision_grid").Eval(ctx), np.r_[pack_grid(ref), 1.0])
     assert sys.GetOutputPort("view_count").Eval(ctx)[0] == 2
+
+
+def test_height_map_is_the_box_top_and_clears_where_the_table_is_seen():
+    """The 20 cm box's cells get its height (the top face is seen from above), nothing
+    else does; in the system a later view that sees the table there clears it."""
+    view, on_box = _ray_cast_view()
+    h = view_heights(view, on_box, np.eye(4), VIEW_SPEC)
+    xy = VIEW_SPEC.cell_centers().reshape(VIEW_SPEC.rows, VIEW_SPEC.cols, 2)
+    inner = (np.abs(xy[..., 0] - 0.10) < 0.045) & (np.abs(xy[..., 1]) < 0.045)
+    print(f"box cells {inner.sum()}: heights {h[inner].min():.3f}..{h[inner].max():.3f} m; elsewhere max "
+          f"{h[~inner].max():.3f} m in {(h[~inner] > 0).sum()} cells")
+    assert np.all(np.abs(h[inner] - 0.20) < 0.005)
+    # the box's faces lie on cell edges: the ring of cells around it may hold them, nothing beyond
+    ring = (np.abs(xy[..., 0] - 0.10) < 0.06) & (np.abs(xy[..., 1]) < 0.06)
+    assert not h[~ring].any() and h[ring].max() <= 0.2 + 1e-9
+    assert not view_heights(view, None, np.eye(4), VIEW_SPEC).any()
+    # only the segmented points: the same view with no figure pixels gives no heights
+    assert not view_heights(view, np.zeros_like(on_box), np.eye(4), VIEW_SPEC).any()
+
+    coarse = GridSpec((20, 30), 0.02, VIEW_SPEC.origin)
+    sys = GridProjection(coarse, 2, np.eye(4), INTR)
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("stereo_view").FixValue(ctx, view)
+    sys.GetInputPort("label_image").FixValue(ctx, np.where(on_box, seg.FIGURE, seg.UNSEEN).astype(np.int8))
+    force_discrete_update(sys, ctx)
+    out = np.asarray(sys.GetOutputPort("object_heights").Eval(ctx)).reshape(VIEW_SPEC.shape)
+    assert np.allclose(out, h)
+    moved, _ = _ray_cast_view(box=(0.05, 0.15, -0.05, 0.05, 0.0, 0.0))  # the box gone: table there
+    sys.GetInputPort("stereo_view").FixValue(ctx, moved)
+    sys.GetInputPort("label_image").FixValue(ctx, np.full(on_box.shape, seg.UNSEEN, np.int8))
+    force_discrete_update(sys, ctx)
+    out = np.asarray(sys.GetOutputPort("object_heights").Eval(ctx)).reshape(VIEW_SPEC.shape)
+    assert not out[inner].any()
 
 
 def test_cloud_aggregator_merges_thins_and_cleans():

@@ -188,3 +188,28 @@ def test_periodic_segmentation_follows_the_stereo_sample(scene):
     assert segm.GetOutputPort("segment_count").Eval(sctx)[0] == 1
     labels = segm.GetOutputPort("label_image").Eval(sctx)
     assert _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name]) >= 0.8
+
+
+def test_a_tall_box_filling_the_fovea_is_the_figure_when_the_table_is_the_support():
+    """A 25 cm box seen from 0.6 m, fixated at mid-height: its front face holds more of the
+    foveal window than the table, so the plane with the most points is the box (which then
+    is "surface" and nothing is segmented). With the table's known height as the support
+    prior the initial plane is the table and the box is the figure."""
+    from _vision_scene import TABLE_TOP, SceneObject
+
+    box = SceneObject("tall_box", "box", (0.05, 0.08, 0.25), (0.55, 0.0), (0.9, 0.6, 0.1, 1.0))
+    sc = build_scene([(np.array([0.0, 0.0, 0.45]), (0.55, 0.0, 0.12))], objects=(box,))
+    v = sc.views[0]
+    sv = stereo_view(v.left, v.right, sc.intrinsics, sc.baseline, v.X_WC)
+    fix = seg.fixation_pixel(v.target, v.X_WC, sc.intrinsics)
+    truth = v.label == sc.labels["tall_box"]
+    support = np.abs(sv.p_W[..., 2] - TABLE_TOP) <= 0.01
+    with_support = seg.segment(v.left, sv.disparity, sc.intrinsics, sc.baseline, fix, support=support)
+    iou = _iou(with_support.labels == seg.FIGURE, truth)
+    try:
+        plain = seg.segment(v.left, sv.disparity, sc.intrinsics, sc.baseline, fix)
+        iou_plain = _iou(plain.labels == seg.FIGURE, truth)
+    except ScenexError:
+        iou_plain = 0.0
+    print(f"tall box IoU: {iou:.3f} with the table as support, {iou_plain:.3f} with the largest plane")
+    assert iou >= 0.8 and iou_plain < 0.5

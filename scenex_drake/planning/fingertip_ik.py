@@ -42,6 +42,9 @@ from pydrake.solvers import Solve
 
 from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, within_reach, wrap_angle
 
+#: a target this close (m) to the fingertip is where the tip already is: no move
+AT_TARGET_DISTANCE = 0.002
+
 
 def finger_down_rotation(yaw: float) -> RotationMatrix:
     """R_WF of the fingertip frame F (+z out of the tip, +x = pad normal) with
@@ -126,6 +129,39 @@ class FingertipIk:
         self.q_nominal = np.clip(np.asarray(q_nominal, dtype=float) if q_nominal is not None
                                  else np.zeros(len(self.arm_joints)), self.q_lower_ik, self.q_upper_ik)
         self.nominal_weight = float(nominal_weight)
+        self.clearance = None
+        self._sphere_bodies: list = []
+
+    def set_clearance(self, clearance) -> None:
+        """Checks every planned move against ``clearance`` (a ``planning.clearance.Clearance``
+        whose bodies are named on this plant; None: no check)."""
+        self.clearance = clearance
+        self._sphere_bodies = [] if clearance is None else [
+            self.plant.GetBodyByName(name) for name in clearance.spheres.bodies]
+
+    def sphere_centers(self, q_arm) -> np.ndarray:
+        """World centres (k, 3) of the clearance spheres at the arm posture ``q_arm``."""
+        self.plant.SetPositions(self.context, self._full_q(q_arm))
+        out = []
+        for body, p_B in zip(self._sphere_bodies, self.clearance.spheres.centers):
+            X = self.plant.EvalBodyPoseInWorld(self.context, body)
+            out.append(p_B @ X.rotation().matrix().T + X.translation())
+        return np.vstack(out) if out else np.zeros((0, 3))
+
+    def collision(self, phases) -> str:
+        """Why the move ``phases`` (plan_move's) would take a link too near a seen object; "" if it
+        would not (or there is no clearance check)."""
+        c = self.clearance
+        if c is None or c.points.shape[0] == 0 or not phases:
+            return ""
+        qs = np.vstack([p[0] for p in phases])
+        hit = c.first_hit([self.sphere_centers(q) for q in qs])
+        if hit is None:
+            return ""
+        w, b, gap = hit
+        tip = self.fingertip_pose(qs[w]).translation()
+        return (f"collision: {c.spheres.bodies[b]} would come within {max(gap, 0.0) * 1e3:.0f} mm "
+                f"(< {c.margin * 1e3:.0f} mm) of a seen object, with the fingertip at {np.round(tip, 3).tolist()}")
 
     @classmethod
     def on_plant(cls, plant, fingertip_frame: str, arm_joints, base_frame: str, q_nominal=None,
@@ -242,6 +278,8 @@ class FingertipIk:
         Returns:
             (ok, phases, reason); each phase is (qs (m x n), tip points
             (m x 3)), starting at the previous phase's end (the first at q_now).
+            No phases when the tip is already at ``p_WF`` (within
+            ``AT_TARGET_DISTANCE``, whatever the yaw) and no approach is asked.
         """
         p_WF = np.asarray(p_WF, dtype=float).ravel()
         q_now = np.clip(np.asarray(q_now, dtype=float).ravel(), self.q_lower_ik, self.q_upper_ik)
@@ -251,10 +289,24 @@ class FingertipIk:
         if not ok:
             return False, [], f"out of reach: {dist:.3f} m from the arm's base > {self.reach_radius:.3f} m"
         p0, yaw0 = self.fingertip_pose(q_now).translation(), self.pad_yaw(q_now)
+        if approach_z is None and float(np.linalg.norm(p0 - p_WF)) <= AT_TARGET_DISTANCE:
+            # already there: no phases. The pads' yaw matters for a sweep into a cell, not for
+            # staying in one, and a turn in place asked for nothing can be the one move that
+            # sweeps the hand through an object (the cell then counted as unreachable)
+            return True, [], ""
 
         def phase(q_from, qs, poses):
             return (np.vstack([q_from, *qs]), np.vstack([self.fingertip_pose(q_from).translation(),
                                                          *[p for p, _ in poses]]))
+
+        hits = []
+
+        def clear(phases) -> bool:
+            """True when no link comes too near a seen object on the way (planning.clearance)."""
+            why = self.collision(phases)
+            if why:
+                hits.append(why)
+            return not why
 
         over = math.hypot(p0[0] - p_WF[0], p0[1] - p_WF[1]) < 0.02
         if approach_z is not None and (p0[2] > p_WF[2] + 0.005 or not over):
@@ -262,7 +314,9 @@ class FingertipIk:
             z_top = p0[2] if over else max(float(approach_z), p0[2])
             ok, phases = self._plan_from_above(q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
             if ok:
-                return True, [phase(q_from, qs, poses) for q_from, qs, poses in phases], ""
+                phases = [phase(q_from, qs, poses) for q_from, qs, poses in phases]
+                if clear(phases):
+                    return True, phases, ""
         if abs(p0[2] - p_WF[2]) > max(2.0 * self.position_tolerance, 1e-3):
             # off the sweep height (the start pose, or stopped in a lifted phase): first
             # straight up or down where the tip is, so the move into the target stays level
@@ -272,7 +326,11 @@ class FingertipIk:
             if not okv:
                 return False, [], reason
             ok, phases, reason = self.plan_move(q_vertical[-1], p_WF, yaw, lift_height, max_step, max_yaw_step)
-            return ok, ([phase(q_now, q_vertical, vertical)] + phases if ok else []), reason
+            if ok:
+                phases = [phase(q_now, q_vertical, vertical)] + phases
+                if clear(phases):
+                    return True, phases, ""
+            return False, [], (hits[0] if hits else reason)
 
         # 1. turn in place (the short way, else the long way round), then slide
         reason = ""
@@ -282,8 +340,9 @@ class FingertipIk:
             if ok1:
                 slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
                 ok2, q_slide, reason = self.solve_chain(q_turn[-1], slide)
-                if ok2:
-                    return True, [phase(q_now, q_turn, turn), phase(q_turn[-1], q_slide, slide)], ""
+                phases = [phase(q_now, q_turn, turn), phase(q_turn[-1], q_slide, slide)] if ok2 else []
+                if ok2 and clear(phases):
+                    return True, phases, ""
             if abs(wrap_angle(yaw - yaw0)) < 1e-9:
                 break
         # 2. the same turn lifted by lift_height (clear of the objects): rise,
@@ -299,14 +358,15 @@ class FingertipIk:
                 ok3, q_lower, _ = self.solve_chain(q_turn[-1], lower) if ok2 else (False, [], "")
                 slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
                 ok4, q_slide, _ = self.solve_chain(q_lower[-1], slide) if ok3 else (False, [], "")
-                if ok4:
-                    return True, [phase(q_now, q_rise, rise), phase(q_rise[-1], q_turn, turn),
-                                  phase(q_turn[-1], q_lower, lower), phase(q_lower[-1], q_slide, slide)], ""
+                phases = [phase(q_now, q_rise, rise), phase(q_rise[-1], q_turn, turn),
+                          phase(q_turn[-1], q_lower, lower), phase(q_lower[-1], q_slide, slide)] if ok4 else []
+                if ok4 and clear(phases):
+                    return True, phases, ""
         # 3. a global IK at the target, its slide and lift planned backwards from
         # there; the one joint-space move (the tip leaves the line) is made lifted
         res = self.solve(p_WF, yaw, q_now)
         if not res.ok:
-            return False, [], res.reason
+            return False, [], hits[0] if hits else res.reason
         back = cartesian_waypoints(p_WF, yaw, p0, yaw, max_step, max_yaw_step)
         okb, q_back, reason = self.solve_chain(res.q, back)
         if okb and ok1:
@@ -321,11 +381,12 @@ class FingertipIk:
                 k = min(40, max(2, math.ceil(float(np.max(np.abs(q_b - q_a))) / 0.05)))
                 q_joint = [q_a + (i / k) * (q_b - q_a) for i in range(1, k + 1)]
                 joint = [(self.fingertip_pose(q).translation(), yaw) for q in q_joint]
-                return True, [phase(q_now, q_rise, rise),
-                              phase(q_a, q_joint, joint),
-                              phase(q_lift[-1], q_lift[-2::-1] + [q_back[-1]], lower),
-                              phase(q_back[-1], slide_qs, slide)], ""
-        return False, [], reason or "no lifted re-configuration reaches the target's slide"
+                phases = [phase(q_now, q_rise, rise), phase(q_a, q_joint, joint),
+                          phase(q_lift[-1], q_lift[-2::-1] + [q_back[-1]], lower),
+                          phase(q_back[-1], slide_qs, slide)]
+                if clear(phases):
+                    return True, phases, ""
+        return False, [], hits[0] if hits else (reason or "no lifted re-configuration reaches the target's slide")
 
     def _plan_from_above(self, q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step):
         """(ok, [(q_from, qs, poses)]) of rise to ``z_top``, across (turning to

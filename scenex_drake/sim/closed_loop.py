@@ -22,6 +22,7 @@ axis-aligned: ``table.yaw == 0``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,7 @@ from pydrake.systems.framework import DiagramBuilder
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.planners import make_planner
 from scenex_drake.errors import ScenexError
+from scenex_drake.planning.clearance import Clearance, link_spheres
 from scenex_drake.sim import models as M
 from scenex_drake.sim.params import fingertip_ik, gp_config, planner_config, vision_params, world_grid_spec
 from scenex_drake.sim.station import Station, build_station
@@ -117,13 +119,24 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     builder.Connect(planner.GetOutputPort("relook_request"), vision.sequencer.GetInputPort("relook_request"))
 
     ik = fingertip_ik(arm, scenario, ik_ctx)
+    height_grid = None
+    if e.link_clearance > 0:
+        # the links keep clear of what the head saw; the exploring fingertip may touch
+        spheres = link_spheres(station.plant, station.scene_graph.model_inspector(), [station.iiwa, station.hand],
+                               exclude=M.SENSING_BODIES)
+        fine_T = scenario.grid.fine_spec()
+        ik.set_clearance(Clearance(spheres, e.link_clearance, slack=fine_T.resolution / math.sqrt(2.0)))
+        height_grid = (fine_T, scenario.X_WT())
     # a reflex stop holds while the pad detector can confirm the contact (its frames in a row,
     # plus one for the sampling) and waits a little longer than that for it before it is "blocked"
     retreat_delay = (t.consecutive_frames + 1) / t.sample_rate
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
                                                  block_distance=e.block_distance,
                                                  approach_z=scenario.table.height + e.approach_height,
-                                                 retreat_delay=retreat_delay, grace=max(0.05, retreat_delay + 0.02)))
+                                                 retreat_delay=retreat_delay, grace=max(0.05, retreat_delay + 0.02),
+                                                 height_grid=height_grid))
+    if height_grid is not None:
+        builder.Connect(vision.projection.GetOutputPort("object_heights"), ctrl.GetInputPort("object_heights"))
     builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))
     builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))

@@ -69,6 +69,9 @@ HAND_ACTUATED_JOINTS = ("f1_base", "f1_proximal_joint", "f1_distal_joint",
                         "f2_proximal_joint", "f2_distal_joint",
                         "f3_proximal_joint", "f3_distal_joint")
 PAD_BODIES = tuple(f"{f}_{seg}_pad" for f in FINGERS for seg in ("proximal", "distal"))
+#: the exploring finger's distal link and pad: they measure by touching, so the links'
+#: clearance from seen objects (planning.clearance) leaves them out
+SENSING_BODIES = (f"{EXPLORING_FINGER}_distal", f"{EXPLORING_FINGER}_distal_pad")
 TAXEL_PITCH = 0.0034  # m
 HEAD_BASE_FRAME = "head_base"
 HEAD_JOINTS = ("head_pan", "head_tilt")

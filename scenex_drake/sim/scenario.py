@@ -242,7 +242,13 @@ class ExplorationConfig:
             crosses from the start posture to its first cell (and hops), to be
             above every object (the random tables' are at most 0.14 m), before
             it is lowered into that cell (which vision saw free); must exceed
-            ``fingertip_height``.
+            ``fingertip_height``; raised over the tallest object the head saw.
+        link_clearance: the arm's links and the hand (all but the exploring
+            finger's distal link) keep this far (m) from the segmented objects
+            the head saw on the table (planning.clearance); a target no move
+            reaches that way is unreachable. 0 (the default, until the
+            demo and the random tables are measured with it) = no check;
+            ``diagrams/tabletop_hard.yaml`` sets 0.01.
     """
 
     strategy: str = "stc"
@@ -261,6 +267,7 @@ class ExplorationConfig:
     joint_speed_fraction: float = 0.5
     block_distance: float = 0.01
     approach_height: float = 0.20
+    link_clearance: float = 0.0
 
 
 @dataclass

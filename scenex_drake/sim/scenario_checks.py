@@ -331,6 +331,8 @@ def validate(sc) -> None:
     _need(e.block_distance == 0 or e.block_distance >= 0.005,
           "exploration.block_distance must be 0 (off) or >= 0.005 m (the fingertip lags up to ~2 mm "
           f"in free motion), got {e.block_distance}")
+    _need(0 <= e.link_clearance <= 0.1,
+          f"exploration.link_clearance must be in [0, 0.1] m (0 = no check), got {e.link_clearance}")
     _need(e.approach_height > e.fingertip_height,
           f"exploration.approach_height must exceed fingertip_height = {e.fingertip_height} m, "
           f"got {e.approach_height}")

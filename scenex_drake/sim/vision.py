@@ -70,7 +70,7 @@ def add_vision(builder: DiagramBuilder, station, scenario, params: VisionParams 
                                            excluded_labels=hidden))
     # half a period later, so each segmentation sees the stereo sample just taken
     segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, period=period,
-                                          offset=0.5 * period if period else 0.0))
+                                          offset=0.5 * period if period else 0.0, support_z=scenario.table.height))
     agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))
     g = scenario.grid
     proj = builder.AddSystem(GridProjection(g.coarse_spec(), g.fine_factor, scenario.X_WT(), intr, params.projection))

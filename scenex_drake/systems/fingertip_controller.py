@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.errors import ScenexError
+from scenex_drake.planning.clearance import column_points
 from scenex_drake.planning.fingertip_ik import FingertipIk
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
@@ -29,6 +30,9 @@ from scenex_drake.systems.messages import (
 #: how far from the fingertip's axis (m) a contact located by the joint torques is put:
 #: the finger's half-width (15 mm) and a little
 LOCATE_DISTANCE = 0.02
+
+#: a move from above crosses at least this high (m) over the tallest column the head saw
+APPROACH_CLEARANCE = 0.03
 
 #: after a reflex stop the fingertip backs off this far (m) the way it came ...
 RETREAT_DISTANCE = 0.008
@@ -66,6 +70,11 @@ class FingertipController(LeafSystem):
             external joint torques (optional).
         torque_external: BasicVector(n_arm), the external joint torques (N m;
             optional), to tell where a contact the pads missed was.
+        object_heights: BasicVector(N_fine) (only with ``height_grid``;
+            optional): the head's height map of what stands on the table (m,
+            GridProjection's). Every move is planned with the links clear of
+            it (``ik.clearance``, planning.clearance), and the crossing
+            height of a move from above stays over its tallest column.
 
     The arm does not move before every connected contact sensor is
     calibrated. The reflex: a contact that starts during a move (a new confirmed pad
@@ -100,7 +109,7 @@ class FingertipController(LeafSystem):
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
                  block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
                  transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0,
-                 approach_z: float | None = None, retreat_delay: float = 0.03):
+                 approach_z: float | None = None, retreat_delay: float = 0.03, height_grid=None):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -126,6 +135,9 @@ class FingertipController(LeafSystem):
                 that the pads, slower to confirm than the joint torques, get to
                 feel what stopped the arm (the frames their detector needs);
                 0 = back off at once.
+            height_grid: (fine GridSpec in the table frame, X_WT (4x4)) of the
+                ``object_heights`` input, declared only then; needs
+                ``ik.clearance``.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -159,6 +171,11 @@ class FingertipController(LeafSystem):
         self._haptic_in = self.DeclareAbstractInputPort("haptic", abstract_port_model(HapticReading()))
         self._collision_in = self.DeclareAbstractInputPort("collision", abstract_port_model(HapticReading()))
         self._tau_in = self.DeclareVectorInputPort("torque_external", n)
+        self._heights_in, self._height_grid = None, height_grid
+        if height_grid is not None:
+            if ik.clearance is None:
+                raise ScenexError("fingertip controller: height_grid needs an IK with a clearance check")
+            self._heights_in = self.DeclareVectorInputPort("object_heights", height_grid[0].size)
         self._state = self.DeclareAbstractState(abstract_port_model(_State()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
@@ -247,12 +264,18 @@ class FingertipController(LeafSystem):
             return self._set(state, replace(x, report=ControllerStatus(status, target)))
         # a stopped or deflected arm starts its next move from where it is
         q_now = q_meas if lag > self._tol else q_cmd
+        approach_z = self._approach_z
+        if self._heights_in is not None and self._heights_in.HasValue(context):
+            approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
         try:
             ok, phases, reason = self.ik.plan_move(q_now, np.asarray(target.p_WF), target.yaw, self._lift,
-                                                   approach_z=self._approach_z if target.approach else None)
+                                                   approach_z=approach_z if target.approach else None)
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
-        if ok:
+        if ok and not phases:  # already there
+            new_ref = JointReference.hold(q_now, t)
+            report = ControllerStatus(MotionStatus.MOVING, target)
+        elif ok:
             new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
                                             self._transit, self._transit_tip)
             report = ControllerStatus(MotionStatus.MOVING, target)
@@ -260,6 +283,17 @@ class FingertipController(LeafSystem):
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts))
+
+    def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
+        """Hands the height map to the IK's clearance check (rebuilt only when it changed); the
+        crossing height of a move from above, raised over the tallest column seen."""
+        spec, X_WT = self._height_grid
+        h = heights.reshape(spec.shape)
+        self.ik.clearance.set_points(column_points(h, spec.origin, spec.resolution, X_WT), key=h.tobytes())
+        if approach_z is None or not h.size:
+            return approach_z
+        top = float(np.asarray(X_WT)[2, 3]) + float(h.max())
+        return max(approach_z, top + APPROACH_CLEARANCE)
 
     def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float) -> JointReference:
         """The reference after a reflex stop at ``q_raw`` at time ``t``: hold until

@@ -8,7 +8,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from scenex_drake.core.grid import CoarseFromFine, GridSpec, OccupancyGrid, TwoLevelGrid
 from scenex_drake.vision import segmentation as seg
-from scenex_drake.vision.projection import ProjectionParams, pack_grid, project_view
+from scenex_drake.vision.projection import ProjectionParams, pack_grid, project_view, view_heights
 from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
 
 
@@ -38,6 +38,12 @@ class GridProjection(LeafSystem):
             evidence, occupied mask (0/1), empty mask (0/1), and the number of
             that view (``view_count`` when it was projected; 0 = none): what
             a re-look during touch gives the GridEstimator.
+        object_heights: BasicVector(N_fine): per fine cell (row-major), the
+            top (m above the table) of the segmented objects the views saw
+            above it: each view raises a cell to its object's highest point
+            there and clears the cells where it sees the table (an object
+            that moved away); 0 = nothing seen. What the arm keeps its links
+            clear of.
 
     With ``triggered`` = (period, offset), every ``period`` s a view is
     projected when the input ``segment_count`` (BasicVector(1), the
@@ -67,6 +73,7 @@ class GridProjection(LeafSystem):
         self._grid = self.DeclareDiscreteState(np.zeros(2 * nf + 1))
         self._count = self.DeclareDiscreteState(1)
         self._last = self.DeclareDiscreteState(np.zeros(2 * nf + 1))
+        self._heights = self.DeclareDiscreteState(np.zeros(nf))
         self.DeclareForcedDiscreteUpdateEvent(self._project)
         if period is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._project)
@@ -84,16 +91,20 @@ class GridProjection(LeafSystem):
                                      prerequisites_of_calc={self.discrete_state_ticket(self._grid)})
         self.DeclareStateOutputPort("view_count", self._count)
         self.DeclareStateOutputPort("view_evidence", self._last)
+        self.DeclareStateOutputPort("object_heights", self._heights)
 
     def _project(self, context, discrete_state):
         grid = self.fine_grid_from_context(context)
         view = self._view.Eval(context)
-        labels = np.asarray(self._labels.Eval(context))
-        occupied, empty = project_view(grid, view, labels == seg.FIGURE, self.X_WT, self.intrinsics, self.params)
+        figure = np.asarray(self._labels.Eval(context)) == seg.FIGURE
+        occupied, empty = project_view(grid, view, figure, self.X_WT, self.intrinsics, self.params)
         count = context.get_discrete_state(self._count).get_value()[0] + 1
         discrete_state.set_value(self._grid, np.concatenate([pack_grid(grid), [1.0]]))
         discrete_state.set_value(self._count, [count])
         discrete_state.set_value(self._last, np.concatenate([occupied.ravel(), empty.ravel(), [count]]).astype(float))
+        heights = np.maximum(context.get_discrete_state(self._heights).get_value(),
+                             view_heights(view, figure, self.X_WT, self.fine_spec, self.params).ravel())
+        discrete_state.set_value(self._heights, np.where(empty.ravel(), 0.0, heights))
 
     def _project_new_view(self, context, discrete_state):
         if self._segments.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:

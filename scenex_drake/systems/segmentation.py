@@ -56,9 +56,15 @@ class Segmentation(LeafSystem):
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float,
                  params: seg.SegmentationParams = seg.SegmentationParams(), period: float | None = None,
-                 offset: float = 0.0, triggered: tuple | None = None, name: str = "segmentation"):
+                 offset: float = 0.0, triggered: tuple | None = None, name: str = "segmentation",
+                 support_z: float | None = None, support_tolerance: float = 0.01):
+        """``support_z``: world height (m) of the supporting surface (the table top), or None;
+        the initial plane is fitted to pixels within ``support_tolerance`` (m) of it
+        (``vision.segmentation.segment``'s ``support``)."""
         super().__init__()
         self.set_name(name)
+        self.support_z = None if support_z is None else float(support_z)
+        self.support_tolerance = float(support_tolerance)
         self.intrinsics, self.baseline, self.params = intrinsics, float(baseline), params
         h, w = intrinsics.height, intrinsics.width
         self._hw = (h, w)
@@ -111,8 +117,12 @@ class Segmentation(LeafSystem):
                     fix_px = seg.fixation_pixel(fix[:3], view.X_WC, self.intrinsics)
                 else:
                     fix_px = np.array([self.intrinsics.cx, self.intrinsics.cy])
+                support = None
+                if self.support_z is not None:
+                    with np.errstate(invalid="ignore"):
+                        support = np.abs(view.p_W[..., 2] - self.support_z) <= self.support_tolerance
                 labels = seg.segment(view.rgb, view.disparity, self.intrinsics, self.baseline, fix_px,
-                                     params).labels
+                                     params, support=support).labels
                 found = bool(np.any(labels == seg.FIGURE))
                 if not found:
                     log.warning("vision: %s segmented no object; going on", where)

@@ -251,6 +251,27 @@ def project_view(grid: OccupancyGrid, view, figure, X_WT, intrinsics,
     return occupied, empty
 
 
+def view_heights(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridSpec,
+                 params: ProjectionParams = ProjectionParams()) -> np.ndarray:
+    """Per cell of ``spec``, the height (m above the table top) of the highest point of the
+    segmented object (``figure`` pixels, as for the occupied evidence) one view saw above it,
+    between ``min_height`` and ``max_height``; 0 elsewhere. The arm plans around these
+    (``planning.clearance``). Only segmented points count: stereo also matches pixels where
+    nothing is (the empty background beyond the table gave points up to 0.4 m over the grid)."""
+    if figure is None:
+        return np.zeros(spec.shape)
+    fig = np.isfinite(view.disparity) & np.asarray(figure, bool)
+    if getattr(view, "excluded", None) is not None:
+        fig &= ~view.excluded
+    p_T = to_table_frame(X_WT, view.p_W[fig])
+    h = p_T[:, 2]
+    keep = (h > params.min_height) & (h <= params.max_height)
+    rows, cols, inside = spec.cell_of(p_T[keep, :2])
+    out = np.zeros(spec.shape)
+    np.maximum.at(out, (rows[inside], cols[inside]), h[keep][inside])
+    return out
+
+
 def pack_grid(grid: OccupancyGrid) -> np.ndarray:
     """Grid as one float vector [log-odds (row-major), known mask (0/1)]."""
     return np.concatenate([grid.logodds.ravel(), grid.observed.ravel().astype(float)])

@@ -113,8 +113,12 @@ class Segmentation:
     fixation_px: np.ndarray
 
 
-def ransac_disparity_plane(u, v, d, iterations=200, threshold=0.5, seed=0):
+def ransac_disparity_plane(u, v, d, iterations=200, threshold=0.5, seed=0, candidates=None):
     """Plane d = α u + β v + δ with the most inliers, refit by least squares.
+
+    ``candidates`` (bool per point, optional): the hypotheses are drawn from
+    these points only (those on the known support plane), the inliers counted
+    over all; fewer than 10 candidates: drawn from all.
 
     Returns:
         (α, β, δ) and the inlier mask.
@@ -124,9 +128,12 @@ def ransac_disparity_plane(u, v, d, iterations=200, threshold=0.5, seed=0):
         raise ScenexError("RANSAC plane needs at least 3 points with a valid disparity")
     rng = np.random.default_rng(seed)
     A = np.column_stack([u, v, np.ones(n)])
+    pool = np.arange(n)
+    if candidates is not None and np.count_nonzero(candidates) >= 10:
+        pool = np.flatnonzero(candidates)
     best, best_count = None, -1
     for _ in range(iterations):
-        idx = rng.choice(n, 3, replace=False)
+        idx = rng.choice(pool, 3, replace=False)
         try:
             coef = np.linalg.solve(A[idx], d[idx])
         except np.linalg.LinAlgError:
@@ -216,7 +223,7 @@ def fixation_pixel(p_WFix: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntri
 
 
 def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics, baseline: float,
-            fixation_px, params: SegmentationParams = SegmentationParams()) -> Segmentation:
+            fixation_px, params: SegmentationParams = SegmentationParams(), support=None) -> Segmentation:
     """Segment the fixated object, the supporting surface and the background.
 
     Args:
@@ -227,6 +234,12 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
             centre for a head fixating along its optical axis, or
             ``fixation_pixel`` of a world point).
         params: settings.
+        support: (H, W) bool of the pixels whose point lies on the known
+            supporting surface (the table top), optional: the initial plane
+            is fitted to hypotheses from these. Without it the plane with the
+            most points in the window wins, and a tall box's front face can
+            fill more of it than the table does (the box became "surface",
+            nothing was segmented).
     """
     H, W = disparity.shape
     k = params.downsample
@@ -276,6 +289,7 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
     rows, cols = np.flatnonzero(in_roi.any(axis=1)), np.flatnonzero(in_roi.any(axis=0))
     crop = (slice(max(rows[0] - 2, 0), min(rows[-1] + 3, hf)), slice(max(cols[0] - 2, 0), min(cols[-1] + 3, wf)))
     rgb_s, disp_s, uu, vv = rgb_s[crop], disp_s[crop], uu[crop], vv[crop]
+    on_support = None if support is None else np.asarray(support, bool)[: h * k : k, : w * k : k][crop]
     valid, in_roi, dist_fix = valid[crop], in_roi[crop], dist_fix[crop]
     h, w = valid.shape
 
@@ -285,7 +299,8 @@ def segment(rgb: np.ndarray, disparity: np.ndarray, intrinsics: CameraIntrinsics
     if np.count_nonzero(m_valid) < 10:
         raise ScenexError("too few valid stereo points in the foveal window to segment")
     U, V, D = uu[m_valid], vv[m_valid], disp_s[m_valid]
-    plane, inl = ransac_disparity_plane(U, V, D, params.ransac_iterations, params.ransac_threshold, params.seed)
+    plane, inl = ransac_disparity_plane(U, V, D, params.ransac_iterations, params.ransac_threshold, params.seed,
+                                        None if on_support is None else on_support[m_valid])
 
     # Initial responsibilities (one-hot) on valid ROI pixels.
     resp = np.zeros((h, w, N_LABELS))
