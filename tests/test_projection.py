@@ -9,7 +9,7 @@ from scenex_drake.core.metrics import auc
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
-from scenex_drake.systems.stereo_depth import force_discrete_update
+from scenex_drake.systems.stereo_depth import force_update
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.pipeline import process_view
 from scenex_drake.vision.projection import (
@@ -175,7 +175,7 @@ def test_grid_projection_system_adds_one_update_per_view():
     sys.GetInputPort("stereo_view").FixValue(ctx, view)
     sys.GetInputPort("label_image").FixValue(ctx, np.where(on_box, seg.FIGURE, seg.UNSEEN).astype(np.int8))
     assert sys.GetOutputPort("vision_grid").Eval(ctx)[-1] == 0.0  # not ready before the update
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     out = sys.GetOutputPort("vision_grid").Eval(ctx)
     ref = OccupancyGrid(VIEW_SPEC)
     project_view(ref, view, on_box, np.eye(4), INTR)
@@ -188,7 +188,7 @@ def test_grid_projection_system_adds_one_update_per_view():
     r, k, _ = coarse.cell_of([[0.10, 0.0]])
     assert np.isclose(expit(c[r[0] * coarse.cols + k[0]]), 0.9)  # a coarse cell inside the box
     # a second view adds its evidence (Eq. 2), it does not overwrite
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     project_view(ref, view, on_box, np.eye(4), INTR)
     assert np.allclose(sys.GetOutputPort("vision_grid").Eval(ctx), np.r_[pack_grid(ref), 1.0])
     assert sys.GetOutputPort("view_count").Eval(ctx)[0] == 2
@@ -216,13 +216,13 @@ def test_height_map_is_the_box_top_and_clears_where_the_table_is_seen():
     ctx = sys.CreateDefaultContext()
     sys.GetInputPort("stereo_view").FixValue(ctx, view)
     sys.GetInputPort("label_image").FixValue(ctx, np.where(on_box, seg.FIGURE, seg.UNSEEN).astype(np.int8))
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     out = np.asarray(sys.GetOutputPort("object_heights").Eval(ctx)).reshape(VIEW_SPEC.shape)
     assert np.allclose(out, h)
     moved, _ = _ray_cast_view(box=(0.05, 0.15, -0.05, 0.05, 0.0, 0.0))  # the box gone: table there
     sys.GetInputPort("stereo_view").FixValue(ctx, moved)
     sys.GetInputPort("label_image").FixValue(ctx, np.full(on_box.shape, seg.UNSEEN, np.int8))
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     out = np.asarray(sys.GetOutputPort("object_heights").Eval(ctx)).reshape(VIEW_SPEC.shape)
     assert not out[inner].any()
 
@@ -238,7 +238,7 @@ def test_cloud_aggregator_merges_thins_and_cleans():
     ctx = sys.CreateDefaultContext()
     for cloud in (a, np.vstack([b, outlier])):
         sys.GetInputPort("labelled_points").FixValue(ctx, cloud)
-        force_discrete_update(sys, ctx)
+        force_update(sys, ctx)
     n = sys.GetOutputPort("point_count").Eval(ctx)[0]
     assert 1800 < n <= 2001  # at most one point per 1 cm voxel of each 10 cm cube, plus the outlier
     merged = sys.GetOutputPort("merged_points").Eval(ctx)
@@ -247,7 +247,7 @@ def test_cloud_aggregator_merges_thins_and_cleans():
     many = np.column_stack([rng.uniform(0, 1.0, (9000, 3)), np.zeros((9000, 4)), np.ones(9000)])
     sys.GetInputPort("labelled_points").FixValue(ctx, many)
     with pytest.raises(ScenexError, match="capacity"):
-        force_discrete_update(sys, ctx)
+        force_update(sys, ctx)
 
 
 @pytest.fixture(scope="module")

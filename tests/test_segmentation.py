@@ -8,7 +8,7 @@ from _vision_scene import build_scene, default_views
 
 from scenex_drake.errors import ScenexError
 from scenex_drake.systems.segmentation import Segmentation
-from scenex_drake.systems.stereo_depth import force_discrete_update
+from scenex_drake.systems.stereo_depth import force_update
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.projection import LABEL_BACKGROUND, LABEL_OBJECT, LABEL_SURFACE
 from scenex_drake.vision.stereo import stereo_view
@@ -109,7 +109,7 @@ def test_segmentation_system_matches_plain_function(scene, segmented):
     sys.GetInputPort("stereo_view").FixValue(ctx, sv)
     sys.GetInputPort("fixation").FixValue(ctx, np.r_[v.target, 4.0, 0.0])
     assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 0
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     assert sys.GetOutputPort("segment_count").Eval(ctx)[0] == 1
     assert np.array_equal(sys.GetOutputPort("label_image").Eval(ctx), s.labels)
     pts = sys.GetOutputPort("labelled_points").Eval(ctx)
@@ -130,7 +130,7 @@ def test_fixation_on_empty_table_warns_once_and_goes_on(scene, segmented, caplog
     sys.GetInputPort("stereo_view").FixValue(ctx, sv)
     sys.GetInputPort("fixation").FixValue(ctx, np.array([0.40, -0.30, 0.0, 2.0, 0.0]))  # bare table
     with caplog.at_level("WARNING", logger="scenex_drake.vision"):
-        force_discrete_update(sys, ctx)
+        force_update(sys, ctx)
     msgs = [r.getMessage() for r in caplog.records if r.name == "scenex_drake.vision"]
     print(msgs)
     assert len(msgs) == 1 and "fixation 2 at (0.400, -0.300, 0.000)" in msgs[0] and "\n" not in msgs[0]
@@ -141,7 +141,7 @@ def test_fixation_on_empty_table_warns_once_and_goes_on(scene, segmented, caplog
     # a wide look (k < 0) is not segmented and does not warn
     caplog.clear()
     sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, -1.0, 0.0]))
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     assert not caplog.records and sys.GetOutputPort("segment_count").Eval(ctx)[0] == 2
 
 
@@ -153,7 +153,7 @@ def test_fixation_along_the_optical_axis_uses_the_image_centre(scene, segmented)
     ctx = sys.CreateDefaultContext()
     sys.GetInputPort("stereo_view").FixValue(ctx, sv)
     sys.GetInputPort("fixation").FixValue(ctx, np.array([np.nan, np.nan, np.nan, 0.0, 0.0]))
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     labels = sys.GetOutputPort("label_image").Eval(ctx)
     iou = _iou(labels == seg.FIGURE, v.label == scene.labels[scene.objects[0].name])
     print(f"centre-fixation IoU {iou:.3f}")

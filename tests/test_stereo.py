@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
 from scenex_drake.errors import ScenexError
-from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
+from scenex_drake.systems.stereo_depth import StereoDepth, force_update
 from scenex_drake.vision.stereo import (
     CameraIntrinsics,
     SgbmParams,
@@ -107,7 +107,7 @@ def test_stereo_depth_system_samples_into_state(scene, views):
     sys.GetInputPort("right_color_image").FixValue(ctx, _image(v.right))
     sys.GetInputPort("X_WC_left").FixValue(ctx, RigidTransform(v.X_WC))
     assert sys.GetOutputPort("point_cloud").Eval(ctx).shape == (0, 6)  # nothing sampled yet
-    force_discrete_update(sys, ctx)
+    force_update(sys, ctx)
     assert sys.GetOutputPort("sample_count").Eval(ctx)[0] == 1
     cloud = sys.GetOutputPort("point_cloud").Eval(ctx)
     p_ref, rgb_ref = views[1].cloud()

@@ -25,7 +25,7 @@ from scenex_drake.sim.params import camera_intrinsics, vision_params
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
 from scenex_drake.systems.segmentation import Segmentation
-from scenex_drake.systems.stereo_depth import StereoDepth, force_discrete_update
+from scenex_drake.systems.stereo_depth import StereoDepth, force_update
 from scenex_drake.vision.attention import AttentionParams, find_candidates
 from scenex_drake.vision.pipeline import LabelledCloud, VisionParams
 from scenex_drake.vision.sequencing import Look
@@ -184,12 +184,12 @@ def _look(diagram, context, station, systems: VisionSystems, look: Look, keep_im
     station.diagram.GetInputPort("head_position").FixValue(station_ctx, pan_tilt)
     systems.segmentation.GetInputPort("fixation").FixValue(seg_ctx, look.fixation_vector())
     t0 = time.perf_counter()
-    force_discrete_update(systems.stereo, context)
+    force_update(systems.stereo, context)
     t1 = time.perf_counter()
-    force_discrete_update(systems.segmentation, context)
+    force_update(systems.segmentation, context)
     t2 = time.perf_counter()
-    force_discrete_update(systems.aggregator, context)
-    force_discrete_update(systems.projection, context)
+    force_update(systems.aggregator, context)
+    force_update(systems.projection, context)
     t3 = time.perf_counter()
     times["render+stereo"].append(t1 - t0)
     times["segmentation"].append(t2 - t1)

@@ -7,9 +7,11 @@ import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.errors import ScenexError
+from scenex_drake.systems.messages import Shared
+from scenex_drake.systems.stereo_depth import frozen
 from scenex_drake.vision import segmentation as seg
 from scenex_drake.vision.pipeline import labelled_cloud
 from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
@@ -20,11 +22,13 @@ log = logging.getLogger("scenex_drake.vision")
 class Segmentation(LeafSystem):
     """Björkman–Kragic figure/ground/plane segmentation around the fixation.
 
-    Runs in a discrete update (forced, and periodic with ``period`` and
+    Runs in a state update (forced, and periodic with ``period`` and
     ``offset`` when ``period`` is given) on the current stereo view and stores
-    the label image as discrete state; one object hypothesis per fixation.
-    Simultaneous discrete updates read the old state, so a periodic
-    segmentation should run after (``offset`` > 0) the stereo sample it uses.
+    the label image in the context (a read-only snapshot in abstract state,
+    copied by reference, for the reason given in ``StereoDepth``); one object
+    hypothesis per fixation. Simultaneous updates read the old state, so a
+    periodic segmentation should run after (``offset`` > 0) the stereo sample
+    it uses.
     ``labelled_points`` pairs the stored labels with the *current* stereo
     view: update both together.
 
@@ -72,17 +76,19 @@ class Segmentation(LeafSystem):
             StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
                        np.full((h, w, 3), np.nan), np.eye(4))))
         self._fix = self.DeclareVectorInputPort("fixation", 5)
-        self._labels = self.DeclareDiscreteState(np.full(h * w, float(seg.UNSEEN)))
+        unseen = np.full((h, w), seg.UNSEEN, np.int8)
+        frozen(unseen)
+        self._labels = self.DeclareAbstractState(AbstractValue.Make(Shared(unseen)))
         # [object index, segmentations run, found (0/1), fixations that found an object]
         self._meta = self.DeclareDiscreteState(np.zeros(4))
-        self.DeclareForcedDiscreteUpdateEvent(self._segment)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._segment)
         if period is not None:
-            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._segment)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._segment)
         self._stereo_count = None
         if triggered is not None:
             self._stereo_count = self.DeclareVectorInputPort("stereo_count", 1)
-            self.DeclarePeriodicDiscreteUpdateEvent(triggered[0], triggered[1], self._segment_new_sample)
-        labels_ticket = self.discrete_state_ticket(self._labels)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(triggered[0], triggered[1], self._segment_new_sample)
+        labels_ticket = self.abstract_state_ticket(self._labels)
         self.DeclareAbstractOutputPort("label_image", lambda: AbstractValue.Make(np.zeros((h, w), np.int8)),
                                        self._calc_labels, prerequisites_of_calc={labels_ticket})
         self.DeclareAbstractOutputPort(
@@ -99,7 +105,7 @@ class Segmentation(LeafSystem):
     def _meta_of(self, context) -> np.ndarray:
         return context.get_discrete_state(self._meta).get_value()
 
-    def _segment(self, context, discrete_state):
+    def _segment(self, context, state):
         view: StereoView = self._view.Eval(context)
         fix = np.asarray(self._fix.Eval(context), float)
         k = int(fix[3])
@@ -129,16 +135,22 @@ class Segmentation(LeafSystem):
             except (ScenexError, np.linalg.LinAlgError, ValueError) as exc:
                 # a degenerate window (too few points, a singular covariance) is not worth a crash
                 log.warning("vision: %s found nothing to segment (%s); going on", where, exc)
-        discrete_state.set_value(self._labels, labels.ravel().astype(float))
+        labels = np.asarray(labels, np.int8).reshape(self._hw).copy()
+        frozen(labels)
+        state.get_mutable_abstract_state(self._labels).set_value(Shared(labels))
         meta = self._meta_of(context)
-        discrete_state.set_value(self._meta, np.array([float(max(k, 0)), meta[1] + 1, float(found), meta[3] + found]))
+        state.get_mutable_discrete_state(self._meta).set_value(
+            np.array([float(max(k, 0)), meta[1] + 1, float(found), meta[3] + found]))
+        return EventStatus.Succeeded()
 
-    def _segment_new_sample(self, context, discrete_state):
+    def _segment_new_sample(self, context, state):
         if self._stereo_count.Eval(context)[0] > self._meta_of(context)[1]:
-            self._segment(context, discrete_state)
+            return self._segment(context, state)
+        return EventStatus.DidNothing()
 
     def _label_image(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._labels).get_value().reshape(self._hw).astype(np.int8)
+        """The stored label image (H, W) int8, read-only."""
+        return context.get_abstract_state(self._labels).get_value().value
 
     def _calc_labels(self, context, output):
         output.set_value(self._label_image(context))

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
 
+from scenex_drake.systems.messages import Shared
 from scenex_drake.vision.stereo import (
     CameraIntrinsics,
     SgbmParams,
@@ -18,27 +19,36 @@ from scenex_drake.vision.stereo import (
 )
 
 
-def force_discrete_update(system: LeafSystem, root_context) -> None:
-    """Run ``system``'s forced discrete update now and store the result.
+def force_update(system: LeafSystem, root_context) -> None:
+    """Run ``system``'s forced state updates (unrestricted, then discrete) now and store them.
 
     Args:
         system: a subsystem of the diagram owning ``root_context`` (or the
             system itself with its own context).
         root_context: the root (diagram) context.
     """
-    ctx = system.GetMyMutableContextFromRoot(root_context)
-    xd = system.AllocateDiscreteVariables()
-    system.CalcForcedDiscreteVariableUpdate(ctx, xd)
-    ctx.SetDiscreteState(xd)
+    system.ExecuteForcedEvents(system.GetMyMutableContextFromRoot(root_context), publish=False)
+
+
+def frozen(*arrays: np.ndarray) -> None:
+    """Marks ``arrays`` read-only: payloads shared between context copies (``Shared``)."""
+    for a in arrays:
+        if a is not None:
+            a.setflags(write=False)
 
 
 class StereoDepth(LeafSystem):
     """Semi-global matching on the left/right colour images, reprojected to world.
 
-    The images are read only in a discrete update (forced, and periodic when
-    ``period`` is given): the disparity, the left colours and the camera pose
-    of that instant are stored as a discrete state vector, so evaluating the
-    outputs never re-renders (RgbdSensor renders on every evaluation).
+    The images are read only in a state update (forced, and periodic when
+    ``period`` is given): the StereoView of that instant (disparity, left
+    colours, world points, camera pose) is stored in the context, so
+    evaluating the outputs never re-renders (RgbdSensor renders on every
+    evaluation). The view is abstract state holding a read-only snapshot
+    (``Shared``), not a discrete vector: Drake copies a leaf's whole discrete
+    state twice per event of that leaf, and the 640x480 view (1.5 M doubles)
+    at the 10 ms request check cost 2.6 ms of CPU per event, about a fifth
+    of the closed loop; a shared snapshot is copied by reference.
 
     Input ports:
         left_color_image: ImageRgba8U, left camera colour image.
@@ -80,18 +90,16 @@ class StereoDepth(LeafSystem):
         self._label = None
         if len(self.excluded_labels):
             self._label = self.DeclareAbstractInputPort("left_label_image", AbstractValue.Make(ImageLabel16I(w, h)))
-        # [disparity (h*w, NaN invalid) | rgb (h*w*3) | X_WC (16, row-major) | excluded (h*w, 0/1)]
-        init = np.concatenate([np.full(h * w, np.nan), np.zeros(3 * h * w), np.eye(4).ravel(), np.zeros(h * w)])
-        self._view = self.DeclareDiscreteState(init)
+        self._view = self.DeclareAbstractState(AbstractValue.Make(Shared(self._empty_view())))
         self._count = self.DeclareDiscreteState(1)
-        self.DeclareForcedDiscreteUpdateEvent(self._sample)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._sample)
         if period is not None:
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._sample)
         self._request = None
         if triggered is not None:
             self._request = self.DeclareVectorInputPort("capture_request", 1)
-            self.DeclarePeriodicDiscreteUpdateEvent(triggered[0], triggered[1], self._sample_on_request)
-        deps = {self.discrete_state_ticket(self._view)}
+            self.DeclarePeriodicUnrestrictedUpdateEvent(triggered[0], triggered[1], self._sample_on_request)
+        deps = {self.abstract_state_ticket(self._view)}
         self.DeclareAbstractOutputPort("point_cloud", lambda: AbstractValue.Make(np.zeros((0, 6))),
                                        self._calc_cloud, prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort("stereo_view", lambda: AbstractValue.Make(self._empty_view()),
@@ -100,10 +108,12 @@ class StereoDepth(LeafSystem):
 
     def _empty_view(self) -> StereoView:
         h, w = self._hw
-        return StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
+        view = StereoView(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
                           np.full((h, w, 3), np.nan), np.eye(4), np.zeros((h, w), bool))
+        frozen(view.rgb, view.disparity, view.p_W, view.X_WC, view.excluded)
+        return view
 
-    def _sample(self, context, discrete_state):
+    def _sample(self, context, state):
         left = self._left.Eval(context).data
         right = self._right.Eval(context).data
         X_WC = self._X_WC.Eval(context).GetAsMatrix4()
@@ -111,27 +121,28 @@ class StereoDepth(LeafSystem):
         if self._label is not None:
             excluded = np.isin(self._label.Eval(context).data[:, :, 0], self.excluded_labels)
         sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth, excluded)
-        ex = np.zeros(self._hw[0] * self._hw[1]) if excluded is None else excluded.ravel().astype(float)
-        discrete_state.set_value(self._view, np.concatenate([sv.disparity.ravel().astype(float),
-                                                              sv.rgb.ravel().astype(float), X_WC.ravel(), ex]))
-        discrete_state.set_value(self._count, context.get_discrete_state(self._count).get_value() + 1)
-
-    def _sample_on_request(self, context, discrete_state):
-        # the images are only read (rendered) when a capture was requested
-        if self._request.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:
-            self._sample(context, discrete_state)
-
-    def view_from_context(self, context) -> StereoView:
-        """The stored sample of this system's ``context`` as a StereoView."""
-        h, w = self._hw
-        x = context.get_discrete_state(self._view).get_value()
-        disp = x[: h * w].reshape(h, w).astype(np.float32)
-        rgb = x[h * w: 4 * h * w].reshape(h, w, 3).astype(np.uint8)
-        X_WC = x[4 * h * w: 4 * h * w + 16].reshape(4, 4).copy()  # get_value() aliases the context memory
-        excluded = x[4 * h * w + 16:].reshape(h, w) > 0.5
+        disp = sv.disparity.astype(np.float32)
+        rgb = sv.rgb.astype(np.uint8)
+        X_WC = np.array(X_WC, float)
+        excluded = np.zeros(self._hw, bool) if excluded is None else np.asarray(excluded, bool).copy()
+        # the points from the stored float32 disparity, as every consumer of this view sees it
         p_W = transform_points(X_WC, disparity_to_camera_points(disp, self.intrinsics, self.baseline))
         p_W[~np.isfinite(disp)] = np.nan
-        return StereoView(rgb, disp, p_W, X_WC, excluded)
+        frozen(rgb, disp, p_W, X_WC, excluded)
+        state.get_mutable_abstract_state(self._view).set_value(Shared(StereoView(rgb, disp, p_W, X_WC, excluded)))
+        count = state.get_mutable_discrete_state(self._count)
+        count.set_value(context.get_discrete_state(self._count).get_value() + 1)
+        return EventStatus.Succeeded()
+
+    def _sample_on_request(self, context, state):
+        # the images are only read (rendered) when a capture was requested
+        if self._request.Eval(context)[0] > context.get_discrete_state(self._count).get_value()[0]:
+            return self._sample(context, state)
+        return EventStatus.DidNothing()
+
+    def view_from_context(self, context) -> StereoView:
+        """The stored sample of this system's ``context`` (read-only arrays)."""
+        return context.get_abstract_state(self._view).get_value().value
 
     def _calc_view(self, context, output):
         output.set_value(self.view_from_context(context))
