@@ -233,3 +233,16 @@ def test_set_reaches_the_built_station(tmp_path):
                         "--out", str(out)]) == 0
     dot = out.read_text()
     assert "lone_box" in dot and "red_box" not in dot
+
+
+def test_ig_plans_with_the_gp_the_loop_runs():
+    from scenex_drake.sim.params import gp_config, planner_config
+
+    sc = load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml",
+                       overrides=["exploration.gp_length_scale=0.09", "exploration.gp_noise_std=0.2"])
+    pc = planner_config(sc, "ig")
+    assert pc.strategy == "ig"
+    # 9 cm on 3 cm cells; noise 0.2^2 (+ the GP's jitter); every measured cell joins the GP
+    assert pc.ig_length_scale == pytest.approx(3.0) and gp_config(sc).length_scale == pytest.approx(3.0)
+    assert pc.ig_noise_var == pytest.approx(0.04, abs=1e-6)
+    assert pc.ig_min_var == 0.0

@@ -27,8 +27,14 @@ def gp_config(scenario) -> GpConfig:
 
 
 def planner_config(scenario, strategy: str | None = None) -> PlannerConfig:
-    e = scenario.exploration
-    return PlannerConfig(strategy=strategy or e.strategy, alpha=e.alpha, delta=e.delta, n_samples=e.n_samples)
+    """The planner settings of a scenario. ``ig``'s gain model takes the GP the loop
+    runs (``gp_config``): its length scale in cells, its noise, and ``min_var`` 0,
+    since the GpPredictor adds every measured cell (the synthetic benchmark's GP
+    skips the uninformative ones; ``ig``'s defaults are that GP's)."""
+    e, gp = scenario.exploration, gp_config(scenario)
+    return PlannerConfig(strategy=strategy or e.strategy, alpha=e.alpha, delta=e.delta, n_samples=e.n_samples,
+                         ig_length_scale=gp.length_scale, ig_noise_var=max(gp.noise_var + gp.jitter, 1e-6),
+                         ig_min_var=0.0)
 
 
 def world_grid_spec(scenario) -> GridSpec:
