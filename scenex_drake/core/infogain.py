@@ -153,8 +153,9 @@ seeds 6 / 7 / 8, 20 scenes each: 131 / 309 / 464, 90 / 276 / 419, 122 /
 U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582); the 60 pooled 111 /
 298 / 452 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 14 % fewer
 touches than U3 to 0.95 (11 / 0 / 26 % per seed), 20 % to 0.97, 3 % more
-to 0.90. Seed 0, 50 scenes: 103 / 297 / 447 (U3 133 / 390 / 605: 22 / 24
-/ 26 % fewer). User maps (budget 2000): 215 / 643 / 1036 (round-2 ``ig``
+to 0.90. All 280 scenes of seeds 3-16 (none tuned on): 93 / 293 / 470,
+U3 102 / 341 / 572 (9 / 14 / 18 % fewer). Seed 0, 50 scenes: 103 / 297 /
+447 (U3 133 / 390 / 605: 22 / 24 / 26 % fewer). User maps (budget 2000): 215 / 643 / 1036 (round-2 ``ig``
 277 / 581 / 975; U3 496 / 921 / 1470). The 150-node version had been run
 on the held-out seeds first: pooled 118 / 300 / 476, seed 0 109 / 342 /
 511, user maps 226 / 744 / 1541. The parts, on 20 tuning scenes at 0.95
