@@ -62,6 +62,8 @@ def test_closed_loop_measures_contacts_and_replans(run):
         assert key in metrics
     # scored against where the objects are now as well: the box was barely pushed, so nearly the same
     assert abs(f["og_auc_now"] - f["og_auc"]) < 0.05 and all("og_auc_now" in r for r in rows)
+    # and against every cell the box reaches into (its 6 cm on 3 cm cells, placed off the cell lines)
+    assert 0.5 < f["og_auc_cover"] <= 1.0 and 0.5 < f["gp_auc_cover"] <= 1.0 and 0.0 < m["vision_og_auc_cover"] <= 1.0
     for name in ("grid_vision", "grid_final", "grid_gp_mean", "grid_gp_variance"):
         assert (out / f"{name}.png").stat().st_size > 5000
 

@@ -1,5 +1,6 @@
 """The scenario schema: the shipped scenarios, seeded objects, bad input."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -246,3 +247,23 @@ def test_ig_plans_with_the_gp_the_loop_runs():
     assert pc.ig_length_scale == pytest.approx(3.0) and gp_config(sc).length_scale == pytest.approx(3.0)
     assert pc.ig_noise_var == pytest.approx(0.04, abs=1e-6)
     assert pc.ig_min_var == 0.0
+
+
+def test_object_cover_holds_every_cell_an_object_reaches_into():
+    from scenex_drake.core.grid import GridSpec
+    from scenex_drake.sim.vision import object_cover, object_footprints
+
+    sc = load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml")
+    spec = GridSpec((10, 10), 0.03, (0.0, 0.0))  # table frame
+    box = dataclasses.replace(sc.objects[0], shape="box", size=[0.03, 0.03, 0.1], yaw=0.0)
+    c = sc.to_world(np.array([[0.16, 0.16]]))[0]  # table frame -> world
+    box = dataclasses.replace(box, position=[float(c[0]), float(c[1])] + list(box.position[2:]))
+    centre = object_footprints(sc, spec, [box])[box.name]
+    cover = object_cover(sc, spec, [box])
+    # the box spans 0.145..0.175 m: cell 4 (0.12-0.15) holds a 5 mm sliver of it, cell 5
+    # (0.15-0.18) the rest and its centre (0.165): 1 centre cell, 2 x 2 covered cells
+    assert centre.sum() == 1 and centre[5, 5]
+    assert cover.sum() == 4 and cover[4:6, 4:6].all()
+    assert (cover | ~centre).all()  # every centre cell is covered
+    with pytest.raises(ScenexError, match="samples"):
+        object_cover(sc, spec, [box], samples=0)

@@ -36,7 +36,7 @@ from scenex_drake.sim import models as M
 from scenex_drake.sim.params import fingertip_ik, gp_config, planner_config, vision_params, world_grid_spec
 from scenex_drake.sim.station import Station, build_station
 from scenex_drake.sim.touch import add_collision_sensing, add_touch
-from scenex_drake.sim.vision import VisionSystems, object_footprints
+from scenex_drake.sim.vision import VisionSystems, object_cover, object_footprints
 from scenex_drake.sim.vision_sim import add_vision_in_simulator
 from scenex_drake.systems.contact_detector import ContactDetector
 from scenex_drake.systems.fingertip_controller import FingertipController
@@ -70,6 +70,7 @@ class ClosedLoop:
     truth: np.ndarray          # true footprints on the planning grid (bool)
     truth_fine: np.ndarray     # true footprints on the fine grid (bool)
     start_cell: tuple
+    truth_cover: np.ndarray = None  # planning cells any object reaches into (bool; vision.object_cover)
 
 
 def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budget: int | None = None) -> ClosedLoop:
@@ -168,8 +169,9 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     truth = _union(object_footprints(scenario, spec_T, station.object_configs), spec_T.shape)
     fine_T = scenario.grid.fine_spec()
     truth_fine = _union(object_footprints(scenario, fine_T, station.object_configs), fine_T.shape)
+    cover = object_cover(scenario, spec_T, station.object_configs)
     return ClosedLoop(diagram, station, vision, est, gp, planner, ctrl, tactile, detector, overlay,
-                      spec_W, truth, truth_fine, start)
+                      spec_W, truth, truth_fine, start, cover)
 
 
 def _union(masks: dict, shape) -> np.ndarray:

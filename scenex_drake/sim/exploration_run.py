@@ -80,8 +80,11 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         ``measurements`` [{index, sim_time, cell, contact, log_p_occ,
         log_p_emp (the sensor model of Eq. 2), og_auc, gp_auc, max_object_shift_m}],
         ``final`` {og_auc, gp_auc (against the footprints the scenario put the
-        objects at), og_auc_now, gp_auc_now (against where they are at the end:
-        touch can move them), measurements, contacts, replans, ...},
+        objects at: a cell is occupied when its centre is inside), og_auc_now,
+        gp_auc_now (against where they are at the end: touch can move them),
+        og_auc_cover, gp_auc_cover (a cell is occupied when any object reaches
+        into it, as a finger swept into it would find; ``vision_og_auc_cover``
+        the same after vision), measurements, contacts, replans, ...},
         ``relooks`` (re-looks of the head during touch), ``objects_moved_detected``
         (objects they found moved), ``wall_time_s``, ``sim_time_s``,
         ``real_time_factor`` and the settings.
@@ -99,6 +102,7 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     say(f"[simulate] vision: {n_fix} fixations" if n_fix else "[simulate] vision: attention picks the fixations")
     vis = run_vision_phase(diagram, context, loop.station, loop.vision, scenario, progress=progress)
     vision_og_auc = _grid_auc(vis.coarse.prob(), loop.truth)
+    vision_og_cover = _grid_auc(vis.coarse.prob(), loop.truth_cover)
     vision_fine_auc = _grid_auc(vis.fine.prob(), loop.truth_fine)
     extent_T = _extent(scenario)
     save_grid_png(out / "grid_vision.png", vis.coarse.prob(), vis.coarse.observed, truth=loop.truth,
@@ -139,6 +143,8 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
     final_gp = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), loop.truth)
     truth_now = _truth_now(loop, context)
     final_og_now = _grid_auc(grids.coarse.prob(), truth_now)
+    final_og_cover = _grid_auc(grids.coarse.prob(), loop.truth_cover)
+    final_gp_cover = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), loop.truth_cover)
     final_gp_now = _grid_auc(gp_map_probability(gp_p, grids.coarse, GP_MAP), truth_now)
     save_grid_png(out / "grid_final.png", grids.coarse.prob(), grids.coarse.observed, truth=loop.truth,
                   title=f"planning grid, final ({status.n_measurements} measurements, AUC {final_og:.3f})",
@@ -164,11 +170,13 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
         "budget": budget,
         "vision_og_auc": vision_og_auc,
         "vision_fine_og_auc": vision_fine_auc,
+        "vision_og_auc_cover": vision_og_cover,
         "vision_known_fraction": float(vis.coarse.observed.mean()),
         "vision_fixations": vis.fixations,
         "vision_objects_found": vis.objects_found,
         "measurements": rows,
         "final": {"og_auc": final_og, "gp_auc": final_gp, "og_auc_now": final_og_now, "gp_auc_now": final_gp_now,
+                  "og_auc_cover": final_og_cover, "gp_auc_cover": final_gp_cover,
                   "measurements": status.n_measurements,
                   "contacts": status.n_contacts, "replans": status.n_replans,
                   "unreachable": status.n_unreachable, "blocked": status.n_blocked,

@@ -131,6 +131,8 @@ def record_from_metrics(metrics: dict) -> dict:
         "final_og_auc": final.get("og_auc"),
         "final_gp_auc": final.get("gp_auc"),
         "final_og_auc_now": pick("final_og_auc_now", "og_auc_now"),
+        "vision_og_auc_cover": metrics.get("vision_og_auc_cover"),
+        "final_og_auc_cover": final.get("og_auc_cover"),
         "measurements": final.get("measurements"),
         "contacts": final.get("contacts"),
         "blocked": final.get("blocked"),

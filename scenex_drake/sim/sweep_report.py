@@ -23,12 +23,13 @@ from scenex_drake import jsonio
 
 #: numbers of one run in results.json / runs.csv (None when the run or its metrics.json lacks them)
 RUN_KEYS = ("vision_og_auc", "vision_known_fraction", "final_og_auc", "final_gp_auc", "final_og_auc_now",
-            "measurements", "contacts", "blocked", "max_displacement_m", "sim_time_s", "wall_time_s",
-            "real_time_factor")
+            "vision_og_auc_cover", "final_og_auc_cover", "measurements", "contacts", "blocked",
+            "max_displacement_m", "sim_time_s", "wall_time_s", "real_time_factor")
 RECORD_KEYS = ("seed", "strategy", "status", "error") + RUN_KEYS
 #: columns of summary.md: key, header, format
 TABLE = (("vision_og_auc", "vision AUC", "{:.3f}"), ("final_og_auc", "final grid AUC", "{:.3f}"),
          ("final_gp_auc", "final GP AUC", "{:.3f}"), ("final_og_auc_now", "final grid AUC (now)", "{:.3f}"),
+         ("vision_og_auc_cover", "vision AUC (cover)", "{:.3f}"), ("final_og_auc_cover", "final AUC (cover)", "{:.3f}"),
          ("measurements", "measurements", "{:.1f}"), ("contacts", "contacts", "{:.1f}"),
          ("blocked", "blocked", "{:.1f}"), ("max_displacement_m", "max shift (mm)", "{:.1f}"),
          ("sim_time_s", "sim s", "{:.0f}"), ("wall_time_s", "wall s", "{:.0f}"),

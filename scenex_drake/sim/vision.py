@@ -20,7 +20,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from tqdm import tqdm
 
-from scenex_drake.core.grid import OccupancyGrid, TwoLevelGrid
+from scenex_drake.core.grid import GridSpec, OccupancyGrid, TwoLevelGrid
+from scenex_drake.errors import ScenexError
 from scenex_drake.sim.params import camera_intrinsics, vision_params
 from scenex_drake.systems.cloud_aggregator import CloudAggregator
 from scenex_drake.systems.grid_projection import GridProjection
@@ -307,6 +308,24 @@ def object_footprints(scenario, spec, objects=None) -> dict:
         else:
             m = (lx / obj.size[0]) ** 2 + (ly / obj.size[1]) ** 2 <= 1.0
         out[obj.name] = m.reshape(spec.shape)
+    return out
+
+
+def object_cover(scenario, spec, objects=None, samples: int = 10) -> np.ndarray:
+    """Cells of ``spec`` that any object reaches into, however little: bool mask.
+
+    The touch-side truth. ``object_footprints`` asks whether a cell's centre
+    is inside; a finger swept into a cell meets an object that covers any part
+    of it, and a contact there is charged to that cell. Tested on
+    ``samples`` x ``samples`` points per cell (3 mm on 3 cm cells).
+    """
+    k = int(samples)
+    if k < 1:
+        raise ScenexError(f"object_cover needs samples >= 1 per cell side, got {samples!r}")
+    fine = GridSpec((spec.shape[0] * k, spec.shape[1] * k), spec.resolution / k, spec.origin)
+    out = np.zeros(spec.shape, bool)
+    for m in object_footprints(scenario, fine, objects).values():
+        out |= m.reshape(spec.shape[0], k, spec.shape[1], k).any(axis=(1, 3))
     return out
 
 

@@ -1,0 +1,71 @@
+"""Score finished runs' planning grids again against the cell-centre and the cover truth.
+
+For run folders written before ``metrics.json`` had ``og_auc_cover`` (or to
+compare the two truths): reads each folder's ``grids.npz`` (the planning grid
+after vision and at the end) and prints the grid AUC against the true
+footprints by cell centre (``final.og_auc``) and by cover (a cell is occupied
+when any object reaches into it; ``sim.vision.object_cover``). A sweep folder
+(``runs/seed_SSSS_STRATEGY``) gets its seed from the folder name.
+
+Example:
+    python scripts/rescore_runs.py diagrams/tabletop_random.yaml out/sweep/runs/*
+    python scripts/rescore_runs.py diagrams/tabletop_paper_demo.yaml out/simulate
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("scenario", help="the scenario YAML the runs were made with")
+    parser.add_argument("runs", nargs="+", help="run folders holding grids.npz")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scenario override the runs were made with (repeatable)")
+    args = parser.parse_args(argv)
+
+    from scenex_drake.core.grid import expit
+    from scenex_drake.core.metrics import auc
+    from scenex_drake.errors import ScenexError
+    from scenex_drake.sim.scenario import load_scenario
+    from scenex_drake.sim.vision import object_cover, object_footprints
+
+    print(f"{'run':<28} {'vision':>8} {'final':>8} {'gain':>7} | {'vision':>8} {'final':>8} {'gain':>7}")
+    print(f"{'':<28} {'centre truth':^25} | {'cover truth':^25}")
+    for folder in map(Path, args.runs):
+        npz = folder / "grids.npz"
+        if not npz.is_file():
+            print(f"{folder.name:<28} no grids.npz (unfinished run?)", file=sys.stderr)
+            continue
+        overrides = list(args.set)
+        m = re.match(r"seed_(\d+)_", folder.name)
+        if m:
+            overrides.append(f"random_objects.seed={int(m.group(1))}")
+        try:
+            sc = load_scenario(args.scenario, overrides=overrides)
+        except ScenexError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        spec = sc.grid.coarse_spec()
+        centre = np.zeros(spec.shape, bool)
+        for mask in object_footprints(sc, spec).values():
+            centre |= mask
+        cover = object_cover(sc, spec)
+        d = np.load(npz)
+        row = []
+        for truth in (centre, cover):
+            v, f = (auc(expit(d[f"{k}_coarse_logodds"]).ravel(), truth.ravel()) for k in ("vision", "final"))
+            row += [v, f, f - v]
+        print(f"{folder.name:<28} {row[0]:8.3f} {row[1]:8.3f} {row[2]:+7.3f} | "
+              f"{row[3]:8.3f} {row[4]:8.3f} {row[5]:+7.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
