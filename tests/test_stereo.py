@@ -119,6 +119,14 @@ def test_stereo_depth_system_samples_into_state(scene, views):
     assert sys.GetOutputPort("point_cloud").Eval(ctx).shape == cloud.shape
     view = sys.GetOutputPort("stereo_view").Eval(ctx)
     assert np.array_equal(np.isfinite(view.disparity), views[1].valid)
+    # the stored view is a shared read-only snapshot: a clone keeps it when the original samples again
+    with pytest.raises(ValueError):
+        view.disparity[0, 0] = 1.0
+    clone = ctx.Clone()
+    force_update(sys, ctx)  # now from the black left image
+    assert sys.GetOutputPort("sample_count").Eval(ctx)[0] == 2 and sys.GetOutputPort("sample_count").Eval(clone)[0] == 1
+    assert sys.GetOutputPort("point_cloud").Eval(clone).shape == cloud.shape
+    assert np.isfinite(sys.GetOutputPort("stereo_view").Eval(ctx).disparity).sum() < 0.5 * len(p_ref)
 
 
 def test_stereo_depth_periodic_sampling_counts_events(scene):
