@@ -249,6 +249,35 @@ def test_ig_plans_with_the_gp_the_loop_runs():
     assert pc.ig_min_var == 0.0
 
 
+def test_ig_knobs_come_from_the_scenario_and_default_to_the_planners():
+    from scenex_drake.core.planners import PlannerConfig
+    from scenex_drake.sim.params import planner_config
+
+    default = planner_config(load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml"), "ig")
+    ref = PlannerConfig(strategy="ig")
+    for name in ("ig_n_samples", "ig_sweep_length", "ig_plan_cost", "ig_prior_occ", "ig_node_floor",
+                 "ig_route_below"):
+        assert getattr(default, name) == getattr(ref, name), name
+    sc = load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml",
+                       overrides=["exploration.ig_n_samples=120", "exploration.ig_sweep_length=0.3",
+                                  "exploration.ig_plan_cost=1.5", "exploration.ig_route_below=0.5"])
+    pc = planner_config(sc, "ig")
+    # 0.3 m on 3 cm cells
+    assert (pc.ig_n_samples, pc.ig_sweep_length, pc.ig_plan_cost, pc.ig_route_below) == (120, 10, 1.5, 0.5)
+
+
+@pytest.mark.parametrize("override, field", [
+    ("exploration.ig_n_samples=0", "exploration.ig_n_samples"),
+    ("exploration.ig_sweep_length=0.01", "exploration.ig_sweep_length"),
+    ("exploration.ig_prior_occ=1.0", "exploration.ig_prior_occ"),
+    ("exploration.ig_route_below=0", "exploration.ig_route_below"),
+    ("exploration.ig_plan_cost=-1", "exploration.ig_plan_cost"),
+])
+def test_bad_ig_knob_names_its_field(override, field):
+    with pytest.raises(ScenexError, match=field.replace(".", r"\.")):
+        load_scenario(DIAGRAMS_DIR / "tabletop_paper_demo.yaml", overrides=[override])
+
+
 def test_object_cover_holds_every_cell_an_object_reaches_into():
     from scenex_drake.core.grid import GridSpec
     from scenex_drake.sim.vision import object_cover, object_footprints

@@ -34,7 +34,10 @@ def planner_config(scenario, strategy: str | None = None) -> PlannerConfig:
     e, gp = scenario.exploration, gp_config(scenario)
     return PlannerConfig(strategy=strategy or e.strategy, alpha=e.alpha, delta=e.delta, n_samples=e.n_samples,
                          ig_length_scale=gp.length_scale, ig_noise_var=max(gp.noise_var + gp.jitter, 1e-6),
-                         ig_min_var=0.0)
+                         ig_min_var=0.0, ig_n_samples=e.ig_n_samples,
+                         ig_sweep_length=max(1, round(e.ig_sweep_length / scenario.grid.coarse_cell)),
+                         ig_plan_cost=e.ig_plan_cost, ig_prior_occ=e.ig_prior_occ, ig_node_floor=e.ig_node_floor,
+                         ig_route_below=e.ig_route_below)
 
 
 def world_grid_spec(scenario) -> GridSpec:

@@ -249,6 +249,19 @@ class ExplorationConfig:
             reaches that way is unreachable. 0 (the default, until the
             demo and the random tables are measured with it) = no check;
             ``diagrams/tabletop_hard.yaml`` sets 0.01.
+        ig_n_samples: ``ig``'s roadmap nodes (core.planners.PlannerConfig).
+        ig_sweep_length: longest straight sweep from the finger ``ig``
+            considers (m; rounded to planning cells, 0.75 m = 25 cells of 3 cm).
+        ig_plan_cost: ``ig``'s fixed cost of one plan, in measurements.
+        ig_prior_occ: occupied fraction ``ig`` assumes where the GP knows
+            nothing, in (0, 1); 0.5 leaves the GP's P(occ) as it is.
+        ig_node_floor: ``ig``'s roadmap nodes are drawn by variance plus this
+            times the mean variance (0: by variance alone, as U1-U3).
+        ig_route_below: ``ig``'s roadmap edges avoid unknown cells whose
+            chance to stop the path is above this, in (0, 1] (1: none avoided).
+            ``ig``'s GP length scale and noise are the loop's own
+            (``gp_length_scale``, ``gp_noise_std``); core/infogain.py says
+            how each of these was chosen.
     """
 
     strategy: str = "stc"
@@ -268,6 +281,12 @@ class ExplorationConfig:
     block_distance: float = 0.01
     approach_height: float = 0.20
     link_clearance: float = 0.0
+    ig_n_samples: int = 200
+    ig_sweep_length: float = 0.75
+    ig_plan_cost: float = 3.0
+    ig_prior_occ: float = 0.05
+    ig_node_floor: float = 1.0
+    ig_route_below: float = 1.0
 
 
 @dataclass

@@ -333,6 +333,14 @@ def validate(sc) -> None:
           f"in free motion), got {e.block_distance}")
     _need(0 <= e.link_clearance <= 0.1,
           f"exploration.link_clearance must be in [0, 0.1] m (0 = no check), got {e.link_clearance}")
+    _need(e.ig_n_samples >= 1, f"exploration.ig_n_samples must be >= 1, got {e.ig_n_samples}")
+    _need(e.ig_sweep_length >= sc.grid.coarse_cell,
+          f"exploration.ig_sweep_length must be at least one planning cell ({sc.grid.coarse_cell} m), "
+          f"got {e.ig_sweep_length}")
+    _positive(e.ig_plan_cost, "exploration.ig_plan_cost", allow_zero=True)
+    _need(0 < e.ig_prior_occ < 1, f"exploration.ig_prior_occ must be in (0, 1), got {e.ig_prior_occ}")
+    _positive(e.ig_node_floor, "exploration.ig_node_floor", allow_zero=True)
+    _need(0 < e.ig_route_below <= 1, f"exploration.ig_route_below must be in (0, 1], got {e.ig_route_below}")
     _need(e.approach_height > e.fingertip_height,
           f"exploration.approach_height must exceed fingertip_height = {e.fingertip_height} m, "
           f"got {e.approach_height}")
