@@ -13,7 +13,8 @@ its largest lag behind the reference at any checkpoint in standard errors
 Example:
     for s in 3 4 5; do scenex benchmark --seed $s --scenes 20 --strategies ig,u3 \\
         --kernels se --budget 800 --record-every 10 --out out/s$s; done
-    python scripts/pool_benchmarks.py out/s3 out/s4 out/s5 --strategies ig --reference u3 --out out/pooled.md
+    python scripts/pool_benchmarks.py out/s3 out/s4 out/s5 --strategies ig --reference u3 --out out/pooled.md \\
+        --plot out/pooled.png
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ def main(argv=None) -> int:
     parser.add_argument("--thresholds", default="0.90,0.95,0.97", help="comma list of AUC levels")
     parser.add_argument("--map", choices=("gp", "og"), default="gp", help="score the GP map or the OG map")
     parser.add_argument("--out", type=Path, help="also write the report as markdown here (and .json beside it)")
+    parser.add_argument("--plot", type=Path, help="also draw the pooled mean curves (PNG) here")
     args = parser.parse_args(argv)
 
-    from scenex_drake.bench.pool import compare, load_scene_curves, markdown
+    from scenex_drake.bench.pool import compare, load_scene_curves, markdown, plot
     from scenex_drake.errors import ScenexError
 
     try:
@@ -56,6 +58,9 @@ def main(argv=None) -> int:
         args.out.write_text(text)
         args.out.with_suffix(".json").write_text(json.dumps({"folders": list(pc.folders), "reference": args.reference,
                                                              "map": args.map, "results": results}, indent=1))
+    if args.plot:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot(pc, args.plot, "GP-map AUC" if args.map == "gp" else "OG-map AUC")
     return 0
 
 

@@ -86,10 +86,12 @@ def test_script_reports_and_exits_2_on_bad_input(tmp_path):
     folders = [str(f) for f in _two_folders(tmp_path)]
     out = tmp_path / "pooled.md"
     ok = subprocess.run([sys.executable, str(ROOT / "scripts" / "pool_benchmarks.py"), *folders,
-                         "--strategies", "fast", "--reference", "u3", "--out", str(out)],
+                         "--strategies", "fast", "--reference", "u3", "--out", str(out),
+                         "--plot", str(tmp_path / "pooled.png")],
                         capture_output=True, text=True, check=False)
     assert ok.returncode == 0, ok.stderr
-    assert "+33.3" in out.read_text()
+    assert "+33.3" in out.read_text() and "never behind" in out.read_text()
+    assert (tmp_path / "pooled.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads(out.with_suffix(".json").read_text())["results"]["fast"]["scenes_ahead"] == 4
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "pool_benchmarks.py"), str(tmp_path)],
                          capture_output=True, text=True, check=False)

@@ -153,8 +153,9 @@ def markdown(pc: PooledCurves, results: dict, reference: str) -> str:
         spread = " / ".join("–" if c["folder_se"] is None else f"{c['folder_mean']:.1f} ± {c['folder_se']:.1f}"
                             for c in r["crossing"].values())
         se = "" if r["mean_auc_diff_se"] is None else f" ± {1e3 * r['mean_auc_diff_se']:.1f}"
+        lag = "never behind" if r["worst_lag_se"] == 0 else f"{r['worst_lag_se']:.1f} SE at {r['worst_lag_at']}"
         lines.append(f"| {s} | " + " | ".join(cells) + f" | {spread} | {1e3 * r['mean_auc_diff']:+.1f}{se} | "
-                     f"{r['scenes_ahead']}/{r['n_scenes']} | {r['worst_lag_se']:.1f} SE at {r['worst_lag_at']} |")
+                     f"{r['scenes_ahead']}/{r['n_scenes']} | {lag} |")
     lines += ["", "Per folder, per cent fewer touches than the reference at each threshold:", "",
               "| folder | " + " | ".join(thr) + " |", "|---|" + "---:|" * len(thr)]
     for s, r in results.items():
@@ -162,3 +163,25 @@ def markdown(pc: PooledCurves, results: dict, reference: str) -> str:
             vals = [r["crossing"][t]["per_folder_fewer_pct"][i] for t in thr]
             lines.append(f"| {s}: {folder} | " + " | ".join(num(v, "{:+.1f}") for v in vals) + " |")
     return "\n".join(lines) + "\n"
+
+
+def plot(pc: PooledCurves, path, key_label: str = "GP-map AUC") -> None:
+    """The pooled mean curve of every strategy with a band of one standard error over scenes."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    m = pc.measurements
+    for name, c in pc.curves.items():
+        mean, se = c.mean(axis=0), c.std(axis=0, ddof=1) / np.sqrt(c.shape[0]) if c.shape[0] > 1 else 0 * m
+        ax.plot(m, mean, label=f"{name} ({c.shape[0]} scenes)")
+        ax.fill_between(m, mean - se, mean + se, alpha=0.25)
+    ax.set_xlabel("haptic measurements")
+    ax.set_ylabel(f"{key_label}, mean over scenes")
+    ax.set_title(f"{len(pc.folder)} scenes from {len(pc.folders)} benchmark folders (band: 1 SE)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
