@@ -22,6 +22,7 @@ looking again at it never sharpens it.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,8 @@ from scipy.optimize import linear_sum_assignment
 
 from scenex_drake.core.grid import GridSpec, OccupancyGrid, expit, logit
 from scenex_drake.errors import ScenexError
+
+_log = logging.getLogger("scenex_drake.tracking")
 
 
 @dataclass(frozen=True)
@@ -59,8 +62,16 @@ class TrackingParams:
         move_threshold: a matched object moved when its centroid shifted more
             than this (m) and the view confirms it (see ``min_cells``). The head
             sees an object from the same side in every look (only pan and tilt
-            change), so a static object's blob differs by an edge cell at most:
-            a few mm of centroid on 1 cm cells.
+            change), so a static object's blob mostly differs by edge cells.
+            But a view that sees only part of an object (fovea edge,
+            occlusion) can halve its blob and move the centroid 20-35 mm
+            (random seed 0: 46 -> 26 cells, 21 mm), and a few cells of
+            segmentation spill onto known-free cells then "confirm" a move:
+            most ``objects_moved_detected`` are such views (every match is
+            logged at DEBUG on ``scenex_drake.tracking``). 15 mm was tried:
+            it kept a cube cell on the hard table that a one-cell slide (11
+            mm) had reset, but random seed 0 with U3 ended at 0.986 against
+            0.990, so it was not kept.
         min_cells: blobs smaller than this (fine cells) are no hypothesis, and
             a move must be confirmed by at least this many cells (left cells
             now seen as table, or entered cells known free before).
@@ -178,7 +189,12 @@ def relook_cells(logodds: np.ndarray, known: np.ndarray, occupied: np.ndarray, e
         entered = new[m.new].cells & ~old[m.old].cells
         # a static object seen from another side also shifts its centroid; a move shows as table
         # now seen where it was, or as the object now where the map knew free space
-        if (left & empty).sum() + (entered & free_before).sum() >= params.min_cells:
+        confirm = int((left & empty).sum() + (entered & free_before).sum())
+        _log.debug("match at (%.3f, %.3f): shift %.1f mm, %d -> %d cells, left-and-seen-empty %d, "
+                   "entered-known-free %d: %s", *old[m.old].centroid, 1e3 * m.shift, old[m.old].cells.sum(),
+                   new[m.new].cells.sum(), (left & empty).sum(), (entered & free_before).sum(),
+                   "moved" if confirm >= params.min_cells else "static")
+        if confirm >= params.min_cells:
             reset |= left | entered
             moved += 1
     matched_old = {m.old for m in matches}
