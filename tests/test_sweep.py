@@ -120,6 +120,10 @@ def test_sweep_writes_results_csv_table_plots_and_records_failures(tmp_path):
     assert res["summary"]["u3"]["final_og_auc"]["mean"] == pytest.approx(0.75)
     assert stc["measurements"]["mean"] == pytest.approx(3.0) and stc["max_displacement_m"]["mean"] == 0.003
     assert stc["final_og_auc_now"] == {"mean": None, "std": None}
+    # the share of vision's error (1 - 0.5) left: seed 0 (1 - 0.6) / 0.5 = 0.8, seed 2 (1 - 0.7) / 0.5 = 0.6
+    left = [r["error_left"] for r in runs if r["strategy"] == "stc"]
+    assert left[1] is None and left[0] == pytest.approx(0.8) and left[2] == pytest.approx(0.6)
+    assert stc["error_left"]["mean"] == pytest.approx(0.7) and stc["error_left_cover"]["mean"] is None
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["runs"] == runs and on_disk["config"]["budget"] == 3 and on_disk["config"]["workers"] == 2
     with (tmp_path / "runs.csv").open() as f:

@@ -2,7 +2,8 @@
 
 * ``results.json``: ``{"runs": [...], "summary": {STRATEGY: {n_ok, n_failed,
   KEY: {mean, std}}}, "config": {...}}``, one run per (seed, strategy) with
-  the keys of :data:`scenex_drake.sim.sweep.RUN_KEYS` (null when absent);
+  the keys of :data:`RUN_KEYS` (null when absent) and :data:`DERIVED_KEYS`
+  (``error_left``: the share of vision's remaining error left at the end);
 * ``runs.csv``: the same runs, one row each;
 * ``summary.md``: mean +- std per strategy;
 * ``final_auc.png``: final planning-grid and GP AUC of every run, per strategy;
@@ -25,11 +26,15 @@ from scenex_drake import jsonio
 RUN_KEYS = ("vision_og_auc", "vision_known_fraction", "final_og_auc", "final_gp_auc", "final_og_auc_now",
             "vision_og_auc_cover", "final_og_auc_cover", "measurements", "contacts", "blocked",
             "max_displacement_m", "sim_time_s", "wall_time_s", "real_time_factor")
-RECORD_KEYS = ("seed", "strategy", "status", "error") + RUN_KEYS
+#: derived from a record's numbers when the report is written (so resumed runs get them too):
+#: the share of vision's remaining error (1 - AUC) that is left at the end, by centre and cover truth
+DERIVED_KEYS = ("error_left", "error_left_cover")
+RECORD_KEYS = ("seed", "strategy", "status", "error") + RUN_KEYS + DERIVED_KEYS
 #: columns of summary.md: key, header, format
 TABLE = (("vision_og_auc", "vision AUC", "{:.3f}"), ("final_og_auc", "final grid AUC", "{:.3f}"),
          ("final_gp_auc", "final GP AUC", "{:.3f}"), ("final_og_auc_now", "final grid AUC (now)", "{:.3f}"),
          ("vision_og_auc_cover", "vision AUC (cover)", "{:.3f}"), ("final_og_auc_cover", "final AUC (cover)", "{:.3f}"),
+         ("error_left", "error left", "{:.2f}"), ("error_left_cover", "error left (cover)", "{:.2f}"),
          ("measurements", "measurements", "{:.1f}"), ("contacts", "contacts", "{:.1f}"),
          ("blocked", "blocked", "{:.1f}"), ("max_displacement_m", "max shift (mm)", "{:.1f}"),
          ("sim_time_s", "sim s", "{:.0f}"), ("wall_time_s", "wall s", "{:.0f}"),
@@ -40,14 +45,27 @@ def _number(v):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) else None
 
 
+def error_left(vision_auc, final_auc):
+    """``(1 - final) / (1 - vision)``: the share of the vision map's error (1 - AUC) touch leaves; None if undefined."""
+    v, f = _number(vision_auc), _number(final_auc)
+    return None if v is None or f is None or v >= 1.0 else (1.0 - f) / (1.0 - v)
+
+
+def with_derived(record: dict) -> dict:
+    """``record`` with the DERIVED_KEYS computed from its AUCs."""
+    return {**record, "error_left": error_left(record.get("vision_og_auc"), record.get("final_og_auc")),
+            "error_left_cover": error_left(record.get("vision_og_auc_cover"), record.get("final_og_auc_cover"))}
+
+
 def summarize(records: list[dict], strategies) -> dict:
-    """Per strategy: n_ok, n_failed and {mean, std} (None without values) of each RUN_KEYS number over ok runs."""
+    """Per strategy: n_ok, n_failed and {mean, std} (None without values) of each RUN_KEYS and DERIVED_KEYS
+    number over ok runs."""
     out = {}
     for strategy in strategies:
         mine = [r for r in records if r["strategy"] == strategy]
         ok = [r for r in mine if r["status"] == "ok"]
         s = {"n_ok": len(ok), "n_failed": len(mine) - len(ok)}
-        for key in RUN_KEYS:
+        for key in RUN_KEYS + DERIVED_KEYS:
             vals = [x for x in (_number(r.get(key)) for r in ok) if x is not None]
             s[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))} if vals else \
                 {"mean": None, "std": None}
@@ -90,7 +108,10 @@ def write_report(out, runs: list[dict], config: dict) -> dict:
     """Writes every sweep file into ``out`` from the finished ``runs`` (run.json dicts); returns results.json."""
     out = Path(out)
     strategies = config["strategies"]
-    records = [{k: d["record"].get(k) for k in RECORD_KEYS} for d in runs]
+    records = []
+    for d in runs:
+        r = with_derived(d["record"])
+        records.append({k: r.get(k) for k in RECORD_KEYS})
     results = {"runs": records, "summary": summarize(records, strategies), "config": config}
     tmp = out / "results.json.tmp"
     tmp.write_text(jsonio.dumps(results, indent=1))
