@@ -131,6 +131,12 @@ def test_sweep_writes_results_csv_table_plots_and_records_failures(tmp_path):
     assert len(rows) == 6 and rows[0]["final_og_auc"] == "0.6" and rows[2]["status"] == "failed"
     table = (tmp_path / "summary.md").read_text()
     assert "| stc | 2 | 1 | 0.500 ± 0.000 | 0.650 ± 0.050 |" in table and "seed 1 stc: random_objects" in table
+    per_seed = (tmp_path / "per_seed.md").read_text().splitlines()
+    # seed 0: vision 0.5; stc 0.6 (2 measurements, push 3 mm), u3 0.7; seed 1 failed for both
+    assert per_seed[2] == "| 0 | 0.500 | – | 0.600 | 0.700 | – | 2 | 3.0 | 0.700 | 0.700 | – | 2 | 3.0 |"
+    assert per_seed[3].startswith("| 1 | – | – | – |")
+    assert "- u3 ends above stc on 2 of 2 seeds run by both (final grid AUC)." in per_seed
+    assert "- stc ends above u3 on 0 of 2 seeds run by both (final grid AUC)." in per_seed
     for name in ("final_auc.png", "auc_vs_measurements.png"):
         assert (tmp_path / name).stat().st_size > 10_000
     # the parent writes metrics.json when the worker did not (a run on another machine)

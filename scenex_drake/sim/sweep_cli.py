@@ -14,7 +14,7 @@ from scenex_drake.sim.scenario_checks import add_set_argument
 HELP = ("Run the closed-loop exploration for every (seed, strategy): the seed sets the scenario's "
         "random_objects.seed; each run builds its own diagram in its own process (or Ray task), "
         "headless, and writes OUT/runs/seed_SSSS_STRATEGY/. As runs finish, OUT/results.json, "
-        "OUT/runs.csv, OUT/summary.md, OUT/final_auc.png and OUT/auc_vs_measurements.png are "
+        "OUT/runs.csv, OUT/summary.md, OUT/per_seed.md, OUT/final_auc.png and OUT/auc_vs_measurements.png are "
         "rewritten; a failed run is recorded with its error and the sweep goes on (exit status 1 "
         "at the end); --resume skips finished runs; Ctrl-C keeps what is done.")
 

@@ -6,6 +6,7 @@
   (``error_left``: the share of vision's remaining error left at the end);
 * ``runs.csv``: the same runs, one row each;
 * ``summary.md``: mean +- std per strategy;
+* ``per_seed.md``: the strategies side by side per seed, and the seeds each wins;
 * ``final_auc.png``: final planning-grid and GP AUC of every run, per strategy;
 * ``auc_vs_measurements.png``: AUC against measurements, mean +- std over the
   successful runs of each strategy (like the paper's Fig. 5, from Drake); a run
@@ -122,6 +123,7 @@ def write_report(out, runs: list[dict], config: dict) -> dict:
         for r in records:
             w.writerow({k: "" if r[k] is None else r[k] for k in RECORD_KEYS})
     (out / "summary.md").write_text(markdown_table(results))
+    (out / "per_seed.md").write_text(per_seed_table(records, strategies))
     _plot_final(out / "final_auc.png", records, strategies, config)
     _plot_curves(out / "auc_vs_measurements.png", runs, strategies, config)
     return results
@@ -145,6 +147,43 @@ def markdown_table(results: dict) -> str:
     failed = [r for r in results["runs"] if r["status"] != "ok"]
     if failed:
         lines += ["", "Failed runs:", ""] + [f"- seed {r['seed']} {r['strategy']}: {r['error']}" for r in failed]
+    return "\n".join(lines) + "\n"
+
+
+#: columns of per_seed.md, one group per strategy: key, header, format, scale
+PER_SEED = (("final_og_auc", "grid AUC", "{:.3f}", 1.0), ("final_gp_auc", "GP AUC", "{:.3f}", 1.0),
+            ("final_og_auc_cover", "grid AUC (cover)", "{:.3f}", 1.0), ("measurements", "meas.", "{:.0f}", 1.0),
+            ("max_displacement_m", "push (mm)", "{:.1f}", 1e3))
+
+
+def per_seed_table(records: list[dict], strategies) -> str:
+    """The strategies side by side, one row per seed (the same table for each), and each strategy's
+    seeds won on the final grid AUC against every other strategy run on the same seed."""
+    ok = {(r["seed"], r["strategy"]): r for r in records if r["status"] == "ok"}
+    seeds = sorted({r["seed"] for r in records})
+
+    def cell(r, key, fmt, scale):
+        v = None if r is None else _number(r.get(key))
+        return "–" if v is None else fmt.format(v * scale)
+    head = ["seed", "vision AUC", "vision (cover)"] + [f"{st} {h}" for st in strategies for _, h, _, _ in PER_SEED]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
+    for seed in seeds:
+        first = next((ok[(seed, st)] for st in strategies if (seed, st) in ok), None)
+        row = [str(seed), cell(first, "vision_og_auc", "{:.3f}", 1.0),
+               cell(first, "vision_og_auc_cover", "{:.3f}", 1.0)]
+        for st in strategies:
+            row += [cell(ok.get((seed, st)), k, f, sc) for k, _, f, sc in PER_SEED]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    for st in strategies:
+        for other in strategies:
+            if other == st:
+                continue
+            both = [s for s in seeds if (s, st) in ok and (s, other) in ok
+                    and _number(ok[(s, st)]["final_og_auc"]) is not None
+                    and _number(ok[(s, other)]["final_og_auc"]) is not None]
+            won = sum(ok[(s, st)]["final_og_auc"] > ok[(s, other)]["final_og_auc"] for s in both)
+            lines.append(f"- {st} ends above {other} on {won} of {len(both)} seeds run by both (final grid AUC).")
     return "\n".join(lines) + "\n"
 
 
