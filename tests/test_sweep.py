@@ -170,6 +170,20 @@ def test_resume_keeps_finished_runs_and_reruns_failed_ones(tmp_path):
     assert all(r["status"] == "failed" for r in res["runs"])
 
 
+def test_report_only_rewrites_the_report_from_the_finished_runs_and_runs_nothing(tmp_path):
+    first = run_sweep(_spec(tmp_path), task_fn=fake_task, progress=False)
+    for name in ("summary.md", "per_seed.md", "runs.csv"):
+        (tmp_path / name).unlink()
+    # failing_task would fail every run: report_only must not call it
+    res = run_sweep(_spec(tmp_path, report_only=True), task_fn=failing_task, progress=False)
+    assert [(r["seed"], r["strategy"], r["status"]) for r in res["runs"]] == \
+        [(s, st, "ok") for s in (0, 2) for st in ("stc", "u3")]
+    assert res["summary"]["u3"]["final_og_auc"] == first["summary"]["u3"]["final_og_auc"]
+    assert res["config"]["report_only"] and res["config"]["wall_time_s"] == first["config"]["wall_time_s"]
+    for name in ("summary.md", "per_seed.md", "runs.csv"):
+        assert (tmp_path / name).is_file()
+
+
 def test_ctrl_c_keeps_the_finished_runs(tmp_path, monkeypatch):
     from scenex_drake import parallel
 

@@ -72,6 +72,7 @@ class SweepSpec:
     record: bool = False
     resume: bool = False
     max_sim_time: float | None = None
+    report_only: bool = False
 
 
 # ------------------------------------------------------------------ arguments
@@ -259,12 +260,22 @@ def run_sweep(spec: SweepSpec, task_fn=run_task, progress: bool = True) -> dict:
     runs: dict = {}
     for seed, strategy in keys:
         run_dir = out / "runs" / run_name(seed, strategy)
-        if spec.resume:
+        if spec.resume or spec.report_only:
             done = _load_done(run_dir, digest)
             if done is not None:
                 runs[(seed, strategy)] = done
                 continue
-        (run_dir / RUN_FILE).unlink(missing_ok=True)
+        if not spec.report_only:
+            (run_dir / RUN_FILE).unlink(missing_ok=True)
+    if spec.report_only:
+        # the sweep's own wall time stays what the runs took, not this rewrite's
+        old = out / "results.json"
+        try:
+            config["wall_time_s"] = json.loads(old.read_text())["config"].get("wall_time_s") if old.is_file() else None
+        except (OSError, ValueError, KeyError, TypeError):
+            config["wall_time_s"] = None
+        config.update(runs_resumed=len(runs), report_only=True)
+        return write_report(out, [runs[k] for k in keys if k in runs], config)
     todo = [SweepTask(text, str(path), seed, strategy, spec.budget, tuple(spec.overrides),
                       str(out / "runs" / run_name(seed, strategy)), spec.record, spec.max_sim_time)
             for seed, strategy in keys if (seed, strategy) not in runs]

@@ -37,6 +37,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the runs already finished in --out (same scenario, budget, --set) "
                              "and run the rest (failed runs are run again)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing: rewrite --out's results.json, tables and plots from the runs "
+                             "already finished there (same scenario, budget, --set), e.g. after the report "
+                             "gained columns or run folders were copied in from other machines")
 
 
 def _strategies(text: str) -> tuple:
@@ -56,7 +60,7 @@ def run(args) -> int:
     spec = SweepSpec(scenario=args.scenario, seeds=parse_seeds(args.seeds), strategies=_strategies(args.strategies),
                      budget=args.budget, overrides=tuple(args.overrides or ()), out=args.out, workers=args.workers,
                      backend=args.backend, ray_address=args.ray_address, record=args.record,
-                     resume=args.resume, max_sim_time=args.max_sim_time)
+                     resume=args.resume, max_sim_time=args.max_sim_time, report_only=args.report_only)
     n = len(spec.seeds) * len(spec.strategies)
     print(f"scenex sweep: {n} runs ({len(spec.seeds)} seeds x {','.join(spec.strategies)}), "
           f"{spec.workers} worker(s) on {spec.backend} -> {spec.out}", file=sys.stderr)
@@ -67,5 +71,7 @@ def run(args) -> int:
             return "n/a" if d["mean"] is None else f"{d['mean']:{f}} ± {d['std']:{f}}"
         print(f"[sweep] {strategy}: {s['n_ok']} ok, {s['n_failed']} failed; final grid AUC {fmt(og)}, "
               f"GP AUC {fmt(gp)}; wall {fmt(s['wall_time_s'], '.0f')} s per run", file=sys.stderr)
-    print(f"[sweep] {res['config']['wall_time_s']:.1f} s; results in {Path(args.out).resolve()}", file=sys.stderr)
+    wall = res["config"]["wall_time_s"]
+    print(f"[sweep] {'n/a' if wall is None else f'{wall:.1f}'} s; results in {Path(args.out).resolve()}",
+          file=sys.stderr)
     return 1 if any(s["n_failed"] for s in res["summary"].values()) else 0
