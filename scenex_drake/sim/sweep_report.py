@@ -157,8 +157,8 @@ PER_SEED = (("final_og_auc", "grid AUC", "{:.3f}", 1.0), ("final_gp_auc", "GP AU
 
 
 def per_seed_table(records: list[dict], strategies) -> str:
-    """The strategies side by side, one row per seed (the same table for each), and each strategy's
-    seeds won on the final grid AUC against every other strategy run on the same seed."""
+    """The strategies side by side, one row per seed (vision's AUC is the seed's, shared by its runs),
+    and for each pair of strategies the seeds on which one ends with the higher final grid AUC."""
     ok = {(r["seed"], r["strategy"]): r for r in records if r["status"] == "ok"}
     seeds = sorted({r["seed"] for r in records})
 

@@ -189,12 +189,12 @@ def relook_cells(logodds: np.ndarray, known: np.ndarray, occupied: np.ndarray, e
         entered = new[m.new].cells & ~old[m.old].cells
         # a static object seen from another side also shifts its centroid; a move shows as table
         # now seen where it was, or as the object now where the map knew free space
-        confirm = int((left & empty).sum() + (entered & free_before).sum())
+        vacated, arrived = int((left & empty).sum()), int((entered & free_before).sum())
+        confirmed = vacated + arrived >= params.min_cells
         _log.debug("match at (%.3f, %.3f): shift %.1f mm, %d -> %d cells, left-and-seen-empty %d, "
                    "entered-known-free %d: %s", *old[m.old].centroid, 1e3 * m.shift, old[m.old].cells.sum(),
-                   new[m.new].cells.sum(), (left & empty).sum(), (entered & free_before).sum(),
-                   "moved" if confirm >= params.min_cells else "static")
-        if confirm >= params.min_cells:
+                   new[m.new].cells.sum(), vacated, arrived, "moved" if confirmed else "static")
+        if confirmed:
             reset |= left | entered
             moved += 1
     matched_old = {m.old for m in matches}
