@@ -108,15 +108,39 @@ def test_unknown_cells_take_the_view_and_a_vanished_object_is_reset():
     assert g.observed[8:, :].all() and np.all(g.prob()[8:, :] < 0.5)
 
 
-def test_a_moved_object_whose_old_cells_are_not_seen_leaves_them_unknown():
+def test_a_moved_object_keeps_its_old_cells_that_the_view_does_not_see():
     g = _scene()
+    before = g.logodds.copy()
     occupied = np.zeros(SPEC.shape, bool)
     occupied[2:5, 6:9] = True
     empty = ~occupied
     empty[2:5, 2:4] = False                    # the arm's shadow over part of where it was
-    apply_relook(g, relook_cells(g.logodds, g.observed, occupied, empty, SPEC), occupied, empty)
-    assert not g.observed[2:5, 2:4].any() and np.all(g.logodds[2:5, 2:4] == 0.0)
-    assert np.all(g.prob()[2:5, 4] < 0.5)
+    cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
+    assert cells.moved == 1
+    apply_relook(g, cells, occupied, empty)
+    # no evidence about the shadowed cells: vision and touch evidence kept, not reset to unknown
+    assert g.observed[2:5, 2:4].all()
+    np.testing.assert_array_equal(g.logodds[2:5, 2:4], before[2:5, 2:4])
+    np.testing.assert_allclose(g.logodds[2:5, 4], logit(0.2))     # seen as table: free
+    np.testing.assert_allclose(g.logodds[2:5, 6:9], logit(0.9))   # its new cells
+
+
+def test_a_partial_view_of_an_unmoved_object_resets_none_of_its_cells():
+    # random seed 4's false move: a 6 x 7 object seen half (the fovea's edge cuts it), its centroid
+    # 14 mm off, and spill on three known-free cells beside it confirms a "move"
+    g = _scene()
+    g.logodds[2:8, 2:9] = logit(0.9) + 2.0
+    before = g.logodds.copy()
+    occupied = np.zeros(SPEC.shape, bool)
+    occupied[2:8, 2:5] = True                  # the half the view sees
+    occupied[8, 2:5] = True                    # spill on known-free cells
+    empty = np.zeros(SPEC.shape, bool)
+    empty[9:, :] = True                        # the table in front; the rest of the object unseen
+    cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
+    assert cells.moved == 1 and cells.matches[0].shift > 0.008
+    apply_relook(g, cells, occupied, empty)
+    np.testing.assert_array_equal(g.logodds[2:8, 2:9], before[2:8, 2:9])
+    np.testing.assert_array_equal(cells.reset, (occupied & ~(before > 0)))
 
 
 def test_refresh_coarse_rederives_only_the_changed_blocks():

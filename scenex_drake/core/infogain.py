@@ -184,6 +184,22 @@ have V 0.06-0.14, so contacts there hardly move the GP. A contact value
 531, 104 / 372 / 567; 10: 77 / 425 / 722, 129 / 543 / -; 30 worse (it
 bought contacts next to known objects); ``lambda q V``, lambda 30: 91 /
 310 / 535, 109 / 413 / 590.
+
+Round 4, tried and not kept: a terminal value, the semi-Markov correction a
+rate criterion lacks (where a path ends decides what the next plan pays to
+get anywhere): score ``(G - kappa rho E[D(end)]) / (C + plan_cost)``, ``rho``
+the plan's best plain score, ``D`` the 4-connected distance from the cell
+where the path ends (the cell before a contact, or its last) to the nearest
+unknown cell whose own gain reaches ``rho``, ``E`` over where it may stop.
+20 scenes of each tuning seed 1 / 2, touches to GP AUC 0.90 / 0.95 / 0.97 on
+the pooled mean curve: ``kappa`` 0 (today's ``ig``) 76 / 272 / 426; 0.25:
+77 / 300 / 437; 0.5: 80 / 299 / 451; 1: 81 / 298 / 499; 2: 78 / 311 / 477;
+0.5 with cells of half ``rho`` counted as worth reaching: 80 / 282 / 449;
+and the other way, a bonus for ending far from them, -0.1: 76 / 278 / 441,
+-0.25: 76 / 315 / 496.
+Every setting but 0 was later. Our guess, not measured: a path told to end near
+rich cells stops short of the pockets it would have cleared on its way, and
+they cost a transit later.
 """
 
 from __future__ import annotations

@@ -14,10 +14,22 @@ centroid distance (:func:`match_hypotheses`); :func:`relook_cells` turns the
 matches into which cells to reset, and :func:`apply_relook` applies them.
 
 No double counting of static evidence: a re-look's evidence is applied only to
-cells that changed (the cells a moved object left or entered, which are reset
-to the prior first, touch evidence included) and to cells still unknown. The
-known cells of an object that did not move keep their belief unchanged, so
-looking again at it never sharpens it.
+cells that changed (the cells a moved object left and where the view now sees
+the table, and the cells it entered, which are reset to the prior first, touch
+evidence included) and to cells still unknown. The known cells of an object
+that did not move keep their belief unchanged, so looking again at it never
+sharpens it.
+
+A moved object's old cells that the view does not see as table keep their
+belief: the view says nothing about them (the arm's shadow, the fovea's edge,
+occlusion). The two errors cost differently: a free cell left occupied is
+never touched, but an occupied cell reset to unknown is swept into, and a
+light object there is pushed. On random seed 4 (STC) a partial view of an
+ellipsoid (41 -> 23 cells, shifted 14 mm, no table seen where it was, three
+cells of segmentation spill on known-free cells) counted as a move and reset
+its 18 unseen cells to unknown; the coarse cells over them were then swept
+through, and the 50 g ellipsoid, felt by neither the pads nor the joint
+torques, was pushed 152 mm. Resetting them was the rule until then.
 """
 
 from __future__ import annotations
@@ -150,7 +162,8 @@ class RelookCells:
 
     Attributes:
         reset: cells set back to the prior (log-odds 0, unknown) first: the
-            cells a moved object left or entered (touch evidence included).
+            cells a moved object left where the view sees the table, and the
+            cells it entered (touch evidence included).
         apply: cells that then take this view's evidence: the reset ones and
             the ones unknown before (the rest keep their belief).
         moved: number of objects found moved (matched and shifted, or gone).
@@ -195,7 +208,9 @@ def relook_cells(logodds: np.ndarray, known: np.ndarray, occupied: np.ndarray, e
                    "entered-known-free %d: %s", *old[m.old].centroid, 1e3 * m.shift, old[m.old].cells.sum(),
                    new[m.new].cells.sum(), vacated, arrived, "moved" if confirmed else "static")
         if confirmed:
-            reset |= left | entered
+            # only where the view contradicts the map: the old cells it does not see as table keep
+            # their belief (occluded, outside the fovea, or a partial view of an object that never moved)
+            reset |= (left & empty) | entered
             moved += 1
     matched_old = {m.old for m in matches}
     for i, h in enumerate(old):
