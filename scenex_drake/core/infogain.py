@@ -99,34 +99,6 @@ variance (GP AUC 0.95 after 371 / 476 touches on seeds 1 / 2 against 351 /
 surprise, so it steered away from the contacts that pay. Kept: the
 variance, with the along-path correction above.
 
-Measured with ``given_previous`` and ``prior_occ = 0.05`` (plan cost 3, the
-rest unchanged) against the earlier ``ig`` (marginal q, no calibration),
-touches to GP-map AUC 0.95 on the mean curve (interpolated), budget 800:
-tuning seeds 1 / 2, 40 scenes: 315 / 319 against 313 / 332 (U3 331 / 336);
-seeds 3 / 4 / 5, 40 scenes, run after tuning: 320 / 298 / 284 against 346 /
-328 / 323 (U3 346 / 325 / 331, i.e. 8 / 8 / 14 % fewer touches than U3);
-user maps 638 against 716 (U3 689). With plan cost 1.5 as well it was
-better on the tuning seeds (298 / 314) and the same on seeds 3-5 (309 /
-288 / 307) but worse on the user maps (847), so the plan cost stayed 3.
-
-Tried and rejected here as well: crediting a contact with what it does to
-the map, ``lambda q_n (1 - mu_n)_+ sqrt(V_n) / (V_n + noise) sum_j rho(j,
-n) sqrt(V_j)`` (the GP mean's expected rise over the unknown set, also with
-only cells below P(occ) 0.55 counted): with lambda 0.3-3 it made more or
-fewer contacts but reached 0.95 15-30 % later on both tuning seeds -- the
-contacts it bought were at cells the GP already ranked high. A flat value
-``lambda q_k V_k`` for a contact at an unknown cell the GP puts below 0.55
-(lambda 3 variance units) was better on 20 scenes of both tuning seeds
-(272 / 342 against 278 / 393) but not on 40 (288 / 324 against 315 / 319;
-0.97 later on seed 2), lambda 1, 10, 30 worse: not kept. A ceiling for
-this kind of planner: an oracle that knows where the unknown occupied
-cells with P(occ) < 0.55 are and walks to the nearest through truly free
-cells reaches 0.95 after 191 touches on seed 1 (U3 319): even perfect
-knowledge of where the informative contacts are gives 40 % fewer. Without
-it, U3 and ``ig`` alike made 7-9 contacts at P(occ) < 0.55 in the first
-400 touches of seed 1 (of 23 / 14 contacts), about what the 2.3 %
-after-free rate gives 400 touches in unexplored space.
-
 Candidates: every prefix of every path of the PRM's Dijkstra tree
 (``core.roadmap``), plus straight sweeps from the start in the four grid
 directions up to ``sweep_length`` cells. All are scored by cumulative sums
@@ -141,65 +113,8 @@ unknown cells whose marginal P(contact) is above ``route_below`` (the tree
 is by length, so its path to a region could run through cells likely
 occupied where a detour through free cells existed).
 
-Round 3 (touches to GP AUC 0.90 / 0.95 / 0.97 as above; 40 scenes of the
-tuning seeds 1 / 2): U3 81 / 331 / 586 and 81 / 336 / 539; the round-2
-``ig`` 100 / 315 / 530 and 78 / 319 / 506; the disk / strip gain with node
-floor 1 (150 nodes) 91 / 307 / 486 and 70 / 282 / 451 (mean GP AUC over
-touches 50-600 +3.5 +- 2.4 and +5.1 +- 2.0 x 1e-3 above the round-2
-``ig``); with 200 nodes (kept; 250: the same, 1.5x the time) 85 / 281 /
-447 and 71 / 267 / 410 (+2.5 +- 2.0, +2.9 +- 1.8 above 150). Held-out
-seeds 6 / 7 / 8, 20 scenes each: 131 / 309 / 464, 90 / 276 / 419, 122 /
-305 / 466 (round-2 ``ig`` 102 / 352 / 593, 97 / 309 / 471, 157 / 427 / 586;
-U3 110 / 346 / 566, 85 / 277 / 506, 148 / 410 / 582); the 60 pooled 111 /
-298 / 452 (round-2 118 / 362 / 569, U3 108 / 346 / 564): 14 % fewer
-touches than U3 to 0.95 (11 / 0 / 26 % per seed), 20 % to 0.97, 3 % more
-to 0.90. All 280 scenes of seeds 3-16 (none tuned on): 93 / 293 / 470,
-U3 102 / 341 / 572 (9 / 14 / 18 % fewer). Seed 0, 50 scenes: 103 / 297 /
-447 (U3 133 / 390 / 605: 22 / 24 / 26 % fewer). User maps (budget 2000): 215 / 643 / 1036 (round-2 ``ig``
-277 / 581 / 975; U3 496 / 921 / 1470). The 150-node version had been run
-on the held-out seeds first: pooled 118 / 300 / 476, seed 0 109 / 342 /
-511, user maps 226 / 744 / 1541. The parts, on 20 tuning scenes at 0.95
-(round-2 ``ig`` 278 / 393): node floor alone 309 / 352, disk / strip alone
-277 / 362. Variants measured on 40 tuning scenes and not kept (mean GP AUC
-over touches 50-600, paired per scene, against the 150-node one, x 1e-3):
-``route_below`` 0.5: 86 / 291 / 471 and 67 / 270 / 476 (+0.5 +- 1.8, -0.4
-+- 1.6), but on the user maps 218 / 1221 / 1739 against 226 / 744 / 1541:
-it keeps the tree out of the regions the GP smears occupied, e.g. the
-inside of the ring, where free measurements pay; the same only within 3
-cells of known occupied ones: 95 / 286 / 465, 67 / 289 / 490 (+0.8 +-
-1.7, -2.0 +- 1.6), user maps 203 / 600 / 1106; plan cost 6 (with
-``route_below`` 0.5): 93 / 337 / 520, 68 / 293 / 465 (-3.9 +- 1.8, -1.7
-+- 1.8), user maps 224 / 597 / 882; 40-cell sweeps: 93 / 287 / 464, 69 /
-276 / 444 (+1.5 +- 1.5, +1.0 +- 0.5; with 250 nodes no gain on top).
-Rejected on 20 tuning scenes (round-2 ``ig`` 57 / 278 / 456, 104 / 393 /
-559): an occlusion prior -- after the camera, the chance that an unknown
-cell under P(occ) 0.55 stops a path after a free predecessor falls with
-its distance d to the nearest known occupied cell, 0.39 (d = 1), 0.15 (2),
-0.08 (3-4), 0.03 (6-8), 0.017 (> 12), about ``0.017 + 0.37 d^-1.5``
-(seeds 1, 2, 40 scenes) -- as a floor on q: 55 / 283 / 471, 104 / 353 /
-583, within the noise (mean AUC -0.4 +- 1.0, +2.0 +- 1.4 x 1e-3); the
-cells next to known occupied ones are often occupied (85 % at d = 1) but
-have V 0.06-0.14, so contacts there hardly move the GP. A contact value
-``lambda q`` for cells under P(occ) 0.55 with that q: lambda 3: 77 / 278 /
-531, 104 / 372 / 567; 10: 77 / 425 / 722, 129 / 543 / -; 30 worse (it
-bought contacts next to known objects); ``lambda q V``, lambda 30: 91 /
-310 / 535, 109 / 413 / 590.
-
-Round 4, tried and not kept: a terminal value, the semi-Markov correction a
-rate criterion lacks (where a path ends decides what the next plan pays to
-get anywhere): score ``(G - kappa rho E[D(end)]) / (C + plan_cost)``, ``rho``
-the plan's best plain score, ``D`` the 4-connected distance from the cell
-where the path ends (the cell before a contact, or its last) to the nearest
-unknown cell whose own gain reaches ``rho``, ``E`` over where it may stop.
-20 scenes of each tuning seed 1 / 2, touches to GP AUC 0.90 / 0.95 / 0.97 on
-the pooled mean curve: ``kappa`` 0 (today's ``ig``) 76 / 272 / 426; 0.25:
-77 / 300 / 437; 0.5: 80 / 299 / 451; 1: 81 / 298 / 499; 2: 78 / 311 / 477;
-0.5 with cells of half ``rho`` counted as worth reaching: 80 / 282 / 449;
-and the other way, a bonus for ending far from them, -0.1: 76 / 278 / 441,
--0.25: 76 / 315 / 496.
-Every setting but 0 was later. Our guess, not measured: a path told to end near
-rich cells stops short of the pockets it would have cleared on its way, and
-they cost a transit later.
+How each part was measured and what was tried and not kept (rounds 2-4, with
+the figures): ``docs/ig_comparison/design_history.md``.
 """
 
 from __future__ import annotations
