@@ -108,6 +108,20 @@ def test_unknown_cells_take_the_view_and_a_vanished_object_is_reset():
     assert g.observed[8:, :].all() and np.all(g.prob()[8:, :] < 0.5)
 
 
+def test_a_vanished_object_keeps_the_cells_the_view_does_not_see():
+    # the hard table's rolling spheroid: gone from most of its cells, part of it behind the arm
+    g = _scene()
+    before = g.logodds.copy()
+    occupied = np.zeros(SPEC.shape, bool)
+    empty = np.ones(SPEC.shape, bool)
+    empty[2, 2:5] = False                      # its first row is not seen
+    cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
+    assert cells.moved == 1
+    apply_relook(g, cells, occupied, empty)
+    np.testing.assert_allclose(g.logodds[3:5, 2:5], logit(0.2))
+    np.testing.assert_array_equal(g.logodds[2, 2:5], before[2, 2:5])
+
+
 def test_a_moved_object_keeps_its_old_cells_that_the_view_does_not_see():
     g = _scene()
     before = g.logodds.copy()

@@ -88,9 +88,10 @@ class TrackingParams:
             a move must be confirmed by at least this many cells (left cells
             now seen as table, or entered cells known free before).
         vacated_fraction: an unmatched map hypothesis whose cells the new view
-            sees as table for at least this share is gone (it moved away);
-            with fewer (at least ``min_cells``) only those cells are reset,
-            and it counts as moved from ``2 * min_cells`` of them.
+            sees as table for at least this share is gone (it moved away).
+            Either way only the cells seen as table are reset (from
+            ``min_cells`` of them), and it counts as moved when they reach
+            this share or ``2 * min_cells``.
     """
 
     gate: float = 0.08
@@ -216,15 +217,13 @@ def relook_cells(logodds: np.ndarray, known: np.ndarray, occupied: np.ndarray, e
     for i, h in enumerate(old):
         if i in matched_old:
             continue
+        # not segmented in this view, but the table is seen where the map had it: it moved off those
+        # cells (gone, when they are most of it); its cells the view does not see keep their belief
         seen_free = h.cells & empty
-        if seen_free.sum() >= params.vacated_fraction * h.cells.sum():
-            reset |= h.cells  # gone from where the map had it
-            moved += 1
-        elif seen_free.sum() >= params.min_cells:
-            # not segmented in this view (outside the fovea) but the table is seen where the map
-            # had part of it: it moved off those cells; where it went, this view cannot say
+        n_free = int(seen_free.sum())
+        if n_free >= params.min_cells:
             reset |= seen_free
-            moved += int(seen_free.sum() >= 2 * params.min_cells)
+            moved += int(n_free >= params.vacated_fraction * h.cells.sum() or n_free >= 2 * params.min_cells)
     matched_new = {m.new for m in matches}
     for j, h in enumerate(new):
         if j not in matched_new:
