@@ -151,10 +151,31 @@ def test_a_partial_view_of_an_unmoved_object_resets_none_of_its_cells():
     empty = np.zeros(SPEC.shape, bool)
     empty[9:, :] = True                        # the table in front; the rest of the object unseen
     cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
-    assert cells.moved == 1 and cells.matches[0].shift > 0.008
+    # the whole blobs' centroids are 21 mm apart; against the half the view sees, 5 mm: not moved
+    assert cells.matches[0].shift > 0.02 and cells.moved == 0
+    changed = apply_relook(g, cells, occupied, empty)
+    assert not cells.reset.any() and not changed.any()
+    np.testing.assert_array_equal(g.logodds, before)
+
+
+def test_a_fragment_of_an_object_in_the_view_is_no_move():
+    # random seed 0: the view segments 6 cells of an object whose 47 cells it sees
+    g = _scene()
+    g.logodds[2:8, 2:9] = logit(0.9) + 2.0
+    before = g.logodds.copy()
+    occupied = np.zeros(SPEC.shape, bool)
+    occupied[6:8, 7:10] = True                 # a corner of it and one column of spill
+    empty = np.zeros(SPEC.shape, bool)
+    empty[8:, :] = True
+    cells = relook_cells(g.logodds, g.observed, occupied, empty, SPEC)
+    assert len(cells.matches) == 1 and cells.moved == 0
     apply_relook(g, cells, occupied, empty)
-    np.testing.assert_array_equal(g.logodds[2:8, 2:9], before[2:8, 2:9])
-    np.testing.assert_array_equal(cells.reset, (occupied & ~(before > 0)))
+    np.testing.assert_array_equal(g.logodds, before)
+    # the same blob with the table seen on most of the object: it did move
+    empty2 = empty.copy()
+    empty2[2:6, 2:9] = True
+    cells2 = relook_cells(g.logodds, g.observed, occupied, empty2, SPEC)
+    assert cells2.moved == 1 and cells2.reset[2:6, 2:9].all()
 
 
 def test_refresh_coarse_rederives_only_the_changed_blocks():

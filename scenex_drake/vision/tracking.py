@@ -72,18 +72,24 @@ class TrackingParams:
         extent_weight: weight of the extent difference in the matching cost
             (cost = centroid distance + weight * |extent difference|, m).
         move_threshold: a matched object moved when its centroid shifted more
-            than this (m) and the view confirms it (see ``min_cells``). The head
-            sees an object from the same side in every look (only pan and tilt
-            change), so a static object's blob mostly differs by edge cells.
-            But a view that sees only part of an object (fovea edge,
-            occlusion) can halve its blob and move the centroid 20-35 mm
-            (random seed 0: 46 -> 26 cells, 21 mm), and a few cells of
-            segmentation spill onto known-free cells then "confirm" a move:
-            most ``objects_moved_detected`` are such views (every match is
-            logged at DEBUG on ``scenex_drake.tracking``). 15 mm was tried:
-            it kept a cube cell on the hard table that a one-cell slide (11
-            mm) had reset, but random seed 0 with U3 ended at 0.986 against
-            0.990, so it was not kept.
+            than this (m) and the view confirms it (see ``min_cells``). The
+            shift is taken between the view's blob and the old hypothesis's
+            cells *this view has evidence about* (seen as an object or as
+            table), not all of them: a view that sees only part of an object
+            (the fovea's edge, occlusion) halves its blob and moved the
+            whole-blob centroid 14-56 mm in re-runs of random seeds 0, 2 and 4
+            whose objects moved at most 9 mm, and a few cells of segmentation
+            spill on known-free cells then "confirmed" a move. Against the
+            seen part those shifts were 2.3-7.9 mm, while the hard table's
+            spheroid, which had rolled away, still showed 33 mm (every match
+            is logged at DEBUG on ``scenex_drake.tracking``). 15 mm on the
+            whole blob had been tried before and was not kept (random seed
+            0, U3: 0.986 against 0.990).
+        fragment_fraction: a view blob with fewer cells than this share of the
+            old hypothesis's seen cells is a fragment of the segmentation
+            (random seed 0: 6 cells against 47 seen), no evidence of a move,
+            unless the table is seen on at least ``vacated_fraction`` of
+            them.
         min_cells: blobs smaller than this (fine cells) are no hypothesis, and
             a move must be confirmed by at least this many cells (left cells
             now seen as table, or entered cells known free before).
@@ -99,17 +105,24 @@ class TrackingParams:
     move_threshold: float = 0.008
     min_cells: int = 3
     vacated_fraction: float = 0.5
+    fragment_fraction: float = 0.5
 
     def __post_init__(self):
         if not (self.gate > 0 and self.move_threshold > 0 and self.extent_weight >= 0):
             raise ScenexError("tracking needs gate > 0 m, move_threshold > 0 m and extent_weight >= 0")
-        if self.min_cells < 1 or not 0 < self.vacated_fraction <= 1:
-            raise ScenexError("tracking needs min_cells >= 1 and vacated_fraction in (0, 1]")
+        if self.min_cells < 1 or not 0 < self.vacated_fraction <= 1 or not 0 <= self.fragment_fraction <= 1:
+            raise ScenexError("tracking needs min_cells >= 1, vacated_fraction in (0, 1] and "
+                              "fragment_fraction in [0, 1]")
 
 
 @dataclass(frozen=True)
 class Match:
-    """A map hypothesis ``old`` seen again as view hypothesis ``new``; ``shift`` (m)."""
+    """A map hypothesis ``old`` seen again as view hypothesis ``new``.
+
+    ``shift`` (m) is between the whole blobs' centroids and ``moved`` says it
+    exceeds the move threshold; :func:`relook_cells` decides on the part of
+    ``old`` the view sees instead.
+    """
 
     old: int
     new: int
@@ -134,6 +147,12 @@ def hypotheses_from_mask(mask: np.ndarray, spec: GridSpec, min_cells: int = 1) -
         out.append(Hypothesis(np.array([x.mean(), y.mean()]),
                               np.array([x.max() - x.min() + res, y.max() - y.min() + res]), cells))
     return out
+
+
+def _centroid(cells: np.ndarray, spec: GridSpec) -> np.ndarray:
+    r, c = np.nonzero(cells)
+    x, y = spec.cell_center(r, c)
+    return np.array([x.mean(), y.mean()])
 
 
 def match_hypotheses(old: list, new: list, params: TrackingParams = TrackingParams()) -> list[Match]:
@@ -197,18 +216,28 @@ def relook_cells(logodds: np.ndarray, known: np.ndarray, occupied: np.ndarray, e
     reset = np.zeros(spec.shape, bool)
     moved = 0
     for m in matches:
-        if not m.moved:
-            continue
-        left = old[m.old].cells & ~new[m.new].cells
-        entered = new[m.new].cells & ~old[m.old].cells
-        # a static object seen from another side also shifts its centroid; a move shows as table
-        # now seen where it was, or as the object now where the map knew free space
+        o, n = old[m.old].cells, new[m.new].cells
+        seen = o & (occupied | empty)
+        left, entered = o & ~n, n & ~o
+        # a move shows as table now seen where it was, or as the object now where the map knew free space
         vacated, arrived = int((left & empty).sum()), int((entered & free_before).sum())
-        confirmed = vacated + arrived >= params.min_cells
-        _log.debug("match at (%.3f, %.3f): shift %.1f mm, %d -> %d cells, left-and-seen-empty %d, "
-                   "entered-known-free %d: %s", *old[m.old].centroid, 1e3 * m.shift, old[m.old].cells.sum(),
-                   new[m.new].cells.sum(), vacated, arrived, "moved" if confirmed else "static")
-        if confirmed:
+        n_seen = int(seen.sum())
+        shift = (float(np.linalg.norm(_centroid(seen, spec) - new[m.new].centroid))
+                 if n_seen >= params.min_cells else 0.0)
+        if n_seen < params.min_cells:
+            verdict = "static (not seen)"
+        elif vacated >= params.vacated_fraction * n_seen:
+            verdict = "moved (table seen where it was)"
+        elif n.sum() < params.fragment_fraction * n_seen:
+            verdict = "static (a fragment)"
+        elif shift > params.move_threshold and vacated + arrived >= params.min_cells:
+            verdict = "moved"
+        else:
+            verdict = "static"
+        _log.debug("match at (%.3f, %.3f): shift %.1f mm (%.1f mm against its %d seen cells), %d -> %d cells, "
+                   "left-and-seen-empty %d, entered-known-free %d: %s", *old[m.old].centroid, 1e3 * m.shift,
+                   1e3 * shift, n_seen, o.sum(), n.sum(), vacated, arrived, verdict)
+        if verdict.startswith("moved"):
             # only where the view contradicts the map: the old cells it does not see as table keep
             # their belief (occluded, outside the fovea, or a partial view of an object that never moved)
             reset |= (left & empty) | entered
