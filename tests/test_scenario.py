@@ -296,3 +296,32 @@ def test_object_cover_holds_every_cell_an_object_reaches_into():
     assert (cover | ~centre).all()  # every centre cell is covered
     with pytest.raises(ScenexError, match="samples"):
         object_cover(sc, spec, [box], samples=0)
+
+
+def test_debug_log_writes_the_named_loggers_debug_records_to_the_file_and_rejects_other_names(tmp_path, capsys):
+    import logging
+
+    from scenex_drake.sim.simulate_cli import attach_debug_log, check_debug_loggers
+
+    with pytest.raises(ScenexError, match="--debug 'tracking'"):
+        check_debug_loggers(["tracking"])
+    assert check_debug_loggers(["scenex_drake.tracking", "drake", "scenex_drake.tracking"]) == [
+        "scenex_drake.tracking", "drake"]
+    tracking = logging.getLogger("scenex_drake.tracking")
+    level, propagate = tracking.level, tracking.propagate
+    log = attach_debug_log(tmp_path / "debug.log", ["scenex_drake.tracking"])
+    tracking.debug("match at (%.3f, %.3f): static", 0.1, 0.2)
+    logging.getLogger("scenex_drake.vision").debug("not asked for")
+    tracking.warning("a warning")
+    log.close()
+    tracking.debug("after close")
+    lines = (tmp_path / "debug.log").read_text().splitlines()
+    assert len(lines) == 2
+    assert lines[0].endswith("scenex_drake.tracking DEBUG: match at (0.100, 0.200): static")
+    assert lines[1].endswith("WARNING: a warning")
+    err = capsys.readouterr().err
+    assert "a warning" in err and "match at" not in err
+    assert (tracking.level, tracking.propagate) == (level, propagate)
+    # the command checks the names before it builds anything
+    assert scenex_main(["simulate", "--debug", "bogus", "--out", str(tmp_path / "o")]) == 2
+    assert "expected a logger named scenex_drake" in capsys.readouterr().err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from scenex_drake import DIAGRAMS_DIR
@@ -36,6 +37,52 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-sim-time", type=float, default=None,
                         help="stop after this many simulated seconds (default: from the budget)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument("--debug", action="append", default=[], metavar="LOGGER",
+                        help="write LOGGER's DEBUG messages to OUT/debug.log as they come (repeatable), e.g. "
+                             "scenex_drake.tracking: every re-look's matches, shifts and verdicts")
+
+
+def check_debug_loggers(names) -> list[str]:
+    """The ``--debug`` logger names, checked: ours (``scenex_drake`` or below) or Drake's (``drake``)."""
+    for name in names:
+        if not (name in ("scenex_drake", "drake") or name.startswith("scenex_drake.")):
+            raise ScenexError(f"--debug {name!r}: expected a logger named scenex_drake, scenex_drake.<module> "
+                              "(e.g. scenex_drake.tracking) or drake")
+    return list(dict.fromkeys(names))
+
+
+class _DebugLog:
+    """The loggers ``names`` write DEBUG and up to ``path`` (each record flushed as it comes) and, as
+    before, WARNING and up to stderr; the DEBUG records do not reach the console's handlers."""
+
+    def __init__(self, path: Path, names):
+        self.names = list(names)
+        self.file = logging.FileHandler(path, mode="w", encoding="utf-8")
+        self.file.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s: %(message)s"))
+        self.console = logging.StreamHandler()
+        self.console.setLevel(logging.WARNING)
+        self.console.setFormatter(logging.Formatter("%(levelname)s:%(name)s:%(message)s"))
+        self._saved = {}
+        for name in self.names:
+            logger = logging.getLogger(name)
+            self._saved[name] = (logger.level, logger.propagate)
+            logger.addHandler(self.file)
+            logger.addHandler(self.console)
+            logger.setLevel(logging.DEBUG)
+            logger.propagate = False
+
+    def close(self) -> None:
+        for name in self.names:
+            logger = logging.getLogger(name)
+            logger.removeHandler(self.file)
+            logger.removeHandler(self.console)
+            logger.level, logger.propagate = self._saved[name]
+        self.file.close()
+
+
+def attach_debug_log(path: Path, names) -> _DebugLog:
+    """Starts ``--debug``: the loggers ``names`` write their DEBUG records to the file ``path``."""
+    return _DebugLog(path, names)
 
 
 def run(args) -> int:
@@ -51,7 +98,9 @@ def run(args) -> int:
     from scenex_drake.sim.exploration_run import prepare_out_dir, run_exploration
     from scenex_drake.sim.meshcat_server import start_meshcat
 
-    prepare_out_dir(args.out)
+    debug_names = check_debug_loggers(args.debug)
+    out = prepare_out_dir(args.out)
+    debug_log = attach_debug_log(out / "debug.log", debug_names) if debug_names else None
     meshcat = None
     if args.meshcat or not args.no_record:
         meshcat = start_meshcat(args.port, "--no-record")
@@ -63,6 +112,9 @@ def run(args) -> int:
                             controls=args.meshcat)
     except MemoryError:
         raise ScenexError("out of memory during the simulation") from None
+    finally:
+        if debug_log is not None:
+            debug_log.close()
     f = m["final"]
     print(f"[simulate] {m['scenario']} / {m['strategy']}: vision AUC {m['vision_og_auc']:.3f} -> "
           f"final grid AUC {f['og_auc']:.3f}, GP AUC {f['gp_auc']:.3f}; {f['measurements']} measurements, "
