@@ -301,7 +301,7 @@ def test_object_cover_holds_every_cell_an_object_reaches_into():
 def test_debug_log_writes_the_named_loggers_debug_records_to_the_file_and_rejects_other_names(tmp_path, capsys):
     import logging
 
-    from scenex_drake.sim.simulate_cli import attach_debug_log, check_debug_loggers
+    from scenex_drake.sim.simulate_cli import DebugLog, check_debug_loggers
 
     with pytest.raises(ScenexError, match="--debug 'tracking'"):
         check_debug_loggers(["tracking"])
@@ -309,7 +309,7 @@ def test_debug_log_writes_the_named_loggers_debug_records_to_the_file_and_reject
         "scenex_drake.tracking", "drake"]
     tracking = logging.getLogger("scenex_drake.tracking")
     level, propagate = tracking.level, tracking.propagate
-    log = attach_debug_log(tmp_path / "debug.log", ["scenex_drake.tracking"])
+    log = DebugLog(tmp_path / "debug.log", ["scenex_drake.tracking"])
     tracking.debug("match at (%.3f, %.3f): static", 0.1, 0.2)
     logging.getLogger("scenex_drake.vision").debug("not asked for")
     tracking.warning("a warning")

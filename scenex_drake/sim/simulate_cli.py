@@ -51,9 +51,10 @@ def check_debug_loggers(names) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-class _DebugLog:
-    """The loggers ``names`` write DEBUG and up to ``path`` (each record flushed as it comes) and, as
-    before, WARNING and up to stderr; the DEBUG records do not reach the console's handlers."""
+class DebugLog:
+    """``--debug``: the loggers ``names`` write DEBUG and up to ``path`` (each record flushed as it comes)
+    and, as before, WARNING and up to stderr; the DEBUG records do not reach the console's handlers.
+    ``close()`` puts the loggers back as they were."""
 
     def __init__(self, path: Path, names):
         self.names = list(names)
@@ -80,11 +81,6 @@ class _DebugLog:
         self.file.close()
 
 
-def attach_debug_log(path: Path, names) -> _DebugLog:
-    """Starts ``--debug``: the loggers ``names`` write their DEBUG records to the file ``path``."""
-    return _DebugLog(path, names)
-
-
 def run(args) -> int:
     from scenex_drake.sim.scenario import load_scenario
 
@@ -100,7 +96,7 @@ def run(args) -> int:
 
     debug_names = check_debug_loggers(args.debug)
     out = prepare_out_dir(args.out)
-    debug_log = attach_debug_log(out / "debug.log", debug_names) if debug_names else None
+    debug_log = DebugLog(out / "debug.log", debug_names) if debug_names else None
     meshcat = None
     if args.meshcat or not args.no_record:
         meshcat = start_meshcat(args.port, "--no-record")
