@@ -113,3 +113,57 @@ def test_random_ellipsoids_rest_stably_and_round_objects_get_a_fine_mesh():
     assert mesh_resolution(ell, 0.02) == pytest.approx(0.01)
     assert mesh_resolution(cyl, 0.02) == pytest.approx(0.0125)
     assert mesh_resolution(box, 0.02) == 0.02 and mesh_resolution(cyl, 0.005) == 0.005
+
+
+def _roll_on_table(obj, compliance: str, seconds: float) -> float:
+    """Largest horizontal drift (m) of ``obj``, tipped 0.02 rad about x, left alone on the table
+    where the hard table (diagrams/tabletop_hard.yaml) puts its spheroid."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlant
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from scenex_drake.sim import models as M
+    from scenex_drake.sim.objects import object_sdf
+    from scenex_drake.sim.scenario import _plant_defaults
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(_plant_defaults(), builder)
+    parser = M.add_package_paths(Parser(plant))
+    table = parser.AddModelsFromString(M.table_sdf(0.8, 0.9, 0.04, 0.71), "sdf")[0]
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(M.TABLE_TOP_FRAME, table),
+                     RigidTransform([0.55, 0, 0.75]))
+    inst = parser.AddModelsFromString(object_sdf(obj, compliance=compliance), "sdf")[0]
+    body = plant.GetBodyByName(f"{obj.name}_body", inst)
+    plant.SetDefaultFloatingBaseBodyPose(
+        body, RigidTransform(RollPitchYaw(0.02, 0, 0), [0.58, -0.16, 0.75 + obj.size[2] + 5e-4]))
+    plant.Finalize()
+    simulator = Simulator(builder.Build())
+    ctx = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    drift = 0.0
+    for t in np.arange(0.25, seconds + 1e-9, 0.25):
+        simulator.AdvanceTo(t)
+        p = body.EvalPoseInWorld(ctx).translation()
+        drift = max(drift, float(np.hypot(p[0] - 0.58, p[1] + 0.16)))
+    return drift
+
+
+def test_a_spheroid_on_its_round_side_stays_where_it_was_put_and_is_made_rigid():
+    from scenex_drake.sim.objects import ObjectConfig, can_roll, object_sdf
+
+    spheroid = ObjectConfig(name="s", shape="ellipsoid", size=[0.045, 0.03, 0.03], position=[0, 0], mass=0.08)
+    flat = ObjectConfig(name="f", shape="ellipsoid", size=[0.045, 0.03, 0.024], position=[0, 0], mass=0.08)
+    assert can_roll(spheroid) and not can_roll(flat)
+    assert "<drake:rigid_hydroelastic/>" in object_sdf(spheroid)  # whatever the scenario's compliance
+    assert "<drake:compliant_hydroelastic/>" in object_sdf(flat)
+    assert _roll_on_table(spheroid, "compliant", 2.0) < 1e-3
+    # why: as a compliant ellipsoid it rocks some 30 mm there, with nothing touching it
+    from scenex_drake.sim import objects
+
+    original = objects.can_roll
+    try:
+        objects.can_roll = lambda obj: False
+        assert _roll_on_table(spheroid, "compliant", 2.0) > 0.01
+    finally:
+        objects.can_roll = original

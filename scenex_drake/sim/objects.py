@@ -176,6 +176,16 @@ def mesh_resolution(obj: ObjectConfig, hint: float) -> float:
     return hint
 
 
+#: an ellipsoid resting on its pole can roll when its vertical semi-axis is at least this times its
+#: shorter horizontal one (its cross-section in that vertical plane is about a circle, or taller)
+ROLLING_POLE_RATIO = 0.9
+
+
+def can_roll(obj) -> bool:
+    """A ball, or an ellipsoid lying on a round side: a neutral (or unstable) rest on the table."""
+    return obj.shape == "ellipsoid" and obj.size[2] >= ROLLING_POLE_RATIO * min(obj.size[0], obj.size[1])
+
+
 def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
                dissipation: float = 5.0, friction: float = 0.6, compliance: str = "compliant") -> str:
     """SDF text of one object: body ``<name>_body`` with origin at the shape centre
@@ -184,7 +194,16 @@ def object_sdf(obj, modulus: float = 1e6, resolution_hint: float = 0.02,
     ``compliance`` 'compliant' (default) or 'rigid' hydroelastic; 'rigid' makes the
     object-table contact a cheap point contact (rigid vs rigid falls back to
     points) while the compliant pads still get a hydroelastic surface.
+    An object that can roll (:func:`can_roll`) is always rigid: on Drake's
+    compliant ellipsoid the table's contact force does not pass through the
+    centre for every roll angle, whatever the mesh resolution, so a spheroid
+    lying on its round side, tipped 0.02 rad, rocks to and fro about 0.8 rad
+    and 5-36 mm (by where it lies on the table), untouched (meshed at 1.5,
+    0.75 or 0.3 cm alike); rigid, it
+    stays where it was put (``tests/test_scenes.py``).
     """
+    if can_roll(obj):
+        compliance = "rigid"
     ixx, iyy, izz = shape_inertia(obj.shape, obj.size, obj.mass)
     shape = _shape_xml(obj.shape, obj.size)
     resolution_hint = mesh_resolution(obj, resolution_hint)
