@@ -119,7 +119,6 @@ def _roll_on_table(obj, compliance: str, seconds: float) -> float:
     """Largest horizontal drift (m) of ``obj``, tipped 0.02 rad about x, left alone on the table
     where the hard table (diagrams/tabletop_hard.yaml) puts its spheroid."""
     from pydrake.math import RigidTransform, RollPitchYaw
-    from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import AddMultibodyPlant
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -130,7 +129,7 @@ def _roll_on_table(obj, compliance: str, seconds: float) -> float:
 
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(_plant_defaults(), builder)
-    parser = M.add_package_paths(Parser(plant))
+    parser = M.make_parser(plant)
     table = parser.AddModelsFromString(M.table_sdf(0.8, 0.9, 0.04, 0.71), "sdf")[0]
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(M.TABLE_TOP_FRAME, table),
                      RigidTransform([0.55, 0, 0.75]))
