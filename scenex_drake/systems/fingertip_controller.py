@@ -80,8 +80,9 @@ class FingertipController(LeafSystem):
     calibrated. The reflex: a contact that starts during a move (a new confirmed pad
     contact, or a new collision on the joint torques) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
-    within ``grace`` s is located by the external torques (the sample, from
-    the stop through ``grace``, with the strongest horizontal force): when
+    within ``grace`` s is located by the external torques (of the samples
+    during the hold before the arm backs off that still show the collision,
+    the one with the strongest horizontal force): when
     a force at the fingertip explains them (``tau = J^T f``), the obstacle is
     beside the fingertip, where the force came from (a contact on the
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
@@ -226,12 +227,15 @@ class FingertipController(LeafSystem):
             if (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach:
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
-                # locate by the strongest side force since the stop: the sample the reflex fired on
-                # may be one in which a light object had bounced off the finger for a moment
-                p_WC, n_WC, side = self._locate(q_raw, self._tau(context))
-                if side > x.side_force:
-                    return self._set(state, replace(x, report=replace(report, p_WC=p_WC, n_WC=n_WC),
-                                                    side_force=side))
+                # locate by the strongest side force of the hold (the arm still where it stopped)
+                # while the joint torques still report the collision: the sample the reflex fired
+                # on may be one in which a light object had bounced off the finger for a moment;
+                # samples without the collision are noise, and would place a contact anywhere
+                if contacts[3] and t - x.stopped_at <= self._retreat_delay:
+                    p_WC, n_WC, side = self._locate(q_raw, self._tau(context))
+                    if side > x.side_force:
+                        return self._set(state, replace(x, report=replace(report, p_WC=p_WC, n_WC=n_WC),
+                                                        side_force=side))
                 return EventStatus.DidNothing()
             where = np.round(target.p_WF, 3).tolist()
             if all(math.isfinite(v) for v in report.p_WC):
