@@ -40,7 +40,7 @@ class JointReference:
         self.end_time = float(trajectory.end_time()) if trajectory is not None else self.t_start
         self.q_end = (np.asarray(trajectory.value(self.end_time)).ravel() if trajectory is not None
                       else self.q_start.copy())
-        # sample() is called several times per 1 ms plant step (both controller outputs, the
+        # sample() is called several times per plant step (both controller outputs, the
         # integrator's stages): the cubic coefficients of each segment are read from the
         # PiecewisePolynomial once and evaluated in numpy, and the last sample is kept
         self._zero = np.zeros_like(self.q_start)

@@ -1,8 +1,9 @@
 """Tabletop objects: their schema, geometry, seeded random placement and SDF text.
 
 Objects stand upright on the table (cylinder axes and ellipsoid c axes vertical),
-yawed about the vertical, and are free compliant-hydroelastic bodies, so the finger
-can touch and push them. Placement is rejection sampling on footprint circles:
+yawed about the vertical, and are free hydroelastic bodies, compliant (but an
+ellipsoid that can roll: :func:`can_roll`), so the finger can touch and push them.
+Placement is rejection sampling on footprint circles:
 no two footprints closer than ``gap``, every footprint on the table (``gap`` from
 the edge), clear of the robot base and within the reach radius.
 
@@ -27,7 +28,7 @@ MAX_TRIES = 2000
 
 @dataclass
 class ObjectConfig:
-    """One object resting on the table (compliant-hydroelastic, free body).
+    """One object resting on the table (hydroelastic free body; see :func:`object_sdf`).
 
     Attributes:
         name: model name (unique); empty = ``object_<i>``.
@@ -182,7 +183,8 @@ ROLLING_POLE_RATIO = 0.9
 
 
 def can_roll(obj) -> bool:
-    """A ball, or an ellipsoid lying on a round side: a neutral (or unstable) rest on the table."""
+    """A ball, or an ellipsoid lying on a round side: a rest on the table that is neutral,
+    unstable, or (ratio 0.9-1) only weakly stable."""
     return obj.shape == "ellipsoid" and obj.size[2] >= ROLLING_POLE_RATIO * min(obj.size[0], obj.size[1])
 
 

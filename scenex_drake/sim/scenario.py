@@ -54,7 +54,8 @@ class ContactConfig:
         object_compliance: 'compliant' (issue 3: touched objects deform) or
             'rigid' hydroelastic objects; rigid makes object-table contact a
             point contact, which is cheaper (scripts/bench_station.py compares
-            both); pads stay compliant either way.
+            both); pads stay compliant either way. An ellipsoid that can roll
+            is rigid whatever this says (``sim.objects.can_roll``).
         object_hydroelastic_modulus: object stiffness (Pa), compliant objects.
         object_resolution_hint: object mesh resolution (m).
         hunt_crossley_dissipation: for pads and objects (s/m).
