@@ -50,7 +50,7 @@ class _State:
     reference: Shared = Shared(None)
     contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
-    side_force: float = 0.0       # N, the horizontal tip force the stop's location was taken from
+    tau_at_stop: tuple = ()
 
     def __deepcopy__(self, memo):
         # never changed in place (a change is a new _State), so the copies Drake makes of
@@ -80,9 +80,7 @@ class FingertipController(LeafSystem):
     calibrated. The reflex: a contact that starts during a move (a new confirmed pad
     contact, or a new collision on the joint torques) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
-    within ``grace`` s is located by the external torques (of the samples
-    during the hold before the arm backs off that still show the collision,
-    the one with the strongest horizontal force): when
+    within ``grace`` s is located by the external torques at the stop: when
     a force at the fingertip explains them (``tau = J^T f``), the obstacle is
     beside the fingertip, where the force came from (a contact on the
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
@@ -227,15 +225,6 @@ class FingertipController(LeafSystem):
             if (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach:
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
-                # locate by the strongest side force of the hold (the arm still where it stopped)
-                # while the joint torques still report the collision: the sample the reflex fired
-                # on may be one in which a light object had bounced off the finger for a moment;
-                # samples without the collision are noise, and would place a contact anywhere
-                if contacts[3] and t - x.stopped_at <= self._retreat_delay:
-                    p_WC, n_WC, side = self._locate(q_raw, self._tau(context))
-                    if side > x.side_force:
-                        return self._set(state, replace(x, report=replace(report, p_WC=p_WC, n_WC=n_WC),
-                                                        side_force=side))
                 return EventStatus.DidNothing()
             where = np.round(target.p_WF, 3).tolist()
             if all(math.isfinite(v) for v in report.p_WC):
@@ -249,11 +238,12 @@ class FingertipController(LeafSystem):
             return self._set(state, replace(x, report=felt))
         if same and self._new_contact(x.contacts_at_plan, contacts):
             # the reflex: stop where the arm is, now, and back off the way it came
-            p_WC, n_WC, side = self._locate(q_raw, self._tau(context))
+            tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
+            p_WC, n_WC = self._locate(q_raw, tau)
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
                 reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay)),
-                stopped_at=t, side_force=side))
+                stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -329,15 +319,11 @@ class FingertipController(LeafSystem):
         return reference_from_phases(q_raw, t_back, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
                                      self.ik.v_max, self._transit, self._transit_tip)
 
-    def _tau(self, context) -> tuple:
-        """The external joint torques (N m), () when not connected."""
-        return tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
-
-    def _locate(self, q, tau) -> tuple[tuple, tuple, float]:
-        """Where the joint torques place the obstacle, (p_WC, n_WC, |f_h|): 2 cm from the
-        fingertip against the horizontal contact force f_h, that direction and its size (N),
-        if tau = J^T f at the fingertip explains them; else NaN and 0."""
-        unknown = ((math.nan,) * 3, (math.nan,) * 3, 0.0)
+    def _locate(self, q, tau) -> tuple[tuple, tuple]:
+        """Where the joint torques place the obstacle, (p_WC, n_WC): 2 cm from the fingertip
+        against the horizontal contact force, and that direction, if tau = J^T f at the
+        fingertip explains them; else NaN."""
+        unknown = ((math.nan,) * 3, (math.nan,) * 3)
         if len(tau) != self._n:
             return unknown
         f, unexplained = self.ik.tip_force_from_torques(q, tau)
@@ -345,9 +331,8 @@ class FingertipController(LeafSystem):
         if unexplained > 0.5 or np.linalg.norm(f_h) < 1e-6:
             return unknown
         p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-        size = float(np.linalg.norm(f_h))
-        n = -f_h / size
-        return tuple(float(v) for v in p_WF + LOCATE_DISTANCE * n), tuple(float(v) for v in n), size
+        n = -f_h / np.linalg.norm(f_h)
+        return tuple(float(v) for v in p_WF + LOCATE_DISTANCE * n), tuple(float(v) for v in n)
 
     def _sensing_ready(self, context) -> bool:
         """Every connected contact sensor (pads, joint torques) has its noise profile."""
