@@ -298,6 +298,7 @@ class ExplorationPlanner(LeafSystem):
             elif ik_failed:
                 mutable().on_unreachable()
             elif blocked:
+                log.debug("blocked on the way to %s at %.3f s: %s", s.target_cell(), context.get_time(), ctrl.reason)
                 mutable().on_blocked()
             elif at_target:
                 last = self._measurement(mutable().on_measured(False, 1.0, 1.0), h, context)
