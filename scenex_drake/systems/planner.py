@@ -255,6 +255,8 @@ class ExplorationPlanner(LeafSystem):
             log.debug("probe from above into %s: contact", (m.row, m.col))
             last = HapticMeasurement(m.seq, (m.row, m.col), True, src.log_p_occ, src.log_p_emp, context.get_time())
         elif s.needs_plan and not placed and (blocked or felt):
+            log.debug("blocked on the way down into %s at %.3f s: %s", s.target_cell(), context.get_time(),
+                      ctrl.reason)
             mutable().on_blocked()  # stopped on the way down into its first cell: another one
         elif s.needs_plan:
             ready = grid.version >= s.seq
