@@ -127,6 +127,7 @@ def _roll_on_table(obj, compliance: str, seconds: float) -> float:
     from scenex_drake.sim.objects import object_sdf
     from scenex_drake.sim.scenario import _plant_defaults
 
+    x0, y0 = 0.58, -0.16
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(_plant_defaults(), builder)
     parser = M.make_parser(plant)
@@ -136,7 +137,7 @@ def _roll_on_table(obj, compliance: str, seconds: float) -> float:
     inst = parser.AddModelsFromString(object_sdf(obj, compliance=compliance), "sdf")[0]
     body = plant.GetBodyByName(f"{obj.name}_body", inst)
     plant.SetDefaultFloatingBaseBodyPose(
-        body, RigidTransform(RollPitchYaw(0.02, 0, 0), [0.58, -0.16, 0.75 + obj.size[2] + 5e-4]))
+        body, RigidTransform(RollPitchYaw(0.02, 0, 0), [x0, y0, 0.75 + obj.size[2] + 5e-4]))
     plant.Finalize()
     simulator = Simulator(builder.Build())
     ctx = plant.GetMyContextFromRoot(simulator.get_mutable_context())
@@ -144,11 +145,11 @@ def _roll_on_table(obj, compliance: str, seconds: float) -> float:
     for t in np.arange(0.25, seconds + 1e-9, 0.25):
         simulator.AdvanceTo(t)
         p = body.EvalPoseInWorld(ctx).translation()
-        drift = max(drift, float(np.hypot(p[0] - 0.58, p[1] + 0.16)))
+        drift = max(drift, float(np.hypot(p[0] - x0, p[1] - y0)))
     return drift
 
 
-def test_a_spheroid_on_its_round_side_stays_where_it_was_put_and_is_made_rigid():
+def test_a_spheroid_on_its_round_side_stays_where_it_was_put_and_is_made_rigid(monkeypatch):
     from scenex_drake.sim.objects import ObjectConfig, can_roll, object_sdf
 
     spheroid = ObjectConfig(name="s", shape="ellipsoid", size=[0.045, 0.03, 0.03], position=[0, 0], mass=0.08)
@@ -160,9 +161,5 @@ def test_a_spheroid_on_its_round_side_stays_where_it_was_put_and_is_made_rigid()
     # why: as a compliant ellipsoid it rocks some 30 mm there, with nothing touching it
     from scenex_drake.sim import objects
 
-    original = objects.can_roll
-    try:
-        objects.can_roll = lambda obj: False
-        assert _roll_on_table(spheroid, "compliant", 2.0) > 0.01
-    finally:
-        objects.can_roll = original
+    monkeypatch.setattr(objects, "can_roll", lambda obj: False)
+    assert _roll_on_table(spheroid, "compliant", 2.0) > 0.01
