@@ -9,6 +9,7 @@ import pytest
 from scenex_drake import DIAGRAMS_DIR
 from scenex_drake.cli import main as scenex_main
 from scenex_drake.errors import ScenexError
+from scenex_drake.sim.objects import ObjectConfig, footprints_overlap
 from scenex_drake.sim.scenario import Fixation, HeadConfig, Scenario, derived_seed, load_scenario
 
 RANDOM = """
@@ -99,6 +100,9 @@ def test_camera_intrinsics():
     ("objects:\n  - {shape: cylinder, size: [0.04, 0.1], position: [1.2, 0.0]}\n", "off the table"),
     ("objects:\n  - {shape: cylinder, size: [0.04, 0.1], position: [0.945, 0.0]}\n", "off the table"),
     ("objects:\n  - {shape: cone}\n", "objects[0].shape must be one of box, cylinder, ellipsoid"),
+    ("objects:\n  - {name: a, shape: box, size: [0.1, 0.1, 0.1], position: [0.5, 0.0]}\n"
+     "  - {name: b, shape: cylinder, size: [0.04, 0.1], position: [0.58, 0.0]}\n",
+     "objects[1] (b) at [0.58, 0.0] overlaps objects[0] (a)"),
     ("exploration:\n  strategy: greedy\n",
      "exploration.strategy must be one of stc, u1, u2, u3, random, ig, got 'greedy'"),
     ("plant:\n  discrete_contact_approximation: tamsi\n", "plant.discrete_contact_approximation"),
@@ -325,3 +329,22 @@ def test_debug_log_writes_the_named_loggers_debug_records_to_the_file_and_reject
     # the command checks the names before it builds anything
     assert scenex_main(["simulate", "--debug", "bogus", "--out", str(tmp_path / "o")]) == 2
     assert "expected a logger named scenex_drake" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("other,overlap", [
+    (dict(shape="box", size=[0.1, 0.1, 0.1], position=[0.59, 0.0]), True),    # 1 cm into the side
+    (dict(shape="box", size=[0.1, 0.1, 0.1], position=[0.61, 0.0]), False),   # 1 cm gap
+    (dict(shape="box", size=[0.1, 0.1, 0.1], position=[0.60, 0.0]), False),   # flush: touching only
+    # turned 45 deg, its corner reaches 0.61 - 0.0707 = 0.539 < 0.55; at x 0.63 it stops at 0.559
+    (dict(shape="box", size=[0.1, 0.1, 0.1], position=[0.61, 0.0], yaw=math.pi / 4), True),
+    (dict(shape="box", size=[0.1, 0.1, 0.1], position=[0.63, 0.0], yaw=math.pi / 4), False),
+    # beside the corner (0.55, 0.05): 4.2 cm from it against a 5 cm radius
+    (dict(shape="cylinder", size=[0.05, 0.1], position=[0.58, 0.08]), True),
+    # a flat ellipsoid above the box: its near side at y 0.045 (in), then at 0.055 (clear)
+    (dict(shape="ellipsoid", size=[0.06, 0.02, 0.02], position=[0.5, 0.065]), True),
+    (dict(shape="ellipsoid", size=[0.06, 0.02, 0.02], position=[0.5, 0.075]), False),
+])
+def test_footprints_overlap_only_where_the_outlines_meet(other, overlap):
+    box = ObjectConfig(shape="box", size=[0.1, 0.1, 0.1], position=[0.5, 0.0])
+    assert footprints_overlap(box, ObjectConfig(**other)) is overlap
+    assert footprints_overlap(ObjectConfig(**other), box) is overlap

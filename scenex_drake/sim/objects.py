@@ -64,10 +64,10 @@ class ObjectConfig:
                 "ellipsoid": lambda: max(s[0], s[1])}[self.shape]()
 
     def footprint_points(self, n: int = 32) -> np.ndarray:
-        """Points (n, 2) on the footprint outline in W (box corners are exact)."""
+        """Points (n, 2) going round the footprint outline in W, counter-clockwise (box corners are exact)."""
         s, c, sn = self.size, math.cos(self.yaw), math.sin(self.yaw)
         if self.shape == "box":
-            local = np.array([[sx * s[0] / 2, sy * s[1] / 2] for sx in (-1, 1) for sy in (-1, 1)])
+            local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [s[0] / 2, s[1] / 2]
         else:
             a, b = (s[0], s[0]) if self.shape == "cylinder" else (s[0], s[1])
             t = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -122,6 +122,25 @@ class PlacementArea:
     to_table: Callable[[np.ndarray], np.ndarray]
     robot_base: tuple
     reach_radius: float
+
+
+def footprints_overlap(a: ObjectConfig, b: ObjectConfig) -> bool:
+    """True when the footprints of two objects standing on the table intersect (they would interpenetrate).
+
+    Both footprints are convex polygons (``footprint_points``; round ones as
+    their inscribed 32-gon), so they are apart exactly when one edge normal of
+    either separates them. Footprints that only touch do not overlap.
+    """
+    pa, pb = a.footprint_points(), b.footprint_points()
+    if np.linalg.norm(np.mean(pa, 0) - np.mean(pb, 0)) > a.footprint_radius() + b.footprint_radius():
+        return False
+    for outline in (pa, pb):
+        edges = np.roll(outline, -1, axis=0) - outline
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        sa, sb = pa @ normals.T, pb @ normals.T
+        if np.any((sa.max(0) <= sb.min(0) + 1e-9) | (sb.max(0) <= sa.min(0) + 1e-9)):
+            return False
+    return True
 
 
 def named(obj: ObjectConfig, i: int) -> ObjectConfig:

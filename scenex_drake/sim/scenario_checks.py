@@ -20,7 +20,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from scenex_drake.core.planners import STRATEGIES
 from scenex_drake.errors import ScenexError
-from scenex_drake.sim.objects import SHAPES, named
+from scenex_drake.sim.objects import SHAPES, footprints_overlap, named
 from scenex_drake.sim.seeds import SEED_STREAMS
 
 MAX_IMAGE_SIDE = 4096  # px; a 640 x 480 image is the default
@@ -254,6 +254,10 @@ def validate(sc) -> None:
     for i, o in enumerate(sc.objects):
         _validate_object(sc, o, f"objects[{i}]")
         all_objects.append(named(o, i))
+    for j, b in enumerate(all_objects):
+        for i, a in enumerate(all_objects[:j]):
+            _need(not footprints_overlap(a, b), f"objects[{j}] ({b.name}) at {list(b.position)} overlaps objects[{i}] "
+                  f"({a.name}) at {list(a.position)}: objects stand on the table and must not interpenetrate")
     if sc.random_objects is not None:
         _validate_random(sc.random_objects)
     names = [o.name for o in all_objects]
