@@ -348,3 +348,12 @@ def test_footprints_overlap_only_where_the_outlines_meet(other, overlap):
     box = ObjectConfig(shape="box", size=[0.1, 0.1, 0.1], position=[0.5, 0.0])
     assert footprints_overlap(box, ObjectConfig(**other)) is overlap
     assert footprints_overlap(ObjectConfig(**other), box) is overlap
+
+
+def test_an_object_off_the_planning_grid_is_named_in_a_warning(caplog):
+    text = ("objects:\n  - {name: inside, shape: box, size: [0.06, 0.06, 0.1], position: [0.6, 0.0]}\n"
+            "  - {name: outside, shape: box, size: [0.06, 0.06, 0.1], position: [0.25, 0.0]}\n")
+    with caplog.at_level("WARNING", logger="scenex_drake.scenario"):
+        load_scenario(text)
+    lines = [r.getMessage() for r in caplog.records if "off the planning grid" in r.getMessage()]
+    assert len(lines) == 1 and lines[0].startswith("objects[1] (outside) at [0.25, 0.0]")

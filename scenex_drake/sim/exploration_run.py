@@ -111,6 +111,9 @@ def run_exploration(scenario, out_dir, strategy=None, budget=None, meshcat=None,
                   title=f"fine stereo grid after vision (AUC {vision_fine_auc:.3f})", extent=extent_T)
     say(f"[simulate] vision done: planning-grid AUC {vision_og_auc:.3f}, fine-grid AUC {vision_fine_auc:.3f}, "
         f"{int(vis.coarse.observed.sum())}/{vis.coarse.observed.size} planning cells known")
+    if not np.asarray(loop.truth, bool).any():
+        say("[simulate] no object stands on the planning grid, so every AUC is undefined (null in metrics.json); "
+            "move the objects or the grid (grid.origin, grid.extent)")
 
     rows: list[dict] = []
     status = PlannerStatus()

@@ -7,6 +7,7 @@ layer is loaded again one key at a time (:func:`_locate`) to name the dotted fie
 shapes, placement) are in :func:`validate`. Every message is one line.
 """
 
+import logging
 import math
 import typing
 from collections.abc import Mapping
@@ -23,6 +24,7 @@ from scenex_drake.errors import ScenexError
 from scenex_drake.sim.objects import SHAPES, footprints_overlap, named
 from scenex_drake.sim.seeds import SEED_STREAMS
 
+_log = logging.getLogger("scenex_drake.scenario")
 MAX_IMAGE_SIDE = 4096  # px; a 640 x 480 image is the default
 CONTACT_MODELS = ("hydroelastic", "hydroelastic_with_fallback", "point")
 APPROXIMATIONS = ("sap", "similar", "lagged")  # the coupled hand needs a SAP-based solver
@@ -357,6 +359,20 @@ def validate(sc) -> None:
     _positive(m.publish_period, "meshcat.publish_period")
     if sc.random_objects is not None and sc.random_objects.count:
         sc.all_objects()  # a placement that cannot succeed fails at load time
+    _warn_off_grid(sc)
+
+
+def _warn_off_grid(sc) -> None:
+    """Says so when a listed object stands wholly off the planning grid: it is neither explored nor scored."""
+    g = sc.grid
+    lo = np.asarray(g.origin, dtype=float)
+    hi = lo + np.asarray(g.coarse_shape()[::-1], dtype=float) * g.coarse_cell
+    for i, o in enumerate(sc.objects):
+        p_T = sc.to_table(o.footprint_points())
+        if np.any(p_T.max(axis=0) <= lo) or np.any(p_T.min(axis=0) >= hi):
+            _log.warning(f"objects[{i}] ({o.name or o.shape}) at {list(o.position)} stands off the planning grid "
+                         f"(x {lo[0]:.2f}..{hi[0]:.2f}, y {lo[1]:.2f}..{hi[1]:.2f} m in the table frame, "
+                         "grid.origin and grid.extent): it is neither explored nor scored")
 
 
 def _validate_object(sc, o, where: str) -> None:
