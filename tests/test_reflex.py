@@ -123,3 +123,52 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     assert report.n_WC[1] > 0.9  # the direction from the fingertip to the box: +y
     moved = np.linalg.norm((station.object_body("box").EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+@pytest.mark.slow
+def test_after_a_pad_contact_the_finger_leaves_the_object_before_it_turns_around():
+    # pads facing +x onto the box's near face; then the planner's next target is behind,
+    # facing -x: a half turn. Made in place at the contact, it swings the finger's corners
+    # (about 19 mm from the tip's axis) through the box.
+    diagram, station, ctrl, sim, root = _rig(mass=0.2)
+    ctx = ctrl.GetMyContextFromRoot(root)
+    plant_ctx = station.plant.GetMyContextFromRoot(root)
+
+    def status():
+        return ctrl.GetOutputPort("status").Eval(ctx).status
+
+    def tip():
+        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
+
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.20, TIP_Z), 0.0))
+    sim.Initialize()
+    while status() != MotionStatus.AT_TARGET and root.get_time() < 8.0:
+        sim.AdvanceTo(root.get_time() + 0.05)
+    assert status() == MotionStatus.AT_TARGET
+    box = station.object_body("box")
+    # its near face 20 mm ahead of the tip's axis (the pad face is about 12 mm ahead of it)
+    station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform([0.55 + 0.020 + 0.03, 0.20, 0.75 + 0.03]))
+    station.plant.SetFreeBodySpatialVelocity(plant_ctx, box, SpatialVelocity(np.zeros(6)))
+    sim.AdvanceTo(root.get_time() + 0.2)
+    p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.58, 0.20, TIP_Z), 0.0))
+    t_give_up = root.get_time() + 2.0
+    while root.get_time() < t_give_up and status() != MotionStatus.STOPPED:
+        sim.AdvanceTo(root.get_time() + 0.005)
+    assert status() == MotionStatus.STOPPED, status()
+    x_stop = tip()[0]
+    # the planner's answer 10 ms later: back to the cell it came from, travelling -x
+    sim.AdvanceTo(root.get_time() + 0.01)
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.52, 0.20, TIP_Z), np.pi))
+    xs, yaws = [], []
+    while root.get_time() < t_give_up + 4.0 and status() != MotionStatus.AT_TARGET:
+        sim.AdvanceTo(root.get_time() + 0.01)
+        q = station.plant.GetPositions(plant_ctx, station.iiwa)
+        xs.append(tip()[0])
+        yaws.append(ctrl.ik.pad_yaw(q))
+    assert status() == MotionStatus.AT_TARGET, status()
+    # the hand had left by 15 mm before its yaw moved 10 degrees
+    k = next(i for i, y in enumerate(yaws) if abs(y) > np.radians(10))
+    assert x_stop - xs[k] >= 0.013, (x_stop, xs[k])
+    moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
+    assert moved <= 0.003, f"the box was pushed {1e3 * moved:.1f} mm"

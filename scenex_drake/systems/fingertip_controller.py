@@ -39,6 +39,11 @@ RETREAT_DISTANCE = 0.008
 #: ... the way being where the reference had the tip this long (s) before the stop
 RETREAT_LOOKBACK = 0.02
 
+#: a move that starts with the pads on an object first slides this far (m) straight back
+#: from the pad face: a turn in place there swings the finger's corners (about 19 mm from
+#: the tip's axis, the pad 12 mm in front of it) through the object
+LEAVE_DISTANCE = 0.015
+
 
 @dataclass(frozen=True)
 class _State:
@@ -85,7 +90,10 @@ class FingertipController(LeafSystem):
     beside the fingertip, where the force came from (a contact on the
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
     anything else (the arm, the hand) is BLOCKED. Every stop's report carries
-    that location, which the planner uses to charge the right cell.
+    that location, which the planner uses to charge the right cell. A stop the
+    pads felt backs off straight from the pad face, and the next move, planned
+    with the pads still on the object or after such a stop, first slides
+    ``LEAVE_DISTANCE`` back from it before the hand turns.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
@@ -237,12 +245,14 @@ class FingertipController(LeafSystem):
                                         f"(external joint torques), on the way to {where}")
             return self._set(state, replace(x, report=felt))
         if same and self._new_contact(x.contacts_at_plan, contacts):
-            # the reflex: stop where the arm is, now, and back off the way it came
+            # the reflex: stop where the arm is, now, and back off: from the pad face when the
+            # pads felt it, else the way it came
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
             p_WC, n_WC = self._locate(q_raw, tau)
+            pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
-                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay)),
+                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads)),
                 stopped_at=t, tau_at_stop=tau))
         ref = x.reference.value
         q_cmd = ref.value(t)
@@ -268,8 +278,16 @@ class FingertipController(LeafSystem):
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
         try:
-            ok, phases, reason = self.ik.plan_move(q_now, np.asarray(target.p_WF), target.yaw, self._lift,
+            # the pads on an object (or the last move stopped on one): leave it straight back
+            # before anything turns the hand
+            on_object = contacts[1] or (x.report.status == MotionStatus.STOPPED
+                                        and contacts[0] > x.contacts_at_plan[0])
+            lead = self._leave(q_now, np.asarray(target.p_WF)) if on_object else []
+            ok, phases, reason = self.ik.plan_move(lead[0][0][-1] if lead else q_now, np.asarray(target.p_WF),
+                                                   target.yaw, self._lift,
                                                    approach_z=approach_z if target.approach else None)
+            if ok and lead:
+                phases = lead + phases  # no phases: the back-off ended at the target
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok and not phases:  # already there
@@ -295,24 +313,45 @@ class FingertipController(LeafSystem):
         top = float(np.asarray(X_WT)[2, 3]) + float(h.max())
         return max(approach_z, top + APPROACH_CLEARANCE)
 
-    def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float) -> JointReference:
+    def _pad_normal(self, q) -> np.ndarray:
+        """The horizontal direction the pads face at ``q`` (unit, world)."""
+        yaw = self.ik.pad_yaw(q)
+        return np.array([math.cos(yaw), math.sin(yaw), 0.0])
+
+    def _leave(self, q_now, p_target) -> list:
+        """The phase sliding the tip ``LEAVE_DISTANCE`` straight back from the pad face, yaw kept,
+        as [(qs, tips)]; [] when the target is nearer than that or the IK has no such chain."""
+        q = np.clip(np.asarray(q_now, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
+        p_now = self.ik.fingertip_pose(q).translation()
+        if float(np.linalg.norm(np.asarray(p_target) - p_now)) <= LEAVE_DISTANCE:
+            return []
+        p_off = p_now - LEAVE_DISTANCE * self._pad_normal(q)
+        ok, qs, _ = self.ik.solve_chain(q, [(p_off, self.ik.pad_yaw(q))])
+        return [(np.vstack([q, qs[-1]]), np.vstack([p_now, p_off]))] if ok else []
+
+    def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float, pads: bool = False) -> JointReference:
         """The reference after a reflex stop at ``q_raw`` at time ``t``: hold until
-        ``t_back``, then back ``RETREAT_DISTANCE`` against the direction the fingertip
-        was commanded along (the way it came, which was free), at the transit speeds. Holding where it stopped
-        would keep the arm pressing on the object, harder as the arm
-        controller's integral term winds up, and a light object slides away.
-        Turning in place, or no IK for the point: hold."""
+        ``t_back``, then back ``RETREAT_DISTANCE``, at the transit speeds: straight back
+        from the pad face when the pads felt it (``pads``: the object is in front of
+        them, whichever way the tip was going, e.g. while it turned or left the last
+        contact), else against the direction the fingertip was commanded along (the way
+        it came, which was free). Holding where it stopped would keep the arm pressing
+        on the object, harder as the arm controller's integral term winds up, and a
+        light object slides away. Not pads and turning in place, or no IK for the point: hold."""
         q_now = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         if ref is None:
             return JointReference.hold(q_raw, t)
-        p_a = self.ik.fingertip_pose(np.clip(ref.value(t - RETREAT_LOOKBACK), self.ik.q_lower_ik,
-                                             self.ik.q_upper_ik)).translation()
-        p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-        step = p_b - p_a
-        if np.linalg.norm(step) < 1e-4:
-            return JointReference.hold(q_raw, t)
         p_now = self.ik.fingertip_pose(q_now).translation()
-        p_back = p_now - RETREAT_DISTANCE * step / np.linalg.norm(step)
+        if pads:
+            away = self._pad_normal(q_now)
+        else:
+            p_a = self.ik.fingertip_pose(np.clip(ref.value(t - RETREAT_LOOKBACK), self.ik.q_lower_ik,
+                                                 self.ik.q_upper_ik)).translation()
+            p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
+            away = p_b - p_a
+            if np.linalg.norm(away) < 1e-4:
+                return JointReference.hold(q_raw, t)
+        p_back = p_now - RETREAT_DISTANCE * away / np.linalg.norm(away)
         ok, qs, _ = self.ik.solve_chain(q_now, [(p_back, self.ik.pad_yaw(q_now))])
         if not ok:
             return JointReference.hold(q_raw, t)
