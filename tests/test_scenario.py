@@ -357,3 +357,11 @@ def test_an_object_off_the_planning_grid_is_named_in_a_warning(caplog):
         load_scenario(text)
     lines = [r.getMessage() for r in caplog.records if "off the planning grid" in r.getMessage()]
     assert len(lines) == 1 and lines[0].startswith("objects[1] (outside) at [0.25, 0.0]")
+
+
+@pytest.mark.parametrize("path", sorted(DIAGRAMS_DIR.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_scenario_loads_with_its_objects_on_the_grid(path, caplog):
+    with caplog.at_level("WARNING", logger="scenex_drake.scenario"):
+        sc = load_scenario(path)
+    assert sc.name == path.stem and sc.all_objects()
+    assert not [r for r in caplog.records if "off the planning grid" in r.getMessage()]
