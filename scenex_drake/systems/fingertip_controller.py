@@ -280,13 +280,17 @@ class FingertipController(LeafSystem):
         try:
             # the pads on an object (or the last move stopped on one): leave it straight back
             # before anything turns the hand
-            on_object = contacts[1] or (x.report.status == MotionStatus.STOPPED
-                                        and contacts[0] > x.contacts_at_plan[0])
+            # (a move from above rises first anyway)
+            on_object = not target.approach and (contacts[1] or (x.report.status == MotionStatus.STOPPED
+                                                                 and contacts[0] > x.contacts_at_plan[0]))
             lead = self._leave(q_now, np.asarray(target.p_WF)) if on_object else []
-            ok, phases, reason = self.ik.plan_move(lead[0][0][-1] if lead else q_now, np.asarray(target.p_WF),
-                                                   target.yaw, self._lift,
-                                                   approach_z=approach_z if target.approach else None)
-            if ok and lead:
+            plan = [lead[0][0][-1]] if lead else []
+            for q_from in plan + [q_now]:  # without the back-off when no move goes on from there
+                ok, phases, reason = self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
+                                                       approach_z=approach_z if target.approach else None)
+                if ok:
+                    break
+            if ok and q_from is not q_now:
                 phases = lead + phases  # no phases: the back-off ended at the target
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
@@ -337,20 +341,20 @@ class FingertipController(LeafSystem):
         contact), else against the direction the fingertip was commanded along (the way
         it came, which was free). Holding where it stopped would keep the arm pressing
         on the object, harder as the arm controller's integral term winds up, and a
-        light object slides away. Not pads and turning in place, or no IK for the point: hold."""
+        light object slides away. On a way mostly down or up, always the way it came. Not pads
+        and turning in place, or no IK for the point: hold."""
         q_now = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         if ref is None:
             return JointReference.hold(q_raw, t)
         p_now = self.ik.fingertip_pose(q_now).translation()
-        if pads:
-            away = self._pad_normal(q_now)
-        else:
-            p_a = self.ik.fingertip_pose(np.clip(ref.value(t - RETREAT_LOOKBACK), self.ik.q_lower_ik,
-                                                 self.ik.q_upper_ik)).translation()
-            p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-            away = p_b - p_a
-            if np.linalg.norm(away) < 1e-4:
-                return JointReference.hold(q_raw, t)
+        p_a = self.ik.fingertip_pose(np.clip(ref.value(t - RETREAT_LOOKBACK), self.ik.q_lower_ik,
+                                             self.ik.q_upper_ik)).translation()
+        p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
+        away = p_b - p_a
+        if pads and abs(away[2]) <= np.linalg.norm(away[:2]):
+            away = self._pad_normal(q_now)  # level or turning: from the pad face (a way down or up: back up)
+        elif np.linalg.norm(away) < 1e-4:
+            return JointReference.hold(q_raw, t)
         p_back = p_now - RETREAT_DISTANCE * away / np.linalg.norm(away)
         ok, qs, _ = self.ik.solve_chain(q_now, [(p_back, self.ik.pad_yaw(q_now))])
         if not ok:
