@@ -68,11 +68,13 @@ def _box_contact_with_hand(station, root) -> bool:
     return False
 
 
-@pytest.mark.slow
-def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
-    # the phalanx is 30 mm wide across the pads: its side is 15 mm from the fingertip's
-    # axis; the box's near face 12 mm beyond that
-    diagram, station, ctrl, sim, root = _rig(mass=0.3)
+def _resting_beside_box(mass: float, p_box):
+    """The rig with the fingertip at rest at (0.55, 0.20), pads facing +x, and the box then
+    put at ``p_box`` (its centre, W) and settled on the table.
+
+    Returns (diagram, station, ctrl, sim, root, plant_ctx, status, box); ``status()`` is the
+    controller's current MotionStatus."""
+    diagram, station, ctrl, sim, root = _rig(mass=mass)
     ctx = ctrl.GetMyContextFromRoot(root)
     plant_ctx = station.plant.GetMyContextFromRoot(root)
 
@@ -87,9 +89,19 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
         sim.AdvanceTo(root.get_time() + 0.05)
     assert status() == MotionStatus.AT_TARGET
     box = station.object_body("box")
-    station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform([0.55, 0.20 + 0.015 + 0.012 + 0.03, 0.75 + 0.03]))
+    station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform(p_box))
     station.plant.SetFreeBodySpatialVelocity(plant_ctx, box, SpatialVelocity(np.zeros(6)))
     sim.AdvanceTo(root.get_time() + 0.2)  # settled on the table
+    return diagram, station, ctrl, sim, root, plant_ctx, status, box
+
+
+@pytest.mark.slow
+def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
+    # the phalanx is 30 mm wide across the pads: its side is 15 mm from the fingertip's
+    # axis; the box's near face 12 mm beyond that
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.3, [0.55, 0.20 + 0.015 + 0.012 + 0.03, 0.75 + 0.03])
+    ctx = ctrl.GetMyContextFromRoot(root)
     assert not _box_contact_with_hand(station, root) and status() == MotionStatus.AT_TARGET
     p_box0 = station.object_body("box").EvalPoseInWorld(plant_ctx).translation().copy()
     # sideways along +y, pads still facing +x: the phalanx's side leads
@@ -130,26 +142,13 @@ def test_after_a_pad_contact_the_finger_leaves_the_object_before_it_turns_around
     # pads facing +x onto the box's near face; then the planner's next target is behind,
     # facing -x: a half turn. Made in place at the contact, it swings the finger's corners
     # (about 19 mm from the tip's axis) through the box.
-    diagram, station, ctrl, sim, root = _rig(mass=0.2)
-    ctx = ctrl.GetMyContextFromRoot(root)
-    plant_ctx = station.plant.GetMyContextFromRoot(root)
-
-    def status():
-        return ctrl.GetOutputPort("status").Eval(ctx).status
+    # the box's near face 20 mm ahead of the tip's axis (the pad face is about 12 mm ahead of it)
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.2, [0.55 + 0.020 + 0.03, 0.20, 0.75 + 0.03])
 
     def tip():
         return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
 
-    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.20, TIP_Z), 0.0))
-    sim.Initialize()
-    while status() != MotionStatus.AT_TARGET and root.get_time() < 8.0:
-        sim.AdvanceTo(root.get_time() + 0.05)
-    assert status() == MotionStatus.AT_TARGET
-    box = station.object_body("box")
-    # its near face 20 mm ahead of the tip's axis (the pad face is about 12 mm ahead of it)
-    station.plant.SetFreeBodyPose(plant_ctx, box, RigidTransform([0.55 + 0.020 + 0.03, 0.20, 0.75 + 0.03]))
-    station.plant.SetFreeBodySpatialVelocity(plant_ctx, box, SpatialVelocity(np.zeros(6)))
-    sim.AdvanceTo(root.get_time() + 0.2)
     p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.58, 0.20, TIP_Z), 0.0))
     t_give_up = root.get_time() + 2.0

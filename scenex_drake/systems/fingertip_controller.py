@@ -55,7 +55,6 @@ class _State:
     reference: Shared = Shared(None)
     contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
-    tau_at_stop: tuple = ()
 
     def __deepcopy__(self, memo):
         # never changed in place (a change is a new _State), so the copies Drake makes of
@@ -253,7 +252,7 @@ class FingertipController(LeafSystem):
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
                 reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads)),
-                stopped_at=t, tau_at_stop=tau))
+                stopped_at=t))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -278,20 +277,21 @@ class FingertipController(LeafSystem):
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
         try:
+            def plan(q_from):
+                return self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
+                                         approach_z=approach_z if target.approach else None)
+
             # the pads on an object (or the last move stopped on one): leave it straight back
-            # before anything turns the hand
-            # (a move from above rises first anyway)
+            # before anything turns the hand (a move from above rises first anyway)
             on_object = not target.approach and (contacts[1] or (x.report.status == MotionStatus.STOPPED
                                                                  and contacts[0] > x.contacts_at_plan[0]))
             lead = self._leave(q_now, np.asarray(target.p_WF)) if on_object else []
-            plan = [lead[0][0][-1]] if lead else []
-            for q_from in plan + [q_now]:  # without the back-off when no move goes on from there
-                ok, phases, reason = self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
-                                                       approach_z=approach_z if target.approach else None)
-                if ok:
-                    break
-            if ok and q_from is not q_now:
+            ok = False
+            if lead:
+                ok, phases, reason = plan(lead[-1][0][-1])
                 phases = lead + phases  # no phases: the back-off ended at the target
+            if not ok:  # no lead, or no move goes on from its end
+                ok, phases, reason = plan(q_now)
         except Exception as exc:  # nothing may escape into the simulator
             ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok and not phases:  # already there
