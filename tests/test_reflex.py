@@ -171,3 +171,43 @@ def test_after_a_pad_contact_the_finger_leaves_the_object_before_it_turns_around
     assert x_stop - xs[k] >= 0.013, (x_stop, xs[k])
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.003, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+@pytest.mark.slow
+def test_a_turn_back_at_the_start_cell_keeps_the_corners_off_the_object_it_touched():
+    # the box's near face 17 mm ahead of the tip's axis: the pads meet it after a few mm.
+    # Back at the start (yaw kept, nothing touching), a half turn there would swing the
+    # finger's corners (about 19 mm from the axis) into the box: the controller remembers
+    # where the contact was and first slides away from it.
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.2, [0.55 + 0.017 + 0.03, 0.20, 0.75 + 0.03])
+
+    def tip():
+        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
+
+    def go(target, until, seconds):
+        diagram.GetInputPort("fingertip_target").FixValue(root, target)
+        seen = []
+        t_give_up = root.get_time() + seconds
+        sim.AdvanceTo(root.get_time() + 0.01)  # the controller's status is about the new target
+        while root.get_time() < t_give_up and status() != until:
+            sim.AdvanceTo(root.get_time() + 0.005)
+            q = station.plant.GetPositions(plant_ctx, station.iiwa)
+            seen.append((status(), tip().copy(), ctrl.ik.pad_yaw(q), _box_contact_with_hand(station, root)))
+        assert status() == until, status()
+        return seen
+
+    go(FingertipTarget((0.58, 0.20, TIP_Z), 0.0), MotionStatus.STOPPED, 2.0)
+    sim.AdvanceTo(root.get_time() + 0.3)  # backed off, the pads free
+    go(FingertipTarget((0.55, 0.20, TIP_Z), 0.0), MotionStatus.AT_TARGET, 3.0)
+    sim.AdvanceTo(root.get_time() + 0.1)
+    assert not _box_contact_with_hand(station, root)
+    p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
+    seen = go(FingertipTarget((0.52, 0.20, TIP_Z), np.pi), MotionStatus.AT_TARGET, 5.0)
+    # no stop on the way, nothing touched the box, and the turn began >= 28 mm from the contact
+    assert all(s in (MotionStatus.MOVING, MotionStatus.AT_TARGET) for s, *_ in seen)
+    assert not any(touching for *_, touching in seen)
+    k = next(i for i, (_, _, yaw, _) in enumerate(seen) if abs(yaw) > np.radians(10))
+    assert seen[k][1][0] <= 0.55 + 0.017 - 0.028, seen[k][1]
+    moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
+    assert moved <= 0.001, f"the box was pushed {1e3 * moved:.1f} mm"

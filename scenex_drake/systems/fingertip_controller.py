@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from scenex_drake.core.motion import wrap_angle
 from scenex_drake.errors import ScenexError
 from scenex_drake.planning.clearance import column_points
 from scenex_drake.planning.fingertip_ik import FingertipIk
@@ -39,10 +40,13 @@ RETREAT_DISTANCE = 0.008
 #: ... the way being where the reference had the tip this long (s) before the stop
 RETREAT_LOOKBACK = 0.02
 
-#: a move that starts with the pads on an object first slides this far (m) straight back
-#: from the pad face: a turn in place there swings the finger's corners (about 19 mm from
-#: the tip's axis, the pad 12 mm in front of it) through the object
-LEAVE_DISTANCE = 0.015
+#: a move that would turn the hand nearer than this (m, horizontal) to the last contact point
+#: first slides straight away from that point to this distance: a turn in place swings the
+#: finger's corners about 19 mm from the tip's axis, and a contact the joint torques placed
+#: sits LOCATE_DISTANCE out, a few mm beyond the surface they felt
+LEAVE_RADIUS = 0.03
+#: turns smaller than this (rad) swing the corners less than 2 mm: no need to leave first
+LEAVE_TURN = math.radians(5.0)
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,7 @@ class _State:
     reference: Shared = Shared(None)
     contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
+    touched: tuple = (math.nan, math.nan, math.nan)  # the last contact point (W, m) the sensors placed
 
     def __deepcopy__(self, memo):
         # never changed in place (a change is a new _State), so the copies Drake makes of
@@ -90,9 +95,11 @@ class FingertipController(LeafSystem):
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
     anything else (the arm, the hand) is BLOCKED. Every stop's report carries
     that location, which the planner uses to charge the right cell. A stop the
-    pads felt backs off straight from the pad face, and the next move, planned
-    with the pads still on the object or after such a stop, first slides
-    ``LEAVE_DISTANCE`` back from it before the hand turns.
+    pads felt backs off straight from the pad face. The controller keeps the
+    last contact point either sensor placed (the taxels' centroid, else the
+    torques' location); a move that would turn the hand within
+    ``LEAVE_RADIUS`` of it, or that starts with the pads on an object, first
+    slides straight away from it to that distance, yaw kept.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
@@ -281,11 +288,10 @@ class FingertipController(LeafSystem):
                 return self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
                                          approach_z=approach_z if target.approach else None)
 
-            # the pads on an object (or the last move stopped on one): leave it straight back
-            # before anything turns the hand (a move from above rises first anyway)
-            on_object = not target.approach and (contacts[1] or (x.report.status == MotionStatus.STOPPED
-                                                                 and contacts[0] > x.contacts_at_plan[0]))
-            lead = self._leave(q_now, np.asarray(target.p_WF)) if on_object else []
+            # near the last contact, leave it before anything turns the hand (a move from
+            # above rises first anyway)
+            touched = self._touched(context, x, contacts)
+            lead = [] if target.approach else self._leave(q_now, touched, target.yaw, contacts[1])
             ok = False
             if lead:
                 ok, phases, reason = plan(lead[-1][0][-1])
@@ -293,7 +299,7 @@ class FingertipController(LeafSystem):
             if not ok:  # no lead, or no move goes on from its end
                 ok, phases, reason = plan(q_now)
         except Exception as exc:  # nothing may escape into the simulator
-            ok, phases, reason = False, [], f"IK planning error: {exc}"
+            ok, phases, reason, touched = False, [], f"IK planning error: {exc}", x.touched
         if ok and not phases:  # already there
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.MOVING, target)
@@ -304,7 +310,7 @@ class FingertipController(LeafSystem):
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
-        return self._set(state, _State(True, report, Shared(new_ref), contacts))
+        return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched))
 
     def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
         """Hands the height map to the IK's clearance check (rebuilt only when it changed); the
@@ -322,16 +328,38 @@ class FingertipController(LeafSystem):
         yaw = self.ik.pad_yaw(q)
         return np.array([math.cos(yaw), math.sin(yaw), 0.0])
 
-    def _leave(self, q_now, p_target) -> list:
-        """The phase sliding the tip ``LEAVE_DISTANCE`` straight back from the pad face, yaw kept,
-        as [(qs, tips)]; [] when the target is nearer than that or the IK has no such chain."""
+    def _touched(self, context, x: _State, contacts: tuple) -> tuple:
+        """The last contact point (W, m): the pads' latest, when they felt one since the last
+        plan (or feel one now), else where the last move's stop was placed, else the one kept."""
+        if self._haptic_in.HasValue(context) and (contacts[1] or contacts[0] > x.contacts_at_plan[0]):
+            p = self._haptic_in.Eval(context).last_touch.p_WC
+            if all(math.isfinite(v) for v in p):
+                return tuple(p)
+        if x.report.status in (MotionStatus.STOPPED, MotionStatus.TORQUE_CONTACT) and all(
+                math.isfinite(v) for v in x.report.p_WC):
+            return tuple(x.report.p_WC)
+        return x.touched
+
+    def _leave(self, q_now, p_WC, yaw: float, pads_on: bool) -> list:
+        """The phase sliding the tip straight away from the contact point ``p_WC`` until it is
+        ``LEAVE_RADIUS`` from it, yaw kept, as [(qs, tips)]; [] when the tip is already that far,
+        the move turns the hand less than ``LEAVE_TURN`` and the pads are free (``pads_on``
+        False), or the IK or the clearance check has no such slide."""
+        if not all(math.isfinite(v) for v in p_WC):
+            return []
         q = np.clip(np.asarray(q_now, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         p_now = self.ik.fingertip_pose(q).translation()
-        if float(np.linalg.norm(np.asarray(p_target) - p_now)) <= LEAVE_DISTANCE:
+        yaw_now = self.ik.pad_yaw(q)
+        away = p_now - np.asarray(p_WC, dtype=float)
+        away[2] = 0.0
+        d = float(np.linalg.norm(away))
+        if d >= LEAVE_RADIUS - 0.002 or (abs(wrap_angle(yaw - yaw_now)) < LEAVE_TURN and not pads_on):
             return []
-        p_off = p_now - LEAVE_DISTANCE * self._pad_normal(q)
-        ok, qs, _ = self.ik.solve_chain(q, [(p_off, self.ik.pad_yaw(q))])
-        return [(np.vstack([q, qs[-1]]), np.vstack([p_now, p_off]))] if ok else []
+        away = away / d if d > 1e-3 else -self._pad_normal(q)
+        p_off = p_now + (LEAVE_RADIUS - d) * away
+        ok, qs, _ = self.ik.solve_chain(q, [(p_off, yaw_now)])
+        lead = [(np.vstack([q, qs[-1]]), np.vstack([p_now, p_off]))] if ok else []
+        return lead if lead and not self.ik.collision(lead) else []
 
     def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float, pads: bool = False) -> JointReference:
         """The reference after a reflex stop at ``q_raw`` at time ``t``: hold until
