@@ -211,3 +211,29 @@ def test_a_turn_back_at_the_start_cell_keeps_the_corners_off_the_object_it_touch
     assert seen[k][1][0] <= 0.55 + 0.017 - 0.028, seen[k][1]
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.001, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+@pytest.mark.slow
+def test_a_corner_that_meets_an_object_in_a_turn_backs_away_from_it():
+    # nothing touched yet, so nothing is remembered: the half turn is made in place and a
+    # corner meets the box 17 mm ahead of the tip's axis. The joint torques stop it and place
+    # the contact; the finger then backs away from that point instead of holding against it.
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.2, [0.55 + 0.017 + 0.03, 0.20, 0.75 + 0.03])
+    p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.52, 0.20, TIP_Z), np.pi))
+    sim.AdvanceTo(root.get_time() + 0.01)
+    t_give_up = root.get_time() + 5.0
+    touched = False
+    while root.get_time() < t_give_up and status() not in (MotionStatus.STOPPED, MotionStatus.BLOCKED,
+                                                            MotionStatus.TORQUE_CONTACT):
+        sim.AdvanceTo(root.get_time() + 0.005)
+        touched = touched or _box_contact_with_hand(station, root)
+    assert touched and status() == MotionStatus.STOPPED, status()
+    sim.AdvanceTo(root.get_time() + 0.3)
+    report = ctrl.GetOutputPort("status").Eval(ctrl.GetMyContextFromRoot(root))
+    assert report.status == MotionStatus.TORQUE_CONTACT, report.reason
+    assert report.n_WC[0] > 0.5  # placed ahead of the finger, where the box is
+    assert not _box_contact_with_hand(station, root)
+    moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
+    assert moved <= 0.002, f"the box was pushed {1e3 * moved:.1f} mm"

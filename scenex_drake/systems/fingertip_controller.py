@@ -258,7 +258,8 @@ class FingertipController(LeafSystem):
             pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
             return self._set(state, replace(
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
-                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads)),
+                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads,
+                                               n_WC)),
                 stopped_at=t))
         ref = x.reference.value
         q_cmd = ref.value(t)
@@ -361,7 +362,8 @@ class FingertipController(LeafSystem):
         lead = [(np.vstack([q, qs[-1]]), np.vstack([p_now, p_off]))] if ok else []
         return lead if lead and not self.ik.collision(lead) else []
 
-    def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float, pads: bool = False) -> JointReference:
+    def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float, pads: bool = False,
+                 n_WC=(math.nan,) * 3) -> JointReference:
         """The reference after a reflex stop at ``q_raw`` at time ``t``: hold until
         ``t_back``, then back ``RETREAT_DISTANCE``, at the transit speeds: straight back
         from the pad face when the pads felt it (``pads``: the object is in front of
@@ -370,7 +372,9 @@ class FingertipController(LeafSystem):
         it came, which was free). Holding where it stopped would keep the arm pressing
         on the object, harder as the arm controller's integral term winds up, and a
         light object slides away. On a way mostly down or up, always the way it came. Not pads
-        and turning in place, or no IK for the point: hold."""
+        and turning in place: against ``n_WC``, the direction from the fingertip to where the
+        joint torques placed the contact, when they placed it; else, or with no IK for the
+        point, hold."""
         q_now = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         if ref is None:
             return JointReference.hold(q_raw, t)
@@ -381,6 +385,8 @@ class FingertipController(LeafSystem):
         away = p_b - p_a
         if pads and abs(away[2]) <= np.linalg.norm(away[:2]):
             away = self._pad_normal(q_now)  # level or turning: from the pad face (a way down or up: back up)
+        elif np.linalg.norm(away) < 1e-4 and all(math.isfinite(v) for v in n_WC):
+            away = np.asarray(n_WC, dtype=float)  # a corner met it in a turn: away from it
         elif np.linalg.norm(away) < 1e-4:
             return JointReference.hold(q_raw, t)
         p_back = p_now - RETREAT_DISTANCE * away / np.linalg.norm(away)
