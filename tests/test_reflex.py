@@ -207,7 +207,8 @@ def test_a_turn_back_at_the_start_cell_keeps_the_corners_off_the_object_it_touch
     # no stop on the way, nothing touched the box, and the turn began >= 28 mm from the contact
     assert all(s in (MotionStatus.MOVING, MotionStatus.AT_TARGET) for s, *_ in seen)
     assert not any(touching for *_, touching in seen)
-    k = next(i for i, (_, _, yaw, _) in enumerate(seen) if abs(yaw) > np.radians(10))
+    k = next((i for i, (_, _, yaw, _) in enumerate(seen) if abs(yaw) > np.radians(10)), None)
+    assert k is not None, "the hand never turned"
     assert seen[k][1][0] <= 0.55 + 0.017 - 0.028, seen[k][1]
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.001, f"the box was pushed {1e3 * moved:.1f} mm"
@@ -230,10 +231,18 @@ def test_a_corner_that_meets_an_object_in_a_turn_backs_away_from_it():
         sim.AdvanceTo(root.get_time() + 0.005)
         touched = touched or _box_contact_with_hand(station, root)
     assert touched and status() == MotionStatus.STOPPED, status()
+
+    def tip():
+        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
+
+    p_stop = tip()
     sim.AdvanceTo(root.get_time() + 0.3)
     report = ctrl.GetOutputPort("status").Eval(ctrl.GetMyContextFromRoot(root))
     assert report.status == MotionStatus.TORQUE_CONTACT, report.reason
     assert report.n_WC[0] > 0.5  # placed ahead of the finger, where the box is
+    # backed off 8 mm straight away from that point, and no longer touches the box
+    back = p_stop - tip()
+    assert float(np.dot(back, report.n_WC)) == pytest.approx(0.008, abs=0.002), back
     assert not _box_contact_with_hand(station, root)
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.002, f"the box was pushed {1e3 * moved:.1f} mm"

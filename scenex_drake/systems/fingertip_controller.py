@@ -14,10 +14,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from scenex_drake.core.motion import wrap_angle
+from scenex_drake.core.motion import cartesian_waypoints, wrap_angle
 from scenex_drake.errors import ScenexError
 from scenex_drake.planning.clearance import column_points
-from scenex_drake.planning.fingertip_ik import FingertipIk
+from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
     ControllerStatus,
@@ -47,6 +47,8 @@ RETREAT_LOOKBACK = 0.02
 LEAVE_RADIUS = 0.03
 #: turns smaller than this (rad) swing the corners less than 2 mm: no need to leave first
 LEAVE_TURN = math.radians(5.0)
+#: how far in front of the tip's axis (m) the pad face is: where a live pad contact is
+PAD_REACH = 0.012
 
 
 @dataclass(frozen=True)
@@ -281,6 +283,10 @@ class FingertipController(LeafSystem):
             return self._set(state, replace(x, report=ControllerStatus(status, target)))
         # a stopped or deflected arm starts its next move from where it is
         q_now = q_meas if lag > self._tol else q_cmd
+        try:
+            touched = self._touched(context, x, contacts, q_meas)
+        except Exception:  # nothing may escape into the simulator; keep the point already known
+            touched = x.touched
         approach_z = self._approach_z
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
@@ -291,8 +297,7 @@ class FingertipController(LeafSystem):
 
             # near the last contact, leave it before anything turns the hand (a move from
             # above rises first anyway)
-            touched = self._touched(context, x, contacts)
-            lead = [] if target.approach else self._leave(q_now, touched, target.yaw, contacts[1])
+            lead = [] if target.approach else self._leave(q_now, touched, target, contacts[1])
             ok = False
             if lead:
                 ok, phases, reason = plan(lead[-1][0][-1])
@@ -300,7 +305,7 @@ class FingertipController(LeafSystem):
             if not ok:  # no lead, or no move goes on from its end
                 ok, phases, reason = plan(q_now)
         except Exception as exc:  # nothing may escape into the simulator
-            ok, phases, reason, touched = False, [], f"IK planning error: {exc}", x.touched
+            ok, phases, reason = False, [], f"IK planning error: {exc}"
         if ok and not phases:  # already there
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.MOVING, target)
@@ -329,37 +334,50 @@ class FingertipController(LeafSystem):
         yaw = self.ik.pad_yaw(q)
         return np.array([math.cos(yaw), math.sin(yaw), 0.0])
 
-    def _touched(self, context, x: _State, contacts: tuple) -> tuple:
-        """The last contact point (W, m): the pads' latest, when they felt one since the last
-        plan (or feel one now), else where the last move's stop was placed, else the one kept."""
-        if self._haptic_in.HasValue(context) and (contacts[1] or contacts[0] > x.contacts_at_plan[0]):
+    def _touched(self, context, x: _State, contacts: tuple, q) -> tuple:
+        """The last contact point (W, m), at a new plan with the arm at ``q``: in front of the
+        pad face while the pads feel something; else the pads' latest, when they confirmed one
+        since the last plan; else where the last move's reflex stop was placed; else where the
+        joint torques place a collision that began since the last plan or goes on now (a stop
+        by lag or settle: the arm rests against it); else the one kept."""
+        if contacts[1]:
+            q = np.clip(np.asarray(q, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
+            return tuple(float(v) for v in self.ik.fingertip_pose(q).translation() + PAD_REACH * self._pad_normal(q))
+        if self._haptic_in.HasValue(context) and contacts[0] > x.contacts_at_plan[0]:
             p = self._haptic_in.Eval(context).last_touch.p_WC
             if all(math.isfinite(v) for v in p):
                 return tuple(p)
         if x.report.status in (MotionStatus.STOPPED, MotionStatus.TORQUE_CONTACT) and all(
                 math.isfinite(v) for v in x.report.p_WC):
             return tuple(x.report.p_WC)
+        if (contacts[2] > x.contacts_at_plan[2] or contacts[3]) and self._tau_in.HasValue(context):
+            p_WC, _ = self._locate(q, tuple(self._tau_in.Eval(context)))
+            if all(math.isfinite(v) for v in p_WC):
+                return p_WC
         return x.touched
 
-    def _leave(self, q_now, p_WC, yaw: float, pads_on: bool) -> list:
+    def _leave(self, q_now, p_WC, target: FingertipTarget, pads_on: bool) -> list:
         """The phase sliding the tip straight away from the contact point ``p_WC`` until it is
-        ``LEAVE_RADIUS`` from it, yaw kept, as [(qs, tips)]; [] when the tip is already that far,
-        the move turns the hand less than ``LEAVE_TURN`` and the pads are free (``pads_on``
-        False), or the IK or the clearance check has no such slide."""
+        ``LEAVE_RADIUS`` from it, yaw kept, in 1 cm steps, as [(qs, tips)]. [] when the tip is
+        at ``target`` already (no move), or, with the pads free (``pads_on`` False), when the
+        tip is that far already or the move turns the hand less than ``LEAVE_TURN``; [] too
+        when the IK or the clearance check has no such slide."""
         if not all(math.isfinite(v) for v in p_WC):
             return []
         q = np.clip(np.asarray(q_now, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         p_now = self.ik.fingertip_pose(q).translation()
+        if float(np.linalg.norm(np.asarray(target.p_WF) - p_now)) <= AT_TARGET_DISTANCE:
+            return []
         yaw_now = self.ik.pad_yaw(q)
         away = p_now - np.asarray(p_WC, dtype=float)
         away[2] = 0.0
         d = float(np.linalg.norm(away))
-        if d >= LEAVE_RADIUS - 0.002 or (abs(wrap_angle(yaw - yaw_now)) < LEAVE_TURN and not pads_on):
+        if not pads_on and (d >= LEAVE_RADIUS - 0.002 or abs(wrap_angle(target.yaw - yaw_now)) < LEAVE_TURN):
             return []
         away = away / d if d > 1e-3 else -self._pad_normal(q)
-        p_off = p_now + (LEAVE_RADIUS - d) * away
-        ok, qs, _ = self.ik.solve_chain(q, [(p_off, yaw_now)])
-        lead = [(np.vstack([q, qs[-1]]), np.vstack([p_now, p_off]))] if ok else []
+        poses = cartesian_waypoints(p_now, yaw_now, p_now + max(LEAVE_RADIUS - d, 0.0) * away, yaw_now)
+        ok, qs, _ = self.ik.solve_chain(q, poses)
+        lead = [(np.vstack([q, *qs]), np.vstack([p_now, *[p for p, _ in poses]]))] if ok else []
         return lead if lead and not self.ik.collision(lead) else []
 
     def _retreat(self, ref: JointReference, q_raw, t: float, t_back: float, pads: bool = False,
@@ -385,7 +403,7 @@ class FingertipController(LeafSystem):
         away = p_b - p_a
         if pads and abs(away[2]) <= np.linalg.norm(away[:2]):
             away = self._pad_normal(q_now)  # level or turning: from the pad face (a way down or up: back up)
-        elif np.linalg.norm(away) < 1e-4 and all(math.isfinite(v) for v in n_WC):
+        elif np.linalg.norm(away) < 1e-4 and all(math.isfinite(v) for v in n_WC) and self._turning(ref, t):
             away = np.asarray(n_WC, dtype=float)  # a corner met it in a turn: away from it
         elif np.linalg.norm(away) < 1e-4:
             return JointReference.hold(q_raw, t)
@@ -395,6 +413,12 @@ class FingertipController(LeafSystem):
             return JointReference.hold(q_raw, t)
         return reference_from_phases(q_raw, t_back, [(np.vstack([q_raw, qs[-1]]), np.vstack([p_now, p_back]))],
                                      self.ik.v_max, self._transit, self._transit_tip)
+
+    def _turning(self, ref: JointReference, t: float) -> bool:
+        """Was the reference turning the hand over the last ``RETREAT_LOOKBACK`` s (more than 0.2 deg)?"""
+        yaws = [self.ik.pad_yaw(np.clip(ref.value(tt), self.ik.q_lower_ik, self.ik.q_upper_ik))
+                for tt in (t - RETREAT_LOOKBACK, t)]
+        return abs(wrap_angle(yaws[1] - yaws[0])) > math.radians(0.2)
 
     def _locate(self, q, tau) -> tuple[tuple, tuple]:
         """Where the joint torques place the obstacle, (p_WC, n_WC): 2 cm from the fingertip
