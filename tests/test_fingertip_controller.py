@@ -462,3 +462,25 @@ def test_no_move_before_the_contact_sensors_are_calibrated(scenario):
     ctrl.GetInputPort("haptic").FixValue(ctx, HapticReading(calibrated=True))
     ticker.tick(1)
     assert ctrl.GetOutputPort("status").Eval(ctx).status == MotionStatus.MOVING
+
+
+@pytest.mark.parametrize("n_WC, dy", [((0.0, 1.0, 0.0), -0.008),  # placed behind the way it went: away from it
+                                      ((0.0, -1.0, 0.0), 0.008),  # placed ahead: back the way it came
+                                      ((math.nan,) * 3, 0.008)])  # not placed: the way it came
+def test_a_torque_stop_backs_off_away_from_where_the_torques_placed_it(ik, n_WC, dy):
+    # mid-way through a slide along -y (pads facing +x); a tall object rocking back after the
+    # finger that left it hits it from behind (+y): the way it came leads into it
+    ctrl = FingertipController(ik, tip_speed=0.15)
+    res0, res1 = ik.solve(np.array([0.55, 0.20, TIP_Z]), 0.0, Q_NOMINAL), ik.solve(np.array([0.55, 0.17, TIP_Z]), 0.0,
+                                                                                   Q_NOMINAL)
+    assert res0.ok and res1.ok
+    ok, qs, _ = ik.solve_chain(res0.q, cartesian_waypoints([0.55, 0.20, TIP_Z], 0.0, [0.55, 0.17, TIP_Z], 0.0))
+    assert ok
+    ref = reference_from_phases(res0.q, 0.0, [(np.vstack([res0.q, *qs]), None)], ik.v_max, 0.5)
+    t = 0.5 * ref.end_time
+    q = ref.value(t)
+    p_stop = ik.fingertip_pose(q).translation()
+    back = ctrl._retreat(ref, q, t, t + 0.03, pads=False, n_WC=n_WC)
+    assert back.value(t + 0.02) == pytest.approx(q, abs=1e-9)  # it holds first
+    p_end = ik.fingertip_pose(back.value(back.end_time)).translation()
+    assert p_end - p_stop == pytest.approx([0.0, dy, 0.0], abs=1e-3)

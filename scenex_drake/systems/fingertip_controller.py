@@ -389,10 +389,10 @@ class FingertipController(LeafSystem):
         contact), else against the direction the fingertip was commanded along (the way
         it came, which was free). Holding where it stopped would keep the arm pressing
         on the object, harder as the arm controller's integral term winds up, and a
-        light object slides away. On a way mostly down or up, always the way it came. Not pads
-        and turning in place: against ``n_WC``, the direction from the fingertip to where the
-        joint torques placed the contact, when they placed it; else, or with no IK for the
-        point, hold."""
+        light object slides away. On a way mostly down or up, always the way it came. Not pads,
+        and the joint torques placed the contact (``n_WC``, the direction from the fingertip to
+        it) behind the way the tip was going, or the hand was turning in place: straight away
+        from it. Turning in place with no such place, or no IK for the point: hold."""
         q_now = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
         if ref is None:
             return JointReference.hold(q_raw, t)
@@ -401,11 +401,16 @@ class FingertipController(LeafSystem):
                                              self.ik.q_upper_ik)).translation()
         p_b = self.ik.fingertip_pose(np.clip(ref.value(t), self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
         away = p_b - p_a
-        if pads and abs(away[2]) <= np.linalg.norm(away[:2]):
+        level, moving = abs(away[2]) <= np.linalg.norm(away[:2]), np.linalg.norm(away) >= 1e-4
+        if pads and level:
             away = self._pad_normal(q_now)  # level or turning: from the pad face (a way down or up: back up)
-        elif np.linalg.norm(away) < 1e-4 and all(math.isfinite(v) for v in n_WC) and self._turning(ref, t):
-            away = np.asarray(n_WC, dtype=float)  # a corner met it in a turn: away from it
-        elif np.linalg.norm(away) < 1e-4:
+        elif all(math.isfinite(v) for v in n_WC) and (
+                (level and float(np.dot(away[:2], n_WC[:2])) < 0.0) if moving else self._turning(ref, t)):
+            # the torques place it behind the way the tip was going (something that followed the
+            # finger as it left, e.g. a tall object rocking back), or a corner met it in a turn:
+            # away from it, not the way it came
+            away = np.asarray(n_WC, dtype=float)
+        elif not moving:
             return JointReference.hold(q_raw, t)
         p_back = p_now - RETREAT_DISTANCE * away / np.linalg.norm(away)
         ok, qs, _ = self.ik.solve_chain(q_now, [(p_back, self.ik.pad_yaw(q_now))])
