@@ -97,11 +97,13 @@ class FingertipController(LeafSystem):
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
     anything else (the arm, the hand) is BLOCKED. Every stop's report carries
     that location, which the planner uses to charge the right cell. A stop the
-    pads felt backs off straight from the pad face. The controller keeps the
-    last contact point either sensor placed (the taxels' centroid, else the
-    torques' location); a move that would turn the hand within
-    ``LEAVE_RADIUS`` of it, or that starts with the pads on an object, first
-    slides straight away from it to that distance, yaw kept.
+    pads felt backs off straight from the pad face; one they did not, placed by
+    the torques behind the way the tip was going or met in a turn in place,
+    backs off straight away from that point; any other, the way it came. The
+    controller keeps the last contact point either sensor placed (the taxels'
+    centroid, else the torques' location); a move that would turn the hand
+    within ``LEAVE_RADIUS`` of it, or that starts with the pads on an object,
+    first slides straight away from it to that distance, yaw kept.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
