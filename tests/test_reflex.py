@@ -68,6 +68,11 @@ def _box_contact_with_hand(station, root) -> bool:
     return False
 
 
+def _tip(ctrl, station, plant_ctx):
+    """The measured fingertip position (W, m)."""
+    return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
+
+
 def _resting_beside_box(mass: float, p_box):
     """The rig with the fingertip at rest at (0.55, 0.20), pads facing +x, and the box then
     put at ``p_box`` (its centre, W) and settled on the table.
@@ -117,7 +122,7 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     assert t_contact is not None, f"the finger never met the box ({status()} at {t_stop:.3f} s)"
     assert t_stop - t_contact <= 0.020 + 1e-9, f"stopped {1e3 * (t_stop - t_contact):.0f} ms after the contact"
     def tip_y():
-        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()[1]
+        return _tip(ctrl, station, plant_ctx)[1]
 
     y_stop = tip_y()
     sim.AdvanceTo(root.get_time() + 0.02)
@@ -146,16 +151,13 @@ def test_after_a_pad_contact_the_finger_leaves_the_object_before_it_turns_around
     diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
         0.2, [0.55 + 0.020 + 0.03, 0.20, 0.75 + 0.03])
 
-    def tip():
-        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
-
     p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.58, 0.20, TIP_Z), 0.0))
     t_give_up = root.get_time() + 2.0
     while root.get_time() < t_give_up and status() != MotionStatus.STOPPED:
         sim.AdvanceTo(root.get_time() + 0.005)
     assert status() == MotionStatus.STOPPED, status()
-    x_stop = tip()[0]
+    x_stop = _tip(ctrl, station, plant_ctx)[0]
     # the planner's answer 10 ms later: back to the cell it came from, travelling -x
     sim.AdvanceTo(root.get_time() + 0.01)
     diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.52, 0.20, TIP_Z), np.pi))
@@ -163,7 +165,7 @@ def test_after_a_pad_contact_the_finger_leaves_the_object_before_it_turns_around
     while root.get_time() < t_give_up + 4.0 and status() != MotionStatus.AT_TARGET:
         sim.AdvanceTo(root.get_time() + 0.01)
         q = station.plant.GetPositions(plant_ctx, station.iiwa)
-        xs.append(tip()[0])
+        xs.append(_tip(ctrl, station, plant_ctx)[0])
         yaws.append(ctrl.ik.pad_yaw(q))
     assert status() == MotionStatus.AT_TARGET, status()
     # the hand had left by 15 mm before its yaw moved 10 degrees
@@ -182,9 +184,6 @@ def test_a_turn_back_at_the_start_cell_keeps_the_corners_off_the_object_it_touch
     diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
         0.2, [0.55 + 0.017 + 0.03, 0.20, 0.75 + 0.03])
 
-    def tip():
-        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
-
     def go(target, until, seconds):
         diagram.GetInputPort("fingertip_target").FixValue(root, target)
         seen = []
@@ -193,7 +192,8 @@ def test_a_turn_back_at_the_start_cell_keeps_the_corners_off_the_object_it_touch
         while root.get_time() < t_give_up and status() != until:
             sim.AdvanceTo(root.get_time() + 0.005)
             q = station.plant.GetPositions(plant_ctx, station.iiwa)
-            seen.append((status(), tip().copy(), ctrl.ik.pad_yaw(q), _box_contact_with_hand(station, root)))
+            seen.append((status(), _tip(ctrl, station, plant_ctx).copy(), ctrl.ik.pad_yaw(q),
+                         _box_contact_with_hand(station, root)))
         assert status() == until, status()
         return seen
 
@@ -232,16 +232,13 @@ def test_a_corner_that_meets_an_object_in_a_turn_backs_away_from_it():
         touched = touched or _box_contact_with_hand(station, root)
     assert touched and status() == MotionStatus.STOPPED, status()
 
-    def tip():
-        return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
-
-    p_stop = tip()
+    p_stop = _tip(ctrl, station, plant_ctx)
     sim.AdvanceTo(root.get_time() + 0.3)
     report = ctrl.GetOutputPort("status").Eval(ctrl.GetMyContextFromRoot(root))
     assert report.status == MotionStatus.TORQUE_CONTACT, report.reason
     assert report.n_WC[0] > 0.5  # placed ahead of the finger, where the box is
     # backed off 8 mm straight away from that point, and no longer touches the box
-    back = p_stop - tip()
+    back = p_stop - _tip(ctrl, station, plant_ctx)
     assert float(np.dot(back, report.n_WC)) == pytest.approx(0.008, abs=0.002), back
     assert not _box_contact_with_hand(station, root)
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
