@@ -6,6 +6,7 @@ import pytest
 from scenex_drake.core.infogain import (
     InfoGainPlanner,
     after_previous,
+    auc_weight,
     calibrated_occupancy,
     cell_gain,
     fallback_occupancy,
@@ -64,16 +65,17 @@ def _corridor():
     return (0, 10), unknown, np.zeros((1, 21), bool), var, prob
 
 
-def _scored(path, start, var, unknown, q, min_var=0.2):
+def _scored(path, start, var, unknown, q, min_var=0.2, weight=None):
     """(G, C) of a path by hand, survival-weighted: each cell's own variance times the share its predecessor
     leaves, plus its neighbour term -- the strip if the predecessor joined the GP, else the whole disk.
 
     ``q``: P(contact) per cell [rows, cols], or a function (cells, prev) -> P(contact) per path cell.
+    ``weight``: per-cell weight of the variance (the AUC weight), None for 1.
     """
     prev = np.vstack([np.asarray(start)[None], path[:-1]])
-    own = np.where(unknown, var, 0.0)
-    strip = cell_gain(var, unknown, 4.0, 0.05, min_var) - own
-    disk = cell_gain(var, unknown, 4.0, 0.05, min_var, along=False) - own
+    own = np.where(unknown, var, 0.0) * (1.0 if weight is None else weight)
+    strip = cell_gain(var, unknown, 4.0, 0.05, min_var, weight=weight) - own
+    disk = cell_gain(var, unknown, 4.0, 0.05, min_var, along=False, weight=weight) - own
     left = after_previous(var, unknown, 4.0, 0.05, min_var)[prev[:, 0], prev[:, 1]]
     r, c = path[:, 0], path[:, 1]
     g = own[r, c] * left + np.where(left < 1.0, strip[r, c], disk[r, c])
@@ -83,8 +85,10 @@ def _scored(path, start, var, unknown, q, min_var=0.2):
 def test_survival_weighting_turns_the_path_away_from_a_likely_contact():
     start, unknown, blocked, var, prob = _corridor()
     # min_var 1: no measured cell joins the GP, so a cell's gain is its own variance and the
-    # predecessor takes none of it: only the survival weighting differs between the two sides
-    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12, min_var=1.0, prior_occ=0.2)
+    # predecessor takes none of it: only the survival weighting differs between the two sides (the AUC
+    # weight, which would favour the side next to the likely occupied cell, is off)
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=12, min_var=1.0, prior_occ=0.2,
+                              auc_weight=False)
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(0), probability=prob)
     assert _valid(path, start, blocked)
     assert np.all(path[:, 1] > 10) and path.shape[0] == 10            # the whole right side
@@ -140,7 +144,8 @@ def test_given_previous_lets_a_sweep_run_on_after_free_cells():
     unknown = np.ones(shape, bool)
     unknown[0, 0] = False
     var, prob = np.ones(shape), np.full(shape, 0.5)
-    planner = InfoGainPlanner(plan_cost=1.5, n_samples=5, sweep_length=11, prior_occ=0.5, given_previous=True)
+    planner = InfoGainPlanner(plan_cost=1.5, n_samples=5, sweep_length=11, prior_occ=0.5, given_previous=True,
+                              auc_weight=False)
     path = planner.plan((0, 0), unknown, np.zeros(shape, bool), var, np.random.default_rng(0), probability=prob)
     disk = cell_gain(var, unknown, 4.0, 0.05, 0.2, along=False)   # the first cell: start known, the whole disk
     strip = cell_gain(var, unknown, 4.0, 0.05, 0.2) - 1.0           # later ones: the strip term ...
@@ -164,7 +169,8 @@ def test_a_sweep_into_the_unknown_counts_the_disk_of_its_first_cell_and_the_stri
     unknown = np.ones((1, 9), bool)
     unknown[0, 0] = False
     var = np.full((1, 9), 1.0)
-    planner = InfoGainPlanner(plan_cost=3.0, n_samples=5, sweep_length=8, length_scale=4.0, min_var=0.2)
+    planner = InfoGainPlanner(plan_cost=3.0, n_samples=5, sweep_length=8, length_scale=4.0, min_var=0.2,
+                              auc_weight=False)
     path = planner.plan((0, 0), unknown, np.zeros((1, 9), bool), var, np.random.default_rng(1),
                         probability=np.zeros((1, 9)))
     disk = cell_gain(var, unknown, 4.0, 0.05, 0.2, along=False)
@@ -204,7 +210,10 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
                                                                                 0.2), 0.0)
 
     q = q_given if given else np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0)
-    g, c = _scored(path, start, var, unknown, q)
+    # the AUC weight from the calibrated marginal P(occ): occupied cells count 1 / pi, free ones 1 / (1 - pi)
+    q_marginal = np.where(unknown, calibrated_occupancy(prob, var, 0.2), 0.0)
+    pi = (blocked.sum() + q_marginal[unknown].sum()) / unknown.size
+    g, c = _scored(path, start, var, unknown, q, weight=q_marginal / pi + (1 - q_marginal) / (1 - pi))
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
     # the positional call of the Drake loop (no probability) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))
@@ -339,3 +348,47 @@ def test_roadmap_edges_avoid_cells_that_would_likely_stop_the_path():
         cells = planner.last_roadmap.edge_cells
         assert bool((prob[cells[:, 0], cells[:, 1]] > 0.5).any()) == crosses
         assert _valid(path, start, blocked)
+
+
+def test_auc_weight_counts_each_cell_by_its_share_of_the_occupied_free_pairs():
+    # 2 x 5: two known occupied cells, eight unknown ones at P(occ) 0.1 but one at 0.9
+    unknown = np.ones((2, 5), bool)
+    unknown[0, :2] = False
+    blocked = ~unknown
+    q = np.full((2, 5), 0.1)
+    q[1, 4] = 0.9
+    w = auc_weight(q, unknown, blocked)
+    # pi = (2 + 7 * 0.1 + 0.9) / 10 = 0.36
+    assert w[1, 0] == pytest.approx(0.1 / 0.36 + 0.9 / 0.64)          # 1.684028
+    assert w[1, 4] == pytest.approx(0.9 / 0.36 + 0.1 / 0.64)          # 2.656250
+    # the weight scales the variance removed cell by cell: a constant weight scales every gain
+    var = np.random.default_rng(0).random((2, 5))
+    for along in (True, False):
+        assert np.allclose(cell_gain(var, unknown, 4.0, 0.05, 0.2, along, weight=np.full((2, 5), 2.5)),
+                           2.5 * cell_gain(var, unknown, 4.0, 0.05, 0.2, along))
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_auc_weight_sends_the_sweep_along_the_cells_the_gp_thinks_occupied(mirror):
+    # 3 x 21, arm in the middle of the corridor row 1; the same variance everywhere and the same low P(occ)
+    # along the corridor on both sides, but beside the corridor the GP puts P(occ) 0.9 on the left half
+    # (an object's likely cells) and 0.01 on the right
+    shape = (3, 21)
+    unknown = np.ones(shape, bool)
+    unknown[1, 10] = False
+    var = np.ones(shape)
+    prob = np.full(shape, 0.01)
+    prob[[0, 2], :10] = 0.9
+    if mirror:
+        prob = prob[:, ::-1].copy()
+    side = (lambda p: p[:, 1] > 10) if mirror else (lambda p: p[:, 1] < 10)
+    paths = {}
+    for weighted in (True, False):
+        planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=10, auc_weight=weighted)
+        paths[weighted] = planner.plan((1, 10), unknown, np.zeros(shape, bool), var, np.random.default_rng(0),
+                                       probability=prob)
+        assert _valid(paths[weighted], (1, 10), np.zeros(shape, bool))
+    # weighted, it measures beside the likely occupied cells, whichever side they are on
+    assert np.all(side(paths[True]))
+    # unweighted, the corridor's own cells are alike on both sides: the same path in both mirrors
+    assert paths[False].tolist() == [[1, 11]]

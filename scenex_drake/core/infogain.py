@@ -58,6 +58,18 @@ first cell that is occupied. This planner scores a candidate path
   A cell with ``V_n <= min_var`` does not join the GP
   (``ExplorationConfig.gp_min_var``), so it has no neighbour term. Known
   cells have ``g = 0``.
+* Each cell's variance is weighed by its share of the AUC's pairs
+  (:func:`auc_weight`, ``auc_weight=True``): the GP-map AUC counts (occupied,
+  free) pairs, so an occupied cell is in ``1 / N_occ`` of them and a free
+  one in ``1 / N_free``; with the calibrated P(occ) ``q_j`` the expected
+  weight is ``q_j / pi + (1 - q_j) / (1 - pi)``, ``pi`` the map's expected
+  occupied fraction (known occupied cells plus ``q`` summed over the unknown
+  ones). Variance removed next to the objects, where the occupied cells are,
+  counts up to ``1 / pi`` times more than in empty unexplored space. Both
+  ``V`` terms of ``g`` (the cell's own and its neighbours') carry the weight.
+  Measured in round 6 (``docs/ig_comparison/design_history.md``): on 360
+  scenes never tuned on, 16 % fewer touches than U3 to GP AUC 0.95 against
+  13 % without it.
 * The cells of a path are measured one after the other, and the path only
   reaches ``c_k`` if ``c_{k-1}`` was just measured (and found free). With
   the SE correlation of two adjacent cells ``rho_1 = exp(-1 / (2 l^2))``
@@ -113,7 +125,7 @@ unknown cells whose marginal P(contact) is above ``route_below`` (the tree
 is by length, so its path to a region could run through cells likely
 occupied where a detour through free cells existed).
 
-How each part was measured and what was tried and not kept (rounds 2-4, with
+How each part was measured and what was tried and not kept (rounds 2-6, with
 the figures): ``docs/ig_comparison/design_history.md``.
 """
 
@@ -132,7 +144,7 @@ _Q_MAX = 1.0 - 1e-9
 
 
 def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, noise_var: float,
-              min_var: float = 0.0, along: bool = True) -> np.ndarray:
+              min_var: float = 0.0, along: bool = True, weight: np.ndarray | None = None) -> np.ndarray:
     """Expected integrated-variance reduction over the unknown set from measuring each cell (module docstring).
 
     Args:
@@ -143,18 +155,39 @@ def cell_gain(variance: np.ndarray, unknown: np.ndarray, length_scale: float, no
         min_var: cells with variance at or below this do not update the GP.
         along: True: the share of one cell of a straight sweep (the neighbour
             term divided by ``s1``); False: a lone measurement (the whole disk).
+        weight: per-cell weight of the variance removed there, [rows, cols]
+            (:func:`auc_weight`); None: 1 everywhere.
 
     Returns:
         float [rows, cols], 0 on known cells.
     """
     v = np.clip(np.asarray(variance, dtype=float), 0.0, None) * unknown
+    wv = v if weight is None else v * np.asarray(weight, dtype=float)
     sigma = length_scale / np.sqrt(2.0)            # rho^2 = exp(-d^2 / l^2)
     k = np.arange(-int(np.ceil(4 * sigma)), int(np.ceil(4 * sigma)) + 1)
     s1 = np.exp(-(k / length_scale) ** 2).sum()
     # normalised filter * s1^2 = sum_j rho^2 V_j; divided by s1 for the overlap along a sweep
-    spread = (s1 if along else s1 ** 2) * scipy.ndimage.gaussian_filter(v, sigma, mode="constant", truncate=4.0)
+    spread = (s1 if along else s1 ** 2) * scipy.ndimage.gaussian_filter(wv, sigma, mode="constant", truncate=4.0)
     a = np.where(v > min_var, v / (v + noise_var), 0.0)
-    return np.where(unknown, v + a * np.maximum(spread - v, 0.0), 0.0)
+    return np.where(unknown, wv + a * np.maximum(spread - wv, 0.0), 0.0)
+
+
+def auc_weight(q: np.ndarray, unknown: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """Weight of each cell's variance: its expected share of the AUC's (occupied, free) pairs (module docstring).
+
+    ``q / pi + (1 - q) / (1 - pi)``, ``q`` the cell's P(occ), ``pi`` the
+    expected occupied fraction of the whole map (known occupied cells plus
+    ``q`` summed over the unknown ones). Only the ratios matter to the planner.
+
+    Args:
+        q: P(occ) per cell (used on unknown cells), [rows, cols].
+        unknown, blocked: bool [rows, cols], the unknown set and the known occupied cells.
+    """
+    unknown = np.asarray(unknown, bool)
+    q = np.clip(np.asarray(q, dtype=float), 0.0, 1.0)
+    pi = (np.count_nonzero(np.asarray(blocked, bool) & ~unknown) + q[unknown].sum()) / unknown.size
+    pi = float(np.clip(pi, 1e-6, 1.0 - 1e-6))
+    return q / pi + (1.0 - q) / (1.0 - pi)
 
 
 def node_weights(variance: np.ndarray, reach: np.ndarray, floor: float) -> np.ndarray:
@@ -280,6 +313,7 @@ class InfoGainPlanner:
         prior_occ: occupied fraction of unexplored space, calibrating the GP's P(occ) (0.5: no calibration).
         given_previous: stopping probability of a path cell given the cell before it found free
             (:func:`occupancy_after_free`); False: the GP's marginal P(occ).
+        auc_weight: weigh the variance removed at each cell by :func:`auc_weight`; False: all alike.
         node_floor: PRM nodes are drawn in proportion to ``V + node_floor * mean(V)`` (:func:`node_weights`).
         route_below: PRM edges avoid unknown cells whose P(contact) is above this (1: none avoided).
     """
@@ -291,7 +325,7 @@ class InfoGainPlanner:
     def __init__(self, length_scale: float = 4.0, noise_var: float = 0.05, min_var: float = 0.2,
                  n_samples: int = 200, connect_radius: float = 10.0, sweep_length: int = 25,
                  plan_cost: float = 3.0, prior_occ: float = 0.05, given_previous: bool = True,
-                 node_floor: float = 1.0, route_below: float = 1.0):
+                 node_floor: float = 1.0, route_below: float = 1.0, auc_weight: bool = True):
         for field, v, ok in (("ig_length_scale", length_scale, length_scale > 0),
                              ("ig_noise_var", noise_var, noise_var > 0), ("ig_min_var", min_var, min_var >= 0),
                              ("n_samples", n_samples, int(n_samples) >= 1),
@@ -307,7 +341,7 @@ class InfoGainPlanner:
         self.n_samples, self.connect_radius = int(n_samples), float(connect_radius)
         self.sweep_length, self.plan_cost = int(sweep_length), float(plan_cost)
         self.prior_occ = float(prior_occ)
-        self.given_previous = bool(given_previous)
+        self.given_previous, self.auc_weight = bool(given_previous), bool(auc_weight)
         self.node_floor, self.route_below = float(node_floor), float(route_below)
         self.last_roadmap: Roadmap | None = None
         self.last_score = float("nan")
@@ -335,10 +369,12 @@ class InfoGainPlanner:
         if not targets.any():
             return EMPTY_PATH.copy()
         q = self.contact_probability(unknown, ~free, variance, probability)
-        own = np.where(unknown, np.clip(variance, 0.0, None), 0.0)
+        weight = auc_weight(q, unknown, ~free) if self.auc_weight else None
+        own = np.where(unknown, np.clip(variance, 0.0, None) * (1.0 if weight is None else weight), 0.0)
         # neighbour terms: per cell of a sweep, and of a lone measurement (the first cell of a run)
-        strip = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var) - own
-        disk = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var, along=False) - own
+        strip = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var, weight=weight) - own
+        disk = cell_gain(variance, unknown, self.length_scale, self.noise_var, self.min_var, along=False,
+                         weight=weight) - own
         left = after_previous(variance, unknown, self.length_scale, self.noise_var, self.min_var)
         pair = self.given_previous and probability is not None
 

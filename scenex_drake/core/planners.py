@@ -92,6 +92,10 @@ class PlannerConfig:
             from the GP updated for the cell before it found free
             (``occupancy_after_free``), as the path only gets there then; False:
             the GP's marginal P(occ).
+        ig_auc_weight: ``ig`` weighs each cell's variance by the share of the
+            AUC's pairs it is in (an occupied cell 1 / N_occ, a free one 1 /
+            N_free, by its calibrated P(occ); ``auc_weight`` in core/infogain.py);
+            False: every cell alike, the plain integrated variance.
         ig_n_samples: ``ig``'s PRM nodes (200; ``n_samples`` is U1-U3's): with
             its paths' finer scoring more candidates paid on the tuning seeds
             (150 -> 200: 8 / 5 % fewer touches to GP AUC 0.95), at about 1.2x
@@ -121,6 +125,7 @@ class PlannerConfig:
     ig_plan_cost: float = 3.0
     ig_prior_occ: float = 0.05
     ig_given_previous: bool = True
+    ig_auc_weight: bool = True
     ig_n_samples: int = 200
     ig_node_floor: float = 1.0
     ig_route_below: float = 1.0
@@ -161,8 +166,9 @@ class PlannerConfig:
             raise ScenexError(f"ig_prior_occ must lie strictly between 0 and 1, got {self.ig_prior_occ!r}")
         if not 0.0 < self.ig_route_below <= 1.0:
             raise ScenexError(f"ig_route_below must lie in (0, 1], got {self.ig_route_below!r}")
-        if not isinstance(self.ig_given_previous, (bool, np.bool_)):
-            raise ScenexError(f"ig_given_previous must be true or false, got {self.ig_given_previous!r}")
+        for f in ("ig_given_previous", "ig_auc_weight"):
+            if not isinstance(getattr(self, f), (bool, np.bool_)):
+                raise ScenexError(f"{f} must be true or false, got {getattr(self, f)!r}")
 
 
 class RandomWalkPlanner:
@@ -241,7 +247,7 @@ REGISTRY: dict[str, Strategy] = {
                    lambda c: InfoGainPlanner(c.ig_length_scale, c.ig_noise_var, c.ig_min_var, c.ig_n_samples,
                                              c.connect_radius, c.ig_sweep_length, c.ig_plan_cost,
                                              c.ig_prior_occ, c.ig_given_previous, c.ig_node_floor,
-                                             c.ig_route_below)),
+                                             c.ig_route_below, c.ig_auc_weight)),
 }
 #: the strategy names, in registry order
 STRATEGIES = tuple(REGISTRY)
