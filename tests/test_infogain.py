@@ -215,7 +215,7 @@ def test_paths_are_valid_and_score_what_path_value_says(seed):
     pi = (blocked.sum() + q_marginal[unknown].sum()) / unknown.size
     g, c = _scored(path, start, var, unknown, q, weight=q_marginal / pi + (1 - q_marginal) / (1 - pi))
     assert planner.last_score == pytest.approx(g / (c + 3.0), rel=1e-9)
-    # the positional call of the Drake loop (no probability) gives a valid path too
+    # a call without the probability (the fallback occupancy; bench_planners.py plans so) gives a valid path too
     path = planner.plan(start, unknown, blocked, var, np.random.default_rng(seed))
     assert _valid(path, start, blocked)
 
@@ -369,26 +369,34 @@ def test_auc_weight_counts_each_cell_by_its_share_of_the_occupied_free_pairs():
 
 
 @pytest.mark.parametrize("mirror", [False, True])
-def test_auc_weight_sends_the_sweep_along_the_cells_the_gp_thinks_occupied(mirror):
-    # 3 x 21, arm in the middle of the corridor row 1; the same variance everywhere and the same low P(occ)
-    # along the corridor on both sides, but beside the corridor the GP puts P(occ) 0.9 on the left half
-    # (an object's likely cells) and 0.01 on the right
+def test_auc_weight_measures_beside_the_cells_the_gp_thinks_occupied(mirror):
+    # 3 x 21, arm in the middle of the corridor row 1, the same low P(occ) along the corridor on both sides;
+    # beside the corridor the GP puts P(occ) 0.9 on the left half (an object's likely cells) and 0.01 on the
+    # right, where the variance is 5 % higher: unweighted, the right pays more
     shape = (3, 21)
     unknown = np.ones(shape, bool)
     unknown[1, 10] = False
     var = np.ones(shape)
+    var[:, 11:] = 1.05
     prob = np.full(shape, 0.01)
     prob[[0, 2], :10] = 0.9
     if mirror:
-        prob = prob[:, ::-1].copy()
-    side = (lambda p: p[:, 1] > 10) if mirror else (lambda p: p[:, 1] < 10)
+        prob, var = prob[:, ::-1].copy(), var[:, ::-1].copy()
+    beside = (lambda p: p[:, 1] > 10) if mirror else (lambda p: p[:, 1] < 10)
     paths = {}
     for weighted in (True, False):
         planner = InfoGainPlanner(plan_cost=3.0, n_samples=10, sweep_length=10, auc_weight=weighted)
         paths[weighted] = planner.plan((1, 10), unknown, np.zeros(shape, bool), var, np.random.default_rng(0),
                                        probability=prob)
-        assert _valid(paths[weighted], (1, 10), np.zeros(shape, bool))
-    # weighted, it measures beside the likely occupied cells, whichever side they are on
-    assert np.all(side(paths[True]))
-    # unweighted, the corridor's own cells are alike on both sides: the same path in both mirrors
-    assert paths[False].tolist() == [[1, 11]]
+        assert _valid(paths[weighted], (1, 10), np.zeros(shape, bool)) and paths[weighted].shape[0] >= 1
+    # weighted, it measures beside the likely occupied cells, whichever side they are on ...
+    assert np.all(beside(paths[True]))
+    # ... and unweighted it takes the side of the higher variance
+    assert not np.any(beside(paths[False]))
+
+
+def test_the_auc_weight_is_on_by_default():
+    assert InfoGainPlanner().auc_weight and PlannerConfig().ig_auc_weight
+    assert not make_planner(PlannerConfig(strategy="ig", ig_auc_weight=False)).auc_weight
+    with pytest.raises(ScenexError, match="ig_auc_weight"):
+        PlannerConfig(strategy="ig", ig_auc_weight=1)

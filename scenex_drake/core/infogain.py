@@ -64,9 +64,15 @@ first cell that is occupied. This planner scores a candidate path
   one in ``1 / N_free``; with the calibrated P(occ) ``q_j`` the expected
   weight is ``q_j / pi + (1 - q_j) / (1 - pi)``, ``pi`` the map's expected
   occupied fraction (known occupied cells plus ``q`` summed over the unknown
-  ones). Variance removed next to the objects, where the occupied cells are,
-  counts up to ``1 / pi`` times more than in empty unexplored space. Both
-  ``V`` terms of ``g`` (the cell's own and its neighbours') carry the weight.
+  ones; 0.07-0.14 after the camera on ten seed-1 scenes, whose true occupied
+  fraction is 0.14-0.22). An approximation: it counts a cell's pairs, not
+  how many of them are still ranked wrongly. A surely occupied cell weighs
+  ``(1 - pi) / pi`` times a surely free one (6-13 there), so variance next to
+  the objects counts more than in empty unexplored space. Both ``V`` terms
+  of ``g`` (the cell's own and its neighbours') carry the weight; the
+  roadmap's nodes are still drawn by the unweighted variance. In the Drake
+  loop the blocked mask also holds the cells the arm cannot reach
+  (``ExplorationSession.blocked``), which ``pi`` then counts as occupied.
   Measured in round 6 (``docs/ig_comparison/design_history.md``): on 360
   scenes never tuned on, 16 % fewer touches than U3 to GP AUC 0.95 against
   13 % without it.
@@ -213,9 +219,9 @@ def calibrated_occupancy(probability: np.ndarray, variance: np.ndarray, prior_oc
 def fallback_occupancy(unknown: np.ndarray, blocked: np.ndarray, length_scale: float) -> np.ndarray:
     """P(occ) of unknown cells without the GP's mean: the Gaussian-weighted occupied fraction of nearby known cells.
 
-    Used when ``plan`` is given no ``probability`` (the Drake loop's planner
-    system passes only the variance); the global occupied fraction of the
-    known cells where no known cell is near.
+    Used when ``plan`` is given no ``probability`` (e.g. by
+    ``scripts/bench_planners.py``, which runs no GP); the global occupied
+    fraction of the known cells where no known cell is near.
     """
     known = ~unknown
     occ = known & blocked
