@@ -70,9 +70,10 @@ first cell that is occupied. This planner scores a candidate path
   ``(1 - pi) / pi`` times a surely free one (6-13 there), so variance next to
   the objects counts more than in empty unexplored space. Both ``V`` terms
   of ``g`` (the cell's own and its neighbours') carry the weight; the
-  roadmap's nodes are still drawn by the unweighted variance. In the Drake
-  loop the blocked mask also holds the cells the arm cannot reach
-  (``ExplorationSession.blocked``), which ``pi`` then counts as occupied.
+  roadmap's nodes are still drawn by the unweighted variance (weighted nodes
+  were later, round 6). In the Drake loop the blocked mask also holds the
+  cells the arm cannot reach (``ExplorationSession.blocked``), which ``pi``
+  then counts as occupied.
   Measured in round 6 (``docs/ig_comparison/design_history.md``): on 360
   scenes never tuned on, 16 % fewer touches than U3 to GP AUC 0.95 against
   13 % without it.
