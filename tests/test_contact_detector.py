@@ -270,3 +270,58 @@ def test_a_confirmed_contact_is_latched_with_its_point_and_the_pads_outward_norm
     want = X_WB @ X_BP @ np.array([*grid.taxel_center(1, 1), 0.0])
     np.testing.assert_allclose(touch.p_WC, want, atol=1e-12)
     assert touch.p_WC[2] == pytest.approx(0.7 + 0.05 - 0.005)    # P's y (along) is world -z
+
+
+def _held_offset_run(window, n_frames=20, fraction=0.5):
+    """Calibrates on noise, then holds the input at mu + an offset whose one-frame distance is
+    ``fraction`` of phi; returns (phi, frame indices at which ``contact`` read 1)."""
+    det = ContactDetector({"a": 2}, period=0.01, n_calibration=30, min_consecutive=2, window=window)
+    ctx = det.CreateDefaultContext()
+    frames = np.random.default_rng(4).normal(50.0, 3.0, (30, 2))
+    event = _calibrate(det, ctx, frames)
+    prof = det.profiles(ctx)[0]
+    phi = float(_out(det, ctx, "thresholds")[0])
+    held = prof.mean + prof.chol @ np.array([fraction * phi, 0.0])
+    fired = []
+    for j in range(1, n_frames + 1):
+        t = 0.30 + 0.01 * j
+        ctx.SetTime(t)
+        det.GetInputPort("a_pressure").FixValue(ctx, held)
+        # the frame's distance until the window holds W frames of the offset, then the mean's, sqrt(W) times it
+        expected = np.sqrt(window) * fraction * phi if j >= window > 1 else fraction * phi
+        assert _out(det, ctx, "distances")[0] == pytest.approx(expected, rel=1e-9)
+        if _out(det, ctx, "contact")[0] == 1.0:
+            fired.append(j)
+        event(t)
+    return phi, fired
+
+
+def test_a_window_feels_a_small_force_held_for_frames_that_single_frames_miss():
+    # per frame the held offset is half of phi: never a contact
+    _, fired = _held_offset_run(window=1)
+    assert fired == []
+    # the mean of the last 8 frames is tested once there are 8: at the 8th frame of the offset its distance
+    # is sqrt(8) 0.5 phi = 1.41 phi, and the 9th, the second in a row, confirms the contact
+    _, fired = _held_offset_run(window=8)
+    assert fired == list(range(9, 21))
+    # a quarter of phi: sqrt(8) 0.25 = 0.71 < 1 even with the window full
+    assert _held_offset_run(window=8, fraction=0.25)[1] == []
+    with pytest.raises(ScenexError, match="window"):
+        ContactDetector({"a": 2}, window=0)
+
+
+def test_the_window_adds_no_false_contacts_on_noise():
+    det = ContactDetector({"a": 7}, period=0.005, n_calibration=50, min_consecutive=2, window=8)
+    ctx = det.CreateDefaultContext()
+    rng = np.random.default_rng(7)
+    event = _calibrate(det, ctx, rng.normal(0.0, 0.05, (50, 7)), period=0.005)
+    contacts, largest = 0, 0.0
+    for j in range(1, 2001):
+        t = 0.25 + 0.005 * j
+        ctx.SetTime(t)
+        det.GetInputPort("a_pressure").FixValue(ctx, rng.normal(0.0, 0.05, 7))
+        contacts += int(_out(det, ctx, "contact")[0])
+        largest = max(largest, float(_out(det, ctx, "distances")[0]))
+        event(t)
+    phi = float(_out(det, ctx, "thresholds")[0])
+    assert contacts == 0 and largest < phi

@@ -71,7 +71,7 @@ def add_collision_sensing(builder: DiagramBuilder, station, touch: TouchConfig |
     detector = builder.AddSystem(ContactDetector(
         {"torque_external": 7}, period=period, n_calibration=touch.calibration_frames,
         config=haptic_config(touch), min_consecutive=touch.consecutive_frames,
-        name="collision_detector", port_suffix="", indexed=True))
+        name="collision_detector", port_suffix="", indexed=True, window=touch.collision_window))
     builder.Connect(sensor.GetOutputPort("torque_external"), detector.GetInputPort("torque_external"))
     builder.Connect(sensor.GetOutputPort("sample_index"), detector.GetInputPort("sample_index"))
     return sensor, detector

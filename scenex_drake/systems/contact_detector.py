@@ -70,6 +70,7 @@ class ContactDetector(LeafSystem):
         name: str = "contact_detector",
         port_suffix: str = "_pressure",
         indexed: bool = False,
+        window: int = 1,
     ):
         """
         Args:
@@ -97,6 +98,12 @@ class ContactDetector(LeafSystem):
                 frames). The outputs then change only with the frames and this
                 system's state, not with time: they are not recomputed at
                 every step of the plant in between.
+            window: W > 1 adds a second test on the mean of the last W frames,
+                whose distance ``sqrt(W) ||L^-1 (mean - mu)||`` has the
+                single frame's distribution under white noise, so the same
+                phi holds; a pad's distance is the larger of the two. A small
+                force held for a few frames (a light object pushed along) is
+                W-fold clearer in the mean than in one frame. 1: off.
         """
         super().__init__()
         self.set_name(name)
@@ -108,6 +115,9 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"contact detector n_calibration must be >= 6 frames, got {n_calibration!r}")
         if int(min_consecutive) < 1:
             raise ScenexError(f"contact detector min_consecutive must be >= 1 frame, got {min_consecutive!r}")
+        if int(window) < 1 or int(window) != window:
+            raise ScenexError(f"contact detector window must be an integer >= 1 frame, got {window!r}")
+        self._w = int(window)
         self._m = int(min_consecutive)
         self._names = tuple(pad_sizes)
         self._sizes = tuple(int(pad_sizes[n]) for n in self._names)
@@ -131,6 +141,9 @@ class ContactDetector(LeafSystem):
         self._latch = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, -1.0, 0.0, 0.0], np.full(6, np.nan)]))
         # per pad: [calibration frames N*k | mu k | chol k*k | phi | shrinkage]
         self._pad_state = [self.DeclareDiscreteState(self._n_cal * k + k + k * k + 2) for k in self._sizes]
+        # per pad, with window > 1: [sample index of the newest frame, frames stored | W*k ring of frames]
+        self._ring = ([self.DeclareDiscreteState(np.concatenate([[-1.0, 0.0], np.zeros(self._w * k)]))
+                       for k in self._sizes] if self._w > 1 else [])
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), start, self._calibrate)
 
         deps = ({self.input_port_ticket(p.get_index()) for p in self._inputs}
@@ -169,6 +182,7 @@ class ContactDetector(LeafSystem):
                     [[self._sample_index(context), self._sample_index(context) * self._period, i, lo[i], le[i]],
                      *self._contact_point(context, i)]))
             discrete_state.set_value(self._meta, [count, 1.0, run, self._sample_index(context), n_contacts])
+            self._push_frames(context, discrete_state)
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
             s = discrete_state.get_mutable_value(idx)
@@ -198,6 +212,30 @@ class ContactDetector(LeafSystem):
             out.append(NoiseProfile.from_cholesky(s[o : o + k], s[o + k : o + k + k * k], self._n_cal, s[-1]))
         return out
 
+    # --- the windowed test ------------------------------------------------------
+    def _push_frames(self, context, discrete_state):
+        """Stores the input frames in the rings (once per sample index)."""
+        index = self._sample_index(context)
+        for port, ring, k in zip(self._inputs, self._ring, self._sizes):
+            r = discrete_state.get_mutable_value(ring)
+            if r[0] == index:
+                continue
+            n = int(r[1])
+            r[2 + (n % self._w) * k: 2 + (n % self._w + 1) * k] = port.Eval(context)
+            r[0], r[1] = index, n + 1
+
+    def _window_mean(self, context, pad: int):
+        """Mean of the last W frames ending with the input frame, or None while fewer were seen."""
+        k, r = self._sizes[pad], context.get_discrete_state(self._ring[pad]).get_value()
+        n = int(r[1])
+        stored = r[2:].reshape(self._w, k)
+        if r[0] == self._sample_index(context):     # the input frame is the newest stored one
+            return stored.mean(axis=0) if n >= self._w else None
+        if n < self._w - 1:
+            return None
+        older = [(n - 1 - j) % self._w for j in range(self._w - 1)]
+        return (stored[older].sum(axis=0) + self._inputs[pad].Eval(context)) / self._w
+
     def _thresholds(self, context) -> np.ndarray:
         return np.array([context.get_discrete_state(idx).get_value()[-2] for idx in self._pad_state])
 
@@ -212,7 +250,11 @@ class ContactDetector(LeafSystem):
         for i, (port, idx, k) in enumerate(zip(self._inputs, self._pad_state, self._sizes)):
             s = context.get_discrete_state(idx).get_value()
             o = self._n_cal * k
-            d[i] = mahalanobis_cholesky(port.Eval(context), s[o : o + k], s[o + k : o + k + k * k].reshape(k, k))
+            mu, chol = s[o : o + k], s[o + k : o + k + k * k].reshape(k, k)
+            d[i] = mahalanobis_cholesky(port.Eval(context), mu, chol)
+            mean = self._window_mean(context, i) if self._w > 1 else None
+            if mean is not None:
+                d[i] = max(d[i], np.sqrt(self._w) * float(mahalanobis_cholesky(mean, mu, chol)))
         phi = self._thresholds(context)
         lo, le = log_likelihoods(d, phi, self._cfg)
         return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
