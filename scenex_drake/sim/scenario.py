@@ -196,11 +196,12 @@ class TouchConfig:
             and frame; 1 - 1e-6 because a cell is ~120 tests, see core.haptic).
         consecutive_frames: frames in a row some pad must exceed phi for a
             contact (2 rejects a lone noise outlier, at 10 ms more latency).
-        collision_window: the arm's collision detector also tests the mean
-            of this many joint-torque samples (5 ms each), so that a small
-            force held for tens of ms is felt (a light object pushed along
-            by a phalanx's side: 0.5 N, 2-5 sigma per joint and sample);
-            1 = per sample only.
+        collision_window: with W > 1 the arm's collision detector also
+            tests the mean of the last W joint-torque samples (5 ms each),
+            so that a small force held for tens of ms is felt (a light
+            object pushed along by a phalanx's side: 0.5 N, 2-5 sigma per
+            joint and sample). 1 (the default) = per sample only; 8 was
+            measured on random seeds 10-19 (README) and is not the default.
         seed: noise seed; None (the default) = derived from the scenario's
             ``random_seed`` (see :func:`derived_seed`).
     """
@@ -210,7 +211,7 @@ class TouchConfig:
     calibration_frames: int = 50
     phi_quantile: float = 0.999999
     consecutive_frames: int = 2
-    collision_window: int = 8
+    collision_window: int = 1
     seed: Optional[int] = None
 
 
