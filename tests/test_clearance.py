@@ -171,3 +171,65 @@ def test_a_target_where_the_tip_already_is_needs_no_turn(arm_ik):
     # a move from above is always made (it puts the finger down into its cell)
     ok, phases, _ = ik.plan_move(q0, p0, yaw_now, approach_z=p0[2] + 0.1)
     assert ok and len(phases) >= 1
+
+
+# -- felt obstacles: where the reflex stopped the finger above the sweep height
+FELT = np.array([[0.50, 0.10, 0.88]])   # something 11 cm over the table (top 0.75 + 0.13)
+
+
+def _line(a, b, n=11):
+    return np.linspace(np.asarray(a, float), np.asarray(b, float), n)
+
+
+def test_a_felt_point_refuses_the_descents_and_low_crossings_near_it_and_nothing_else():
+    from scenex_drake.planning.clearance import FeltObstacles
+
+    felt = FeltObstacles(FELT, radius=0.035, above=0.03, floor=0.78)
+    # straight down 2 cm beside it: the first waypoint down is refused
+    assert felt.first_hit(_line([0.52, 0.10, 0.90], [0.52, 0.10, 0.77])) == 1
+    # rising away from the stop is free, and so is a descent 4 cm away (beyond the radius)
+    assert felt.first_hit(_line([0.52, 0.10, 0.89], [0.52, 0.10, 0.95])) is None
+    assert felt.first_hit(_line([0.50, 0.06, 0.95], [0.50, 0.06, 0.77])) is None
+    assert felt.first_hit(_line([0.50, 0.0645, 0.95], [0.50, 0.0645, 0.77])) is None   # 35.5 mm: just beyond
+    assert felt.first_hit(_line([0.50, 0.0665, 0.95], [0.50, 0.0665, 0.77])) is not None  # 33.5 mm: within
+    # crossing over it: at 0.905 (below its height + 3 cm) refused, at 0.915 free
+    assert felt.first_hit(_line([0.40, 0.10, 0.905], [0.60, 0.10, 0.905], 21)) == 7   # x 0.47: 30 mm off
+    assert felt.first_hit(_line([0.40, 0.10, 0.915], [0.60, 0.10, 0.915], 21)) is None
+    # the haptic sweep at the sweep height (at or below the floor) is to meet objects: free
+    assert felt.first_hit(_line([0.40, 0.10, 0.77], [0.60, 0.10, 0.77], 21)) is None
+    assert FeltObstacles().first_hit(_line([0.52, 0.10, 0.90], [0.52, 0.10, 0.77])) is None
+
+
+def test_the_ik_comes_down_beside_a_felt_point_only_from_above_and_away_from_it(arm_ik):
+    """The finger was stopped 10 cm over the table on something at (x0 + 1 cm, y0). A target
+    right below the tip is refused (every plan comes down on it, the old fall-back straight down
+    first); one 5 cm off is planned from above, never lower than the felt height near it.
+    Without the felt point both are planned."""
+    from scenex_drake.planning.clearance import FeltObstacles
+
+    sc, ik, _ = arm_ik
+    ik.clearance.set_points(np.zeros((0, 3)))
+    q0 = np.asarray(sc.robot.iiwa_q0, float)
+    z = sc.table.height + sc.exploration.fingertip_height
+    p0 = ik.fingertip_pose(q0).translation()
+    high = np.array([p0[0], p0[1], z + 0.10])
+    res = ik.solve(high, ik.pad_yaw(q0), q0)
+    assert res.ok, res.reason
+    felt = FeltObstacles(np.array([[high[0] + 0.01, high[1], high[2]]]), floor=z + 0.01)
+    approach = sc.table.height + 0.20
+    below, aside = np.array([high[0], high[1], z]), np.array([high[0], high[1] - 0.05, z])
+    try:
+        for target in (below, aside):
+            ok, _, why = ik.plan_move(res.q, target, 0.0, approach_z=approach)
+            assert ok, why
+        ik.set_felt(felt)
+        ok, _, why = ik.plan_move(res.q, below, 0.0, approach_z=approach)
+        assert not ok and why.startswith("felt: "), why
+        ok, phases, why = ik.plan_move(res.q, aside, 0.0, approach_z=approach)
+        assert ok, why
+        tips = np.vstack([p[1] for p in phases])
+        near = np.hypot(tips[:, 0] - felt.points[0, 0], tips[:, 1] - felt.points[0, 1]) < felt.radius
+        assert tips[near, 2].min() >= high[2] - 1e-3      # near it, only up from where it stopped
+        assert np.max(tips[:, 2]) >= approach - 1e-3       # across from above
+    finally:
+        ik.set_felt(None)

@@ -24,15 +24,15 @@ from scenex_drake.systems.messages import FingertipTarget, MotionStatus
 TIP_Z = 0.77
 
 
-def _rig(mass: float):
+def _rig(mass: float, height: float = 0.06, approach_z=None):
     # the box starts out of the way; the test puts it in place once the finger is at rest
-    box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, 0.06], position=[0.75, -0.30], mass=mass)
+    box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, height], position=[0.75, -0.30], mass=mass)
     scenario = Scenario(objects=[box])
     builder = DiagramBuilder()
     station = build_station(scenario, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
     ctrl = builder.AddSystem(FingertipController(fingertip_ik(make_arm_plant(scenario), scenario),
-                                                 tip_speed=0.15))
+                                                 tip_speed=0.15, approach_z=approach_z))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
     builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
                     station.diagram.GetInputPort("iiwa_acceleration_desired"))
@@ -73,13 +73,13 @@ def _tip(ctrl, station, plant_ctx):
     return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
 
 
-def _resting_beside_box(mass: float, p_box):
+def _resting_beside_box(mass: float, p_box, height: float = 0.06, approach_z=None):
     """The rig with the fingertip at rest at (0.55, 0.20), pads facing +x, and the box then
     put at ``p_box`` (its centre, W) and settled on the table.
 
     Returns (diagram, station, ctrl, sim, root, plant_ctx, status, box); ``status()`` is the
     controller's current MotionStatus."""
-    diagram, station, ctrl, sim, root = _rig(mass=mass)
+    diagram, station, ctrl, sim, root = _rig(mass=mass, height=height, approach_z=approach_z)
     ctx = ctrl.GetMyContextFromRoot(root)
     plant_ctx = station.plant.GetMyContextFromRoot(root)
 
@@ -243,3 +243,46 @@ def test_a_corner_that_meets_an_object_in_a_turn_backs_away_from_it():
     assert not _box_contact_with_hand(station, root)
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.002, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+@pytest.mark.slow
+def test_a_descent_stopped_on_an_unseen_top_is_not_made_again_beside_it():
+    """Seed 16's knocked object: a move from above into a cell beside a hidden 12 cm box met
+    its top; the next target, 1 cm on, was straight below the stopped finger, and the move went
+    on down onto the box. Now the stop is a felt obstacle: no plan comes down within 35 mm of it
+    (IK_FAILED, "felt: ..."), the box stays put, and a target away from it is still reached."""
+    height, approach = 0.12, 0.75 + 0.20
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.2, [0.655, 0.20, 0.75 + height / 2], height=height, approach_z=approach)
+    ctx = ctrl.GetMyContextFromRoot(root)
+    p_box0 = box.EvalPoseInWorld(plant_ctx).translation().copy()
+
+    def run_until(done, seconds):
+        t_end, low = root.get_time() + seconds, np.inf
+        while root.get_time() < t_end and not done():
+            sim.AdvanceTo(root.get_time() + 0.005)
+            low = min(low, _tip(ctrl, station, plant_ctx)[2])
+        return low
+
+    # from above into (0.62, 0.20): the pad face, 12 mm ahead of the tip, comes down on the box
+    diagram.GetInputPort("fingertip_target").FixValue(
+        root, FingertipTarget((0.62, 0.20, TIP_Z), 0.0, approach=True))
+    run_until(lambda: status() in (MotionStatus.TORQUE_CONTACT, MotionStatus.BLOCKED), 8.0)
+    assert status() in (MotionStatus.TORQUE_CONTACT, MotionStatus.BLOCKED), status()
+    z_stop = _tip(ctrl, station, plant_ctx)[2]
+    assert z_stop > 0.75 + height - 0.01, f"the descent was not stopped on the top: tip at {z_stop:.3f} m"
+    # the planner's next cell, 1 cm on: right below the stopped finger
+    diagram.GetInputPort("fingertip_target").FixValue(
+        root, FingertipTarget((0.62, 0.19, TIP_Z), 0.0, approach=True))
+    low = run_until(lambda: status() != MotionStatus.MOVING and ctrl.GetOutputPort("status").Eval(ctx).about(
+        FingertipTarget((0.62, 0.19, TIP_Z), 0.0, approach=True)), 3.0)
+    report = ctrl.GetOutputPort("status").Eval(ctx)
+    assert report.status == MotionStatus.IK_FAILED and report.reason.startswith("felt: "), report.reason
+    assert low > z_stop - 0.01, f"the finger went on down to {low:.3f} m (stopped at {z_stop:.3f} m)"
+    # a cell 6 cm off the box is still put down in, from above
+    far = FingertipTarget((0.55, 0.10, TIP_Z), 0.0, approach=True)
+    diagram.GetInputPort("fingertip_target").FixValue(root, far)
+    run_until(lambda: status() == MotionStatus.AT_TARGET, 8.0)
+    assert status() == MotionStatus.AT_TARGET, ctrl.GetOutputPort("status").Eval(ctx).reason
+    moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
+    assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"

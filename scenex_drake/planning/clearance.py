@@ -25,7 +25,7 @@ evidence thrown away, and the map is no longer the scene.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -184,3 +184,36 @@ class Clearance:
         w = int(hit[0])
         s = int(np.argmin(np.where(bad[w], gaps[w], np.inf)))
         return w, int(self._owner[s]), float(gaps[w, s])
+
+
+@dataclass(frozen=True)
+class FeltObstacles:
+    """Where the reflex stopped the finger above the sweep height: something the head did not
+    see stands there (a hidden object's top, a side met on the way down), at least as high as
+    the fingertip was. A move may rise away from such a point, but no waypoint of it that goes
+    down, or level above the sweep height, may pass within ``radius`` (m, horizontal) of one
+    below its height plus ``above`` (m): the next descent would meet the same object again.
+
+    ``points``: (k, 3) world points (m): the contact's horizontal location, and the height of
+    the fingertip at the stop. Level waypoints at or below ``floor`` (world z, m; the sweep
+    height and a little) are the haptic sweep, which is to meet objects, and are not checked.
+    """
+
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    radius: float = 0.035
+    above: float = 0.03
+    floor: float = -math.inf
+
+    def first_hit(self, tips: np.ndarray) -> int | None:
+        """Index of the first waypoint of the tip path ``tips`` (m x 3, world) that comes down
+        or crosses onto a felt point, or None."""
+        tips = np.asarray(tips, dtype=float).reshape(-1, 3)
+        if self.points.shape[0] == 0 or tips.shape[0] < 2:
+            return None
+        dz = np.diff(tips[:, 2])
+        p = tips[1:]
+        checked = (dz < -1e-4) | ((np.abs(dz) <= 1e-4) & (p[:, 2] > self.floor))
+        near = np.hypot(p[:, None, 0] - self.points[None, :, 0], p[:, None, 1] - self.points[None, :, 1])
+        low = p[:, None, 2] < self.points[None, :, 2] + self.above
+        hits = np.flatnonzero(checked & np.any((near < self.radius) & low, axis=1))
+        return int(hits[0]) + 1 if hits.size else None

@@ -130,6 +130,7 @@ class FingertipIk:
                                  else np.zeros(len(self.arm_joints)), self.q_lower_ik, self.q_upper_ik)
         self.nominal_weight = float(nominal_weight)
         self.clearance = None
+        self.felt = None
         self._sphere_bodies: list = []
 
     def set_clearance(self, clearance) -> None:
@@ -148,9 +149,20 @@ class FingertipIk:
             out.append(p_B @ X.rotation().matrix().T + X.translation())
         return np.vstack(out) if out else np.zeros((0, 3))
 
+    def set_felt(self, felt) -> None:
+        """Checks every planned move against ``felt`` (a ``planning.clearance.FeltObstacles``:
+        where the reflex stopped the finger above the sweep height; None: no check)."""
+        self.felt = felt
+
     def collision(self, phases) -> str:
-        """Why the move ``phases`` (plan_move's) would take a link too near a seen object; "" if it
-        would not (or there is no clearance check)."""
+        """Why the move ``phases`` (plan_move's) would take a link too near a seen object, or bring
+        the fingertip down onto a felt one; "" if it would not (or there is no check)."""
+        if self.felt is not None and phases:
+            for _, tips in phases:
+                k = self.felt.first_hit(tips)
+                if k is not None:
+                    return (f"felt: the fingertip would come down at {np.round(tips[k], 3).tolist()} where the "
+                            f"reflex stopped it on something (within {self.felt.radius * 1e3:.0f} mm)")
         c = self.clearance
         if c is None or c.points.shape[0] == 0 or not phases:
             return ""

@@ -16,7 +16,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.motion import cartesian_waypoints, wrap_angle
 from scenex_drake.errors import ScenexError
-from scenex_drake.planning.clearance import column_points
+from scenex_drake.planning.clearance import FeltObstacles, column_points
 from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
@@ -50,6 +50,14 @@ LEAVE_TURN = math.radians(5.0)
 #: how far in front of the tip's axis (m) the pad face is: where a live pad contact is
 PAD_REACH = 0.012
 
+#: a reflex stop with the fingertip this far (m) above the sweep height (a descent from above,
+#: a lift) is kept as a felt obstacle: no later move comes down within FELT_RADIUS (m,
+#: horizontal) of it below its height plus APPROACH_CLEARANCE (planning.clearance.FeltObstacles)
+FELT_MIN_RISE = 0.02
+FELT_RADIUS = 0.035
+#: the felt obstacles kept (the latest)
+FELT_KEPT = 16
+
 
 @dataclass(frozen=True)
 class _State:
@@ -62,6 +70,7 @@ class _State:
     contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
     touched: tuple = (math.nan, math.nan, math.nan)  # the last contact point (W, m) the sensors placed
+    felt: tuple = ()  # ((x, y, z), ...): where reflex stops above the sweep height were (W, m)
 
     def __deepcopy__(self, memo):
         # never changed in place (a change is a new _State), so the copies Drake makes of
@@ -264,7 +273,7 @@ class FingertipController(LeafSystem):
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
                 reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads,
                                                n_WC)),
-                stopped_at=t))
+                stopped_at=t, felt=self._felt_after_stop(x.felt, q_raw, p_WC, target)))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -292,6 +301,9 @@ class FingertipController(LeafSystem):
         approach_z = self._approach_z
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
+        self.ik.set_felt(FeltObstacles(np.asarray(x.felt, dtype=float).reshape(-1, 3), FELT_RADIUS,
+                                       APPROACH_CLEARANCE, float(target.p_WF[2]) + 0.5 * FELT_MIN_RISE)
+                         if x.felt else None)
         try:
             def plan(q_from):
                 return self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
@@ -318,7 +330,18 @@ class FingertipController(LeafSystem):
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
-        return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched))
+        return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched, felt=x.felt))
+
+    def _felt_after_stop(self, felt: tuple, q_raw, p_WC, target: FingertipTarget) -> tuple:
+        """``felt`` with the stop at ``q_raw`` added when the fingertip was more than
+        ``FELT_MIN_RISE`` above the sweep height (``target``'s): at the contact's horizontal
+        place when the torques placed it (``p_WC``), else at the tip's, at the tip's height."""
+        q = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
+        tip = self.ik.fingertip_pose(q).translation()
+        if not tip[2] > float(target.p_WF[2]) + FELT_MIN_RISE:
+            return felt
+        xy = p_WC[:2] if all(math.isfinite(v) for v in p_WC) else tip[:2]
+        return (*felt, (float(xy[0]), float(xy[1]), float(tip[2])))[-FELT_KEPT:]
 
     def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
         """Hands the height map to the IK's clearance check (rebuilt only when it changed); the
