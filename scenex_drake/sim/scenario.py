@@ -200,8 +200,8 @@ class TouchConfig:
             tests the mean of the last W joint-torque samples (5 ms each),
             so that a small force held for tens of ms is felt (a light
             object pushed along by a phalanx's side: 0.5 N, 2-5 sigma per
-            joint and sample). 1 (the default) = per sample only; 8 was
-            measured on random seeds 10-19 (README) and is not the default.
+            joint and sample). 8 (the default, 40 ms; measured on random
+            seeds 0-19 and the demo, README); 1 = per sample only.
         seed: noise seed; None (the default) = derived from the scenario's
             ``random_seed`` (see :func:`derived_seed`).
     """
@@ -211,7 +211,7 @@ class TouchConfig:
     calibration_frames: int = 50
     phi_quantile: float = 0.999999
     consecutive_frames: int = 2
-    collision_window: int = 1
+    collision_window: int = 8
     seed: Optional[int] = None
 
 

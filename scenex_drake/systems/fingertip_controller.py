@@ -50,13 +50,12 @@ LEAVE_TURN = math.radians(5.0)
 #: how far in front of the tip's axis (m) the pad face is: where a live pad contact is
 PAD_REACH = 0.012
 
-#: a reflex stop with the fingertip this far (m) above the sweep height (a descent from above,
-#: a lift) is kept as a felt obstacle: no later move comes down within FELT_RADIUS (m,
-#: horizontal) of it below its height plus APPROACH_CLEARANCE (planning.clearance.FeltObstacles)
+#: a reflex stop with the tip this far (m) above the sweep height (a descent, a lift) is a felt
+#: obstacle: no later move comes down within FELT_RADIUS (m, horizontal) of it below its height
+#: plus APPROACH_CLEARANCE (planning.clearance.FeltObstacles)
 FELT_MIN_RISE = 0.02
 FELT_RADIUS = 0.035
-#: the felt obstacles kept (the latest)
-FELT_KEPT = 16
+FELT_KEPT = 16  # the latest
 
 
 @dataclass(frozen=True)
@@ -112,7 +111,8 @@ class FingertipController(LeafSystem):
     controller keeps the last contact point either sensor placed (the taxels'
     centroid, else the torques' location); a move that would turn the hand
     within ``LEAVE_RADIUS`` of it, or that starts with the pads on an object,
-    first slides straight away from it to that distance, yaw kept.
+    first slides straight away from it to that distance, yaw kept. A stop above the
+    sweep height is kept as a felt obstacle: no later move comes down on it.
 
     Output ports:
         iiwa_state_desired: BasicVector(2 * n_arm): reference [q (rad), v (rad/s)].
