@@ -195,16 +195,22 @@ def test_a_felt_point_refuses_the_descents_and_low_crossings_near_it_and_nothing
     # crossing over it: at 0.905 (below its height + 3 cm) refused, at 0.915 free
     assert felt.first_hit(_line([0.40, 0.10, 0.905], [0.60, 0.10, 0.905], 21)) == 7   # x 0.47: 30 mm off
     assert felt.first_hit(_line([0.40, 0.10, 0.915], [0.60, 0.10, 0.915], 21)) is None
-    # the haptic sweep at the sweep height (at or below the floor) is to meet objects: free
+    # the haptic sweep at the sweep height (at or below the floor) is to meet objects: free, even
+    # from a start the IK put 0.3 mm high
     assert felt.first_hit(_line([0.40, 0.10, 0.77], [0.60, 0.10, 0.77], 21)) is None
+    assert felt.first_hit(np.vstack([[0.48, 0.10, 0.7703], _line([0.48, 0.10, 0.77], [0.60, 0.10, 0.77])])) is None
+    # at the stop: standing still, and level straight away from it, are free; level toward it is not
+    assert felt.first_hit(_line([0.51, 0.10, 0.88], [0.51, 0.10, 0.88], 2)) is None
+    assert felt.first_hit(_line([0.51, 0.10, 0.88], [0.56, 0.10, 0.88], 6)) is None
+    assert felt.first_hit(_line([0.53, 0.10, 0.88], [0.51, 0.10, 0.88], 3)) == 1
     assert FeltObstacles().first_hit(_line([0.52, 0.10, 0.90], [0.52, 0.10, 0.77])) is None
 
 
 def test_the_ik_comes_down_beside_a_felt_point_only_from_above_and_away_from_it(arm_ik):
     """The finger was stopped 10 cm over the table on something at (x0 + 1 cm, y0). A target
-    right below the tip is refused (every plan comes down on it, the old fall-back straight down
-    first); one 5 cm off is planned from above, never lower than the felt height near it.
-    Without the felt point both are planned."""
+    right below the tip is refused (every plan ends coming down on it); one 5 cm off is planned
+    from above, never lower than the felt height near it. Without the felt point both are
+    planned."""
     from scenex_drake.planning.clearance import FeltObstacles
 
     sc, ik, _ = arm_ik

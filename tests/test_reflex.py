@@ -279,8 +279,9 @@ def test_a_descent_stopped_on_an_unseen_top_is_not_made_again_beside_it():
     report = ctrl.GetOutputPort("status").Eval(ctx)
     assert report.status == MotionStatus.IK_FAILED and report.reason.startswith("felt: "), report.reason
     assert low > z_stop - 0.01, f"the finger went on down to {low:.3f} m (stopped at {z_stop:.3f} m)"
-    # a cell 6 cm off the box is still put down in, from above
-    far = FingertipTarget((0.55, 0.10, TIP_Z), 0.0, approach=True)
+    # a cell 6 cm off the box is still reached, even as a sweep target (not marked approach):
+    # up beside the felt point, the way straight down is refused, so it goes over
+    far = FingertipTarget((0.55, 0.10, TIP_Z), 0.0)
     diagram.GetInputPort("fingertip_target").FixValue(root, far)
     run_until(lambda: status() == MotionStatus.AT_TARGET, 8.0)
     assert status() == MotionStatus.AT_TARGET, ctrl.GetOutputPort("status").Eval(ctx).reason

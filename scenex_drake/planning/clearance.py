@@ -190,13 +190,14 @@ class Clearance:
 class FeltObstacles:
     """Where the reflex stopped the finger above the sweep height: something the head did not
     see stands there (a hidden object's top, a side met on the way down), at least as high as
-    the fingertip was. A move may rise away from such a point, but no waypoint of it that goes
-    down, or level above the sweep height, may pass within ``radius`` (m, horizontal) of one
-    below its height plus ``above`` (m): the next descent would meet the same object again.
+    the fingertip was. Above ``floor``, no waypoint of a move may go down, or level toward a
+    felt point, within ``radius`` (m, horizontal) of it below its height plus ``above`` (m): the
+    next descent would meet the same object again. Rising, standing still and moving level away
+    are free, and so is everything at or below ``floor`` (world z, m; the sweep height and a
+    little): the haptic sweep, which is to meet objects.
 
-    ``points``: (k, 3) world points (m): the contact's horizontal location, and the height of
-    the fingertip at the stop. Level waypoints at or below ``floor`` (world z, m; the sweep
-    height and a little) are the haptic sweep, which is to meet objects, and are not checked.
+    ``points``: (k, 3) world points (m): horizontal places of a stop (the fingertip's, and the
+    contact's when the joint torques placed it), at the height of the fingertip at the stop.
     """
 
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -206,14 +207,42 @@ class FeltObstacles:
 
     def first_hit(self, tips: np.ndarray) -> int | None:
         """Index of the first waypoint of the tip path ``tips`` (m x 3, world) that comes down
-        or crosses onto a felt point, or None."""
+        or crosses onto a felt point, or None. Height changes under ``STILL`` (m) count as
+        level: the IK places each waypoint within a fraction of a millimetre."""
         tips = np.asarray(tips, dtype=float).reshape(-1, 3)
         if self.points.shape[0] == 0 or tips.shape[0] < 2:
             return None
-        dz = np.diff(tips[:, 2])
-        p = tips[1:]
-        checked = (dz < -1e-4) | ((np.abs(dz) <= 1e-4) & (p[:, 2] > self.floor))
-        near = np.hypot(p[:, None, 0] - self.points[None, :, 0], p[:, None, 1] - self.points[None, :, 1])
+        a, p = tips[:-1], tips[1:]
+        dz = p[:, 2] - a[:, 2]
+
+        def horizontal(q):
+            return np.hypot(q[:, None, 0] - self.points[None, :, 0], q[:, None, 1] - self.points[None, :, 1])
+
+        near_a, near_p = horizontal(a), horizontal(p)
+        toward = (np.abs(dz) <= STILL)[:, None] & (near_p < near_a - STILL)
+        moving = (dz < -STILL)[:, None] | toward
         low = p[:, None, 2] < self.points[None, :, 2] + self.above
-        hits = np.flatnonzero(checked & np.any((near < self.radius) & low, axis=1))
+        bad = moving & (near_p < self.radius) & low & (p[:, 2] > self.floor)[:, None]
+        hits = np.flatnonzero(np.any(bad, axis=1))
         return int(hits[0]) + 1 if hits.size else None
+
+
+    def over(self, p_W) -> bool:
+        """Is the fingertip at ``p_W`` up beside a felt point (where a way straight down is refused)?"""
+        p = np.asarray(p_W, dtype=float)
+        return self.first_hit(np.vstack([p, p - [0.0, 0.0, 2.0 * STILL]])) is not None
+
+
+#: height and distance changes (m) below which a fingertip waypoint has not moved (IK accuracy)
+STILL = 1e-3
+
+
+def with_stop(felt: tuple, tip, p_WC, sweep_z: float, min_rise: float, kept: int) -> tuple:
+    """``felt`` (((x, y, z), ...), W, m) with a reflex stop added when the fingertip (at ``tip``)
+    was more than ``min_rise`` above ``sweep_z``: at the tip's horizontal place and, when the
+    joint torques placed the contact (``p_WC`` finite), at that one too (2 cm off, in a
+    direction that is poor for a push from above); at the tip's height. The latest ``kept``."""
+    if not tip[2] > sweep_z + min_rise:
+        return felt
+    places = [tip[:2]] + ([np.asarray(p_WC[:2])] if all(math.isfinite(v) for v in p_WC) else [])
+    return (*felt, *[(float(xy[0]), float(xy[1]), float(tip[2])) for xy in places])[-kept:]

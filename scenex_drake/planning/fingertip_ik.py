@@ -161,8 +161,8 @@ class FingertipIk:
             for _, tips in phases:
                 k = self.felt.first_hit(tips)
                 if k is not None:
-                    return (f"felt: the fingertip would come down at {np.round(tips[k], 3).tolist()} where the "
-                            f"reflex stopped it on something (within {self.felt.radius * 1e3:.0f} mm)")
+                    return (f"felt: the fingertip would come down or cross at {np.round(tips[k], 3).tolist()}, "
+                            f"within {self.felt.radius * 1e3:.0f} mm of where the reflex stopped it on something")
         c = self.clearance
         if c is None or c.points.shape[0] == 0 or not phases:
             return ""

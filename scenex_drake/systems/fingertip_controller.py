@@ -16,7 +16,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.motion import cartesian_waypoints, wrap_angle
 from scenex_drake.errors import ScenexError
-from scenex_drake.planning.clearance import FeltObstacles, column_points
+from scenex_drake.planning.clearance import FeltObstacles, column_points, with_stop
 from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
@@ -287,7 +287,8 @@ class FingertipController(LeafSystem):
                 reason = (f"blocked: the fingertip is {max(lag, short) * 1e3:.0f} mm from where it is "
                           f"commanded, on the way to {np.round(target.p_WF, 3).tolist()}")
                 return self._set(state, replace(x, report=ControllerStatus(MotionStatus.BLOCKED, target, reason),
-                                                reference=Shared(JointReference.hold(q_meas, t))))
+                                                reference=Shared(JointReference.hold(q_meas, t)),
+                                                felt=self._felt_after_stop(x.felt, q_raw, (math.nan,) * 3, target)))
             status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
             if status == report.status:
                 return EventStatus.DidNothing()
@@ -301,17 +302,22 @@ class FingertipController(LeafSystem):
         approach_z = self._approach_z
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
-        self.ik.set_felt(FeltObstacles(np.asarray(x.felt, dtype=float).reshape(-1, 3), FELT_RADIUS,
-                                       APPROACH_CLEARANCE, float(target.p_WF[2]) + 0.5 * FELT_MIN_RISE)
-                         if x.felt else None)
+        felt = FeltObstacles(np.asarray(x.felt, dtype=float).reshape(-1, 3), FELT_RADIUS, APPROACH_CLEARANCE,
+                             float(target.p_WF[2]) + 0.5 * FELT_MIN_RISE) if x.felt else None
+        self.ik.set_felt(felt)
+        from_above = target.approach
+        if felt is not None and approach_z is not None:
+            # cross over what was felt; from up beside it every move goes over (not down where it is)
+            approach_z = max(approach_z, float(felt.points[:, 2].max()) + APPROACH_CLEARANCE)
+            from_above = from_above or felt.over(p_meas)
         try:
             def plan(q_from):
                 return self.ik.plan_move(q_from, np.asarray(target.p_WF), target.yaw, self._lift,
-                                         approach_z=approach_z if target.approach else None)
+                                         approach_z=approach_z if from_above else None)
 
             # near the last contact, leave it before anything turns the hand (a move from
             # above rises first anyway)
-            lead = [] if target.approach else self._leave(q_now, touched, target, contacts[1])
+            lead = [] if from_above else self._leave(q_now, touched, target, contacts[1])
             ok = False
             if lead:
                 ok, phases, reason = plan(lead[-1][0][-1])
@@ -333,15 +339,9 @@ class FingertipController(LeafSystem):
         return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched, felt=x.felt))
 
     def _felt_after_stop(self, felt: tuple, q_raw, p_WC, target: FingertipTarget) -> tuple:
-        """``felt`` with the stop at ``q_raw`` added when the fingertip was more than
-        ``FELT_MIN_RISE`` above the sweep height (``target``'s): at the contact's horizontal
-        place when the torques placed it (``p_WC``), else at the tip's, at the tip's height."""
-        q = np.clip(np.asarray(q_raw, dtype=float), self.ik.q_lower_ik, self.ik.q_upper_ik)
-        tip = self.ik.fingertip_pose(q).translation()
-        if not tip[2] > float(target.p_WF[2]) + FELT_MIN_RISE:
-            return felt
-        xy = p_WC[:2] if all(math.isfinite(v) for v in p_WC) else tip[:2]
-        return (*felt, (float(xy[0]), float(xy[1]), float(tip[2])))[-FELT_KEPT:]
+        """``felt`` with the stop at ``q_raw`` (planning.clearance.with_stop)."""
+        tip = self.ik.fingertip_pose(np.clip(np.asarray(q_raw, float), self.ik.q_lower_ik, self.ik.q_upper_ik))
+        return with_stop(felt, tip.translation(), p_WC, float(target.p_WF[2]), FELT_MIN_RISE, FELT_KEPT)
 
     def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
         """Hands the height map to the IK's clearance check (rebuilt only when it changed); the
