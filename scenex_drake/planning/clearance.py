@@ -186,6 +186,10 @@ class Clearance:
         return w, int(self._owner[s]), float(gaps[w, s])
 
 
+#: height and distance changes (m) below which a fingertip waypoint has not moved (IK accuracy)
+STILL = 1e-3
+
+
 @dataclass(frozen=True)
 class FeltObstacles:
     """Where the reflex stopped the finger above the sweep height: something the head did not
@@ -226,15 +230,10 @@ class FeltObstacles:
         hits = np.flatnonzero(np.any(bad, axis=1))
         return int(hits[0]) + 1 if hits.size else None
 
-
     def over(self, p_W) -> bool:
         """Is the fingertip at ``p_W`` up beside a felt point (where a way straight down is refused)?"""
         p = np.asarray(p_W, dtype=float)
         return self.first_hit(np.vstack([p, p - [0.0, 0.0, 2.0 * STILL]])) is not None
-
-
-#: height and distance changes (m) below which a fingertip waypoint has not moved (IK accuracy)
-STILL = 1e-3
 
 
 def with_stop(felt: tuple, tip, p_WC, sweep_z: float, min_rise: float, kept: int) -> tuple:

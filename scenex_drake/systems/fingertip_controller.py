@@ -273,7 +273,8 @@ class FingertipController(LeafSystem):
                 x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
                 reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads,
                                                n_WC)),
-                stopped_at=t, felt=self._felt_after_stop(x.felt, q_raw, p_WC, target)))
+                stopped_at=t, felt=self._felt_after_stop(x.felt, self.ik.fingertip_pose(np.clip(
+                    q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation(), p_WC, target)))
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -288,7 +289,7 @@ class FingertipController(LeafSystem):
                           f"commanded, on the way to {np.round(target.p_WF, 3).tolist()}")
                 return self._set(state, replace(x, report=ControllerStatus(MotionStatus.BLOCKED, target, reason),
                                                 reference=Shared(JointReference.hold(q_meas, t)),
-                                                felt=self._felt_after_stop(x.felt, q_raw, (math.nan,) * 3, target)))
+                                                felt=self._felt_after_stop(x.felt, p_meas, (math.nan,) * 3, target)))
             status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
             if status == report.status:
                 return EventStatus.DidNothing()
@@ -338,10 +339,9 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched, felt=x.felt))
 
-    def _felt_after_stop(self, felt: tuple, q_raw, p_WC, target: FingertipTarget) -> tuple:
-        """``felt`` with the stop at ``q_raw`` (planning.clearance.with_stop)."""
-        tip = self.ik.fingertip_pose(np.clip(np.asarray(q_raw, float), self.ik.q_lower_ik, self.ik.q_upper_ik))
-        return with_stop(felt, tip.translation(), p_WC, float(target.p_WF[2]), FELT_MIN_RISE, FELT_KEPT)
+    def _felt_after_stop(self, felt: tuple, p_tip, p_WC, target: FingertipTarget) -> tuple:
+        """``felt`` with the stop with the fingertip at ``p_tip`` (planning.clearance.with_stop)."""
+        return with_stop(felt, p_tip, p_WC, float(target.p_WF[2]), FELT_MIN_RISE, FELT_KEPT)
 
     def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
         """Hands the height map to the IK's clearance check (rebuilt only when it changed); the
