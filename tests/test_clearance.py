@@ -76,6 +76,19 @@ def test_first_hit_is_the_waypoint_that_comes_within_the_margin():
     assert c.first_hit(way[:w]) is None
     # already that close at the start and moving away: allowed (an arm stopped beside a box leaves)
     assert c.first_hit(way[::-1]) is None
+    # ... and so is the lattice's ripple on the way (up to 1.5 mm closer than at the start), not more
+    near = way[-1]
+    ripple = [near, near - [[0.0012, 0, 0], [0, 0, 0]], near + [[0.0014, 0, 0], [0, 0, 0]]]
+    assert c.first_hit(ripple) is None
+    assert c.first_hit(ripple + [near + [[0.0016, 0, 0], [0, 0, 0]]])[0] == 3
+    strict = Clearance(spheres, margin=0.01, leeway=0.0)
+    strict.set_points(np.array([[1.0, 0.0, 0.0]]))
+    assert strict.first_hit(ripple)[0] == 2
+    # lifted straight up from there (the first waypoints, ``rising``), a sphere inside may come closer
+    assert c.first_hit(ripple + [near + [[0.0016, 0, 0], [0, 0, 0]]], rising=4) is None
+    assert c.first_hit(ripple + [near + [[0.0016, 0, 0], [0, 0, 0]]], rising=3)[0] == 3
+    # ... but one that starts outside the margin may not come within it
+    assert c.first_hit([way[0], way[23], way[24]], rising=3)[0] == 2
     # the slack counts against the gap
     wide = Clearance(spheres, margin=0.01, slack=0.1)
     wide.set_points(np.array([[1.0, 0.0, 0.0]]))
@@ -88,6 +101,8 @@ def test_first_hit_is_the_waypoint_that_comes_within_the_margin():
     assert c.first_hit(way) is None
     with pytest.raises(ScenexError, match="margin"):
         Clearance(spheres, margin=-0.01)
+    with pytest.raises(ScenexError, match="leeway"):
+        Clearance(spheres, leeway=0.05)
 
 
 @pytest.fixture(scope="module")

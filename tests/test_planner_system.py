@@ -30,6 +30,7 @@ class Rig:
                                           **planner_args)
         self.ctx = self.planner.CreateDefaultContext()
         self.motion = MotionStatus.AT_TARGET
+        self.reason = lambda target: ""
         self.grid(0)
         self.planner.GetInputPort("gp_prediction").FixValue(
             self.ctx, GpPrediction(np.zeros(SPEC.shape), np.ones(SPEC.shape), np.full(SPEC.shape, 0.5), 0))
@@ -47,7 +48,8 @@ class Rig:
 
     def _report(self, ctx):
         target = self.planner.GetOutputPort("fingertip_target").Eval(ctx)
-        self.planner.GetInputPort("controller_status").FixValue(ctx, ControllerStatus(self.motion, target))
+        self.planner.GetInputPort("controller_status").FixValue(
+            ctx, ControllerStatus(self.motion, target, self.reason(target)))
 
     def tick(self, k=1):
         self.ticker.tick(k)
@@ -395,3 +397,20 @@ def test_a_probe_stopped_late_in_a_long_descent_is_a_contact_not_a_replan():
     rig.tick(2)
     m = rig.out("measurement")
     assert (m.seq, m.cell, m.contact) == (1, (2, 3), True)
+
+
+def test_an_arm_no_plan_can_move_ends_the_exploration_instead_of_giving_up_every_cell(caplog):
+    # every plan fails at the arm's own pose: the same reason, word for word, whatever the target
+    rig = Rig()
+    rig.motion = MotionStatus.IK_FAILED
+    rig.reason = lambda target: "collision: f1_proximal would come within 2 mm, with the fingertip at [0.7, 0.2]"
+    with caplog.at_level("WARNING", logger="scenex_drake.exploration"):
+        rig.tick(40)
+    st = rig.out("status")
+    assert st.done and st.n_unreachable == 2 and "cannot leave its pose" in caplog.text
+    # a reason that names each target (the cells are the trouble) gives them up one by one
+    rig2 = Rig()
+    rig2.motion = MotionStatus.IK_FAILED
+    rig2.reason = lambda target: f"no IK at {np.round(target.p_WF, 3).tolist()}"
+    rig2.tick(80)
+    assert rig2.out("status").n_unreachable > 3

@@ -235,3 +235,70 @@ def test_the_inside_of_an_object_touched_from_every_side_is_probed_from_above():
     s2 = ExplorationSession(shape, (0, 0), np.ones(shape, bool)).from_vector(v)
     s2.on_unreachable()                                # IK cannot lower the finger there
     assert not s2.sidestepped.any() and s2.probing == 0 and s2.unreachable[1, 1]
+
+
+def _walk_to(s, cell):
+    """Measures the path's cells free until the target is ``cell``; returns the way in (d_row, d_col)."""
+    while s.moving() and s.target_cell() != cell:
+        s.on_measured(False, 0.1, 0.9)
+    assert s.target_cell() == cell
+    return cell[0] - s.row, cell[1] - s.col
+
+
+def test_a_cell_ik_gave_up_from_one_side_is_tried_from_each_other_free_side_once():
+    # one unknown cell in the middle of known free space; IK finds no sweep into it from any side
+    shape = (3, 3)
+    prob, known = np.full(shape, 0.2), np.ones(shape, bool)
+    known[1, 1] = False
+    stc, rng = make_planner(PlannerConfig("stc")), np.random.default_rng(0)
+    s = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
+    s.plan(stc, prob, known, None, rng)
+    ways = {_walk_to(s, (1, 1))}
+    s.on_unreachable()
+    assert s.unreachable[1, 1] and s.needs_plan
+    for _ in range(5):
+        hops = s.n_hops
+        s.plan(stc, prob, known, None, rng)
+        if s.done:
+            break
+        # put down beside it on a side not tried yet, and the cell is a target again
+        assert s.needs_plan and s.n_hops == hops + 1 and (s.retry_row, s.retry_col) == (1, 1)
+        way = (1 - s.row, 1 - s.col)
+        assert abs(way[0]) + abs(way[1]) == 1 and way not in ways and not s.unreachable[1, 1]
+        s.plan(stc, prob, known, None, rng)
+        ways.add(_walk_to(s, (1, 1)))
+        s.on_unreachable()
+        assert s.unreachable[1, 1] and s.retry_row == -1
+    assert s.done and ways == {(1, 0), (-1, 0), (0, 1), (0, -1)} and 1 <= s.n_retries <= 3
+
+
+def test_a_retried_cell_is_measured_once_reached_and_a_blocked_cell_is_never_retried():
+    shape = (3, 3)
+    prob, known = np.full(shape, 0.2), np.ones(shape, bool)
+    known[1, 1] = False
+    stc, rng = make_planner(PlannerConfig("stc")), np.random.default_rng(0)
+    s = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
+    s.plan(stc, prob, known, None, rng)
+    _walk_to(s, (1, 1))
+    s.on_unreachable()
+    s.plan(stc, prob, known, None, rng)          # the retry's hop
+    s.plan(stc, prob, known, None, rng)
+    _walk_to(s, (1, 1))
+    m = s.on_measured(True, 0.9, 0.1)            # reached from another side: a contact
+    assert (m.row, m.col) == (1, 1) and s.retry_row == -1 and not s.unreachable[1, 1]
+    # stopped by the arm on the way in: something is there, and a retry would push it
+    s2 = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
+    s2.plan(stc, prob, known, None, rng)
+    _walk_to(s2, (1, 1))
+    s2.on_blocked()
+    s2.plan(stc, prob, known, None, rng)
+    assert s2.done and s2.n_retries == 0
+    # the hop of a retry fails (the finger cannot be put down there): the cell is given up again
+    s3 = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
+    s3.plan(stc, prob, known, None, rng)
+    _walk_to(s3, (1, 1))
+    s3.on_unreachable()
+    s3.plan(stc, prob, known, None, rng)
+    assert s3.retry_row == 1
+    s3.on_unreachable()
+    assert s3.unreachable[1, 1] and s3.retry_row == -1

@@ -14,7 +14,10 @@ One step of Algorithm 1 maps onto the methods as follows:
   measurement for ``P = update(P, z_t)``. On contact the arm stays in (falls
   back to) the cell it came from and a re-plan is requested (``until z_t = occ``);
 * ``on_unreachable()``: IK could not reach the target: the cell is excluded and
-  a re-plan is requested;
+  a re-plan is requested. The way in that failed is kept: when nothing else is
+  left, the cell is tried once more from each other known-free side (a hop to
+  that neighbour, then the sweep in), because a hand turned one way can be the
+  only thing in the way (a tall box ahead of the other fingers);
 * ``on_blocked()``: the arm was stopped on its way into the target by an
   object the pads do not face (the finger's side or back): no measurement,
   the cell is excluded as unreachable, and the arm stays in its cell.
@@ -32,6 +35,7 @@ height reached: free).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +46,14 @@ from scenex_drake.errors import ScenexError
 
 # scalar slots of the state vector, in order
 _SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_contacts",
-            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops", "probing")
+            "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops", "probing",
+            "retry_row", "retry_col", "n_retries")
+
+# bit k of ``ways`` (k = index in gridpaths.NEIGHBOURS' order (+row, -row, +col, -col)): the
+# sweep into the cell in that direction has been tried and failed or is being tried;
+# RETRY: the cell was given up by IK alone, so another way in may still work
+_WAYS = ((1, 0), (-1, 0), (0, 1), (0, -1))
+RETRY = 16
 
 
 @dataclass
@@ -89,17 +100,20 @@ class ExplorationSession:
         # cells given up because a contact on the way in lay beside them: no sweep reaches them,
         # a probe from above may
         self.sidestepped = np.zeros(self.shape, dtype=bool)
+        self.ways = np.zeros(self.shape, dtype=np.int64)
+        self.retry_row = self.retry_col = -1   # the cell being tried again (-1: none)
+        self.n_retries = 0
         self.needs_plan = 1
         self.done = 0
 
     # --- state vector ------------------------------------------------------------
     def vector_size(self) -> int:
-        return len(_SCALARS) + 2 * self.max_path + 2 * self.unreachable.size
+        return len(_SCALARS) + 2 * self.max_path + 3 * self.unreachable.size
 
     def to_vector(self) -> np.ndarray:
         scalars = np.array([getattr(self, k) for k in _SCALARS], dtype=float)
         return np.concatenate([scalars, self.path.ravel().astype(float), self.unreachable.ravel().astype(float),
-                               self.sidestepped.ravel().astype(float)])
+                               self.sidestepped.ravel().astype(float), self.ways.ravel().astype(float)])
 
     def from_vector(self, v) -> ExplorationSession:
         v = np.asarray(v, dtype=float)
@@ -111,6 +125,7 @@ class ExplorationSession:
         o = ns + 2 * self.max_path
         self.unreachable = v[o:o + n].reshape(self.shape) > 0.5
         self.sidestepped = v[o + n:o + 2 * n].reshape(self.shape) > 0.5
+        self.ways = v[o + 2 * n:o + 3 * n].reshape(self.shape).round().astype(np.int64)
         return self
 
     # --- Algorithm 1 ---------------------------------------------------------------
@@ -138,6 +153,10 @@ class ExplorationSession:
             # the arm's cell was found occupied (a probe met an object), or no cell is left to
             # sweep into: no path starts there; a hop or a probe may still be made
             return self._hop_or_end(prob, known)
+        if self.retry_row >= 0 and unknown[self.retry_row, self.retry_col] and \
+                abs(self.retry_row - self.row) + abs(self.retry_col - self.col) == 1:
+            # a retry is a sweep into that cell from this side, not whatever way a planner takes
+            return self._set_path(np.array([[self.retry_row, self.retry_col]], dtype=np.int64))
         var = None if variance is None else np.asarray(variance).reshape(self.shape)
         extra = {}
         if probability is not None and getattr(planner, "needs_probability", False):
@@ -147,6 +166,9 @@ class ExplorationSession:
         self.n_replans += 1
         if len(path) == 0:
             return self._hop_or_end(prob, known)
+        return self._set_path(path)
+
+    def _set_path(self, path: np.ndarray) -> np.ndarray:
         self.path[: len(path)] = path
         self.path_len, self.path_idx = len(path), 0
         return path
@@ -154,7 +176,8 @@ class ExplorationSession:
     def _hop_or_end(self, prob, known) -> np.ndarray:
         """No path from the arm's cell: hop (or probe) elsewhere and plan again, else done."""
         self.path_len, self.path_idx = 0, 0
-        if self.hop(np.asarray(prob).reshape(self.shape), known):
+        prob = np.asarray(prob).reshape(self.shape)
+        if self.hop(prob, known) or self.retry(prob, known):
             self.needs_plan = 1
         else:
             self.done = 1
@@ -184,6 +207,7 @@ class ExplorationSession:
         if not self.moving():
             raise RuntimeError("on_measured called with no target cell")
         r, c = self.target_cell()
+        self._end_retry(r, c)
         if contact and cell is not None:
             cr, cc = int(cell[0]), int(cell[1])
             if 0 <= cr < self.shape[0] and 0 <= cc < self.shape[1] and (cr, cc) not in ((self.row, self.col), (r, c)):
@@ -191,6 +215,7 @@ class ExplorationSession:
                 # unmeasured and is given up, or the same path would meet the same obstacle again
                 self.unreachable[r, c] = True
                 self.sidestepped[r, c] = True
+                self.ways[r, c] &= ~RETRY
                 r, c = cr, cc
         self.seq += 1
         self.n_measurements += 1
@@ -214,7 +239,9 @@ class ExplorationSession:
         the target was the arm's own cell, its cell moves as in
         :meth:`on_unreachable`."""
         r, c = self.target_cell()
+        self._end_retry(r, c)
         self.unreachable[r, c] = True
+        self.ways[r, c] &= ~RETRY   # something is in the way: not tried again, it would be pushed
         self.n_blocked += 1
         self.needs_plan = 1
         if (r, c) == (self.row, self.col):
@@ -323,9 +350,58 @@ class ExplorationSession:
         yet found unreachable; with none left the session is done.
         """
         r, c = self.target_cell()
+        self._end_retry(r, c)
         self.unreachable[r, c] = True
         self.sidestepped[r, c] = False   # not even from above
+        way = (r - self.row, c - self.col)
+        if way in _WAYS:
+            self.ways[r, c] |= RETRY | (1 << _WAYS.index(way))
         self.n_unreachable += 1
         self.needs_plan = 1
         if (r, c) == (self.row, self.col):
             self._move_off(r, c)
+
+    def retry(self, prob, known, occupied_threshold=0.5) -> bool:
+        """Nothing is left to sweep into: a cell given up because IK found no
+        plan into it (``on_unreachable``) is tried again from a known-free
+        4-neighbour whose way in (that neighbour to the cell) has not been
+        tried. The nearest such neighbour becomes the arm's cell (a hop, unless
+        the arm is there) and the cell is no longer excluded, so the next plan
+        sweeps into it. Each way into a cell is tried once. Returns False when
+        no cell is left to try."""
+        prob = np.asarray(prob, dtype=float).reshape(self.shape)
+        known = np.asarray(known, bool).reshape(self.shape)
+        free = known & ~(prob > occupied_threshold) & ~self.unreachable
+        wanted = ((self.ways & RETRY) > 0) & ~known & self.unreachable & self.reachable
+        best = None
+        for r, c in np.argwhere(wanted):
+            for k, (dr, dc) in enumerate(_WAYS):
+                nr, nc = int(r) - dr, int(c) - dc   # a sweep in direction k starts there
+                if (self.ways[r, c] >> k) & 1 or not (0 <= nr < self.shape[0] and 0 <= nc < self.shape[1]):
+                    continue
+                if free[nr, nc]:
+                    key = (math.hypot(nr - self.row, nc - self.col), int(r), int(c), k, nr, nc)
+                    best = key if best is None or key < best else best
+        if best is None:
+            return False
+        _, r, c, k, nr, nc = best
+        self.ways[r, c] |= 1 << k
+        self.unreachable[r, c] = False
+        self.retry_row, self.retry_col = r, c
+        self.n_retries += 1
+        if (nr, nc) != (self.row, self.col):
+            self.row, self.col = nr, nc
+            self.n_hops += 1
+        return True
+
+    def _end_retry(self, r: int, c: int) -> None:
+        """A target (r, c) was measured, blocked or found unreachable: a retry of that
+        cell is over. When the target was the arm's own cell (the hop of a retry failed),
+        the cell being tried is excluded again."""
+        if self.retry_row < 0:
+            return
+        if (r, c) == (self.row, self.col) and (r, c) != (self.retry_row, self.retry_col):
+            self.unreachable[self.retry_row, self.retry_col] = True
+        elif (r, c) != (self.retry_row, self.retry_col):
+            return
+        self.retry_row = self.retry_col = -1

@@ -18,8 +18,13 @@ evidence thrown away, and the map is no longer the scene.
 * The test (:class:`Clearance`): a waypoint of a planned move collides when a
   sphere comes within ``margin`` of an obstacle point (less the half-diagonal
   of a column's cell, so the test covers the whole column), unless that sphere
-  was already that close at the move's start and gets no closer (an arm that
-  stopped next to a box after a contact must still be able to leave).
+  was already that close at the move's start and gets no closer than it was
+  there, less ``leeway`` (an arm that stopped next to a box after a contact
+  must still be able to leave). The obstacle is a lattice of points 1 cm
+  apart, so a sphere moving along a wall of columns at a constant distance
+  sees its nearest point come and go: about 0.5 mm closer or farther at every
+  few mm up (tabletop_hard: the hand stopped beside the tall box could not rise
+  from it, and each cell after was given up as unreachable).
 """
 
 from __future__ import annotations
@@ -134,12 +139,15 @@ class Clearance:
         margin: the clearance kept (m) between a sphere and a point.
         slack: what a point stands for beyond itself (m): the half-diagonal of
             a column's cell and half a step.
+        leeway: how much closer (m) than at the move's start a sphere already
+            within ``margin`` there may come: the lattice's ripple, not an approach.
     """
 
-    def __init__(self, spheres: LinkSpheres, margin: float = 0.01, slack: float = 0.0):
-        if not margin >= 0 or not slack >= 0:
-            raise ScenexError(f"clearance margin and slack must be >= 0 m, got {margin}, {slack}")
-        self.spheres, self.margin, self.slack = spheres, float(margin), float(slack)
+    def __init__(self, spheres: LinkSpheres, margin: float = 0.01, slack: float = 0.0, leeway: float = 0.0015):
+        if not margin >= 0 or not slack >= 0 or not 0 <= leeway < 0.01:
+            raise ScenexError(f"clearance margin and slack must be >= 0 m and leeway in [0, 0.01) m, "
+                              f"got {margin}, {slack}, {leeway}")
+        self.spheres, self.margin, self.slack, self.leeway = spheres, float(margin), float(slack), float(leeway)
         self._radii = np.concatenate(spheres.radii) if spheres.bodies else np.zeros(0)
         self._owner = np.concatenate([np.full(len(r), i) for i, r in enumerate(spheres.radii)]) \
             if spheres.bodies else np.zeros(0, int)
@@ -168,16 +176,23 @@ class Clearance:
         d, _ = self._tree.query(c.reshape(-1, 3), distance_upper_bound=reach)
         return d.reshape(c.shape[:-1]) - self._radii - self.slack
 
-    def first_hit(self, centers_per_waypoint: list) -> tuple[int, int, float] | None:
+    def first_hit(self, centers_per_waypoint: list, rising: int = 0) -> tuple[int, int, float] | None:
         """(waypoint, body index, gap) of the first waypoint closer than ``margin`` (module docstring), or None.
 
-        ``centers_per_waypoint[0]`` is the move's start.
+        ``centers_per_waypoint[0]`` is the move's start. The first ``rising``
+        waypoints lift the hand straight up from there, unturned: a sphere
+        already within ``margin`` at the start is not checked on them (a
+        hand stopped with its fingers in a column's halo leaves upwards,
+        along the column); the others may not come within it.
         """
         if self._tree is None or not centers_per_waypoint:
             return None
         gaps = self.gaps(np.stack(centers_per_waypoint))
         start = gaps[0]
-        bad = (gaps < self.margin) & (gaps < start[None, :] - 1e-4)
+        inside = start < self.margin
+        floor = np.where(inside, start - self.leeway, np.inf)[None, :].repeat(len(gaps), axis=0)
+        floor[:rising, inside] = -np.inf
+        bad = (gaps < self.margin) & (gaps < floor)
         hit = np.flatnonzero(bad.any(axis=1))
         if hit.size == 0:
             return None

@@ -41,6 +41,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, within_reach, wrap_angle
+from scenex_drake.planning.clearance import STILL
 
 #: a target this close (m) to the fingertip is where the tip already is: no move
 AT_TARGET_DISTANCE = 0.002
@@ -167,13 +168,23 @@ class FingertipIk:
         if c is None or c.points.shape[0] == 0 or not phases:
             return ""
         qs = np.vstack([p[0] for p in phases])
-        hit = c.first_hit([self.sphere_centers(q) for q in qs])
+        hit = c.first_hit([self.sphere_centers(q) for q in qs], self._rising(qs, np.vstack([p[1] for p in phases])))
         if hit is None:
             return ""
         w, b, gap = hit
         tip = self.fingertip_pose(qs[w]).translation()
         return (f"collision: {c.spheres.bodies[b]} would come within {max(gap, 0.0) * 1e3:.0f} mm "
                 f"(< {c.margin * 1e3:.0f} mm) of a seen object, with the fingertip at {np.round(tip, 3).tolist()}")
+
+    def _rising(self, qs, tips) -> int:
+        """How many waypoints from the start lift the fingertip straight up (within ``STILL``
+        sideways and never down) with the pads' yaw kept within 1 degree."""
+        yaw0 = self.pad_yaw(qs[0])
+        for k in range(1, len(qs)):
+            if (math.hypot(*(tips[k, :2] - tips[0, :2])) > STILL or tips[k, 2] < tips[k - 1, 2] - STILL
+                    or abs(wrap_angle(self.pad_yaw(qs[k]) - yaw0)) > math.radians(1.0)):
+                return k
+        return len(qs)
 
     @classmethod
     def on_plant(cls, plant, fingertip_frame: str, arm_joints, base_frame: str, q_nominal=None,

@@ -33,6 +33,8 @@ STALL_TIMEOUT = 60.0
 #: a contact direction whose horizontal part is at least this long points into the object
 #: (cos 60 deg); a fingertip pad facing down does not, and the direction of travel is used
 SIDEWAYS = 0.5
+#: the same no-plan reason for this many own cells in a row ends the exploration (the arm is stuck)
+STUCK_REPEATS = 3
 
 log = logging.getLogger("scenex_drake.exploration")
 
@@ -67,6 +69,7 @@ class _State:
     relooks_lost: int = 0         # re-looks given up on (their view never reached the grid)
     held: bool = False            # the target was held back for a re-look mid-path
     progress_at: float = 0.0      # simulated time of the last measurement (or of the first target)
+    no_plan_repeats: tuple = ("", 0)  # the last no-plan-to-its-own-cell reason, and how often in a row
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -245,8 +248,18 @@ class ExplorationPlanner(LeafSystem):
             placed = True
             if s.probing:  # lowered into an unknown cell and nothing in the way: it is free
                 last = self._measurement(mutable().on_probe(False, 1.0, 1.0), h, context)
+        repeats = x.no_plan_repeats
         if s.needs_plan and settled and ik_failed:
-            mutable().on_unreachable()  # the arm cannot even reach its own cell
+            log.debug("no plan to its own cell %s at %.3f s: %s", s.target_cell(), context.get_time(), ctrl.reason)
+            # the same reason, word for word (the link, the gap, the fingertip's place), for the
+            # cells one after the other: the arm's pose is what no plan can leave, not the cells
+            repeats = (ctrl.reason, repeats[1] + 1 if ctrl.reason == repeats[0] else 1)
+            if repeats[1] >= STUCK_REPEATS:
+                log.warning("exploration: the arm cannot leave its pose (%s, %d cells in a row); ending it",
+                            ctrl.reason, repeats[1])
+                mutable().done = 1
+            else:
+                mutable().on_unreachable()  # the arm cannot even reach its own cell
         elif s.needs_plan and not placed and (blocked or felt) and s.probing:
             # lowered into an unknown cell and stopped on the way down: something is there
             # the detector that fired: the one whose latest confirmed contact says more for occupied
@@ -298,6 +311,7 @@ class ExplorationPlanner(LeafSystem):
                 last = HapticMeasurement(m.seq, (m.row, m.col), True, c.last_touch.log_p_occ,
                                          c.last_touch.log_p_emp, context.get_time())
             elif ik_failed:
+                log.debug("no plan to %s at %.3f s: %s", s.target_cell(), context.get_time(), ctrl.reason)
                 mutable().on_unreachable()
             elif blocked:
                 log.debug("blocked on the way to %s at %.3f s: %s", s.target_cell(), context.get_time(), ctrl.reason)
@@ -310,7 +324,10 @@ class ExplorationPlanner(LeafSystem):
         if s.n_hops != x.session.n_hops:
             placed = False  # the finger is lifted over to another part of the table
         progress_at = context.get_time() if s.n_measurements != x.session.n_measurements else x.progress_at
-        x2 = replace(x, session=s, last=last, touches_seen=seen, placed=placed, progress_at=progress_at)
+        if s.n_measurements != x.session.n_measurements or at_target:
+            repeats = ("", 0)   # the arm got somewhere
+        x2 = replace(x, session=s, last=last, touches_seen=seen, placed=placed, progress_at=progress_at,
+                     no_plan_repeats=repeats)
         if self._relook_every > 0 or self._relook_contact:
             x2 = self._schedule_relook(x2, x, located, blocked and s.n_blocked > x.session.n_blocked)
             if x2.relook_due and last is not x.last and not last.contact and not s.needs_plan:
