@@ -254,3 +254,29 @@ def test_the_ik_comes_down_beside_a_felt_point_only_from_above_and_away_from_it(
         assert np.max(tips[:, 2]) >= approach - 1e-3       # across from above
     finally:
         ik.set_felt(None)
+
+
+def test_where_the_arm_cannot_rise_a_move_from_above_first_slides_toward_its_base(arm_ik, monkeypatch):
+    """tabletop_hard: at the grid's far corner the arm cannot lift the finger over a 25 cm box
+    (1.03 m), so every hop from there failed; it now comes 3-9 cm in first, level, and rises there."""
+    import scenex_drake.planning.fingertip_ik as fik
+
+    sc, ik, _ = arm_ik
+    ik.clearance.set_points(np.zeros((0, 3)))
+    ik.set_felt(None)
+    corner, target = np.array([0.735, 0.195, 0.77]), np.array([0.615, -0.015, 0.77])
+    q = ik.solve(corner, 0.0, np.asarray(sc.robot.iiwa_q0, float)).q
+    ok, phases, _ = ik.plan_move(q, target, 0.0, approach_z=1.03)
+    assert ok
+    slide, rise = phases[0][1], phases[1][1]
+    inward = np.linalg.norm(corner[:2]) - np.linalg.norm(slide[-1][:2])
+    assert 0.025 < inward < 0.095 and np.ptp(slide[:, 2]) < 0.002       # in toward the base, level
+    assert np.isclose(rise[-1][2], 1.03, atol=0.002) and np.allclose(phases[-1][1][-1], target, atol=0.002)
+    monkeypatch.setattr(fik, "INWARD", 0.0)
+    ok0, phases0, _ = ik.plan_move(q, target, 0.0, approach_z=1.03)
+    assert not ok0 or max(float(p[1][:, 2].max()) for p in phases0) < 1.0   # never over the box
+    monkeypatch.setattr(fik, "INWARD", 0.09)
+    # a seen object within the finger's reach of that slide: no slide, no crossing over the box
+    ik.clearance.set_points(np.array([slide[-1]]))
+    ok2, phases2, _ = ik.plan_move(q, target, 0.0, approach_z=1.03)
+    assert not ok2 or max(float(p[1][:, 2].max()) for p in phases2) < 1.0

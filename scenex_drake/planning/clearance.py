@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from scenex_drake.core.motion import wrap_angle
 from scenex_drake.errors import ScenexError
 
 
@@ -176,6 +177,14 @@ class Clearance:
         d, _ = self._tree.query(c.reshape(-1, 3), distance_upper_bound=reach)
         return d.reshape(c.shape[:-1]) - self._radii - self.slack
 
+    def clear_of(self, points: np.ndarray, distance: float) -> bool:
+        """True when every point (k, 3; world, m) is farther than ``distance`` (m) plus the
+        slack from every obstacle point."""
+        if self._tree is None or len(points) == 0:
+            return True
+        d, _ = self._tree.query(np.asarray(points, float).reshape(-1, 3))
+        return bool(np.all(d > distance + self.slack))
+
     def first_hit(self, centers_per_waypoint: list, rising: int = 0) -> tuple[int, int, float] | None:
         """(waypoint, body index, gap) of the first waypoint closer than ``margin`` (module docstring), or None.
 
@@ -203,6 +212,18 @@ class Clearance:
 
 #: height and distance changes (m) below which a fingertip waypoint has not moved (IK accuracy)
 STILL = 1e-3
+
+
+def rising_count(tips: np.ndarray, yaws) -> int:
+    """How many waypoints of a fingertip path (m x 3, world, m; the first is the start) lift it
+    straight up: within ``STILL`` of the start sideways, never down, the pads' ``yaws`` (rad)
+    within 1 degree of the start's. ``Clearance.first_hit``'s ``rising``."""
+    tips = np.asarray(tips, dtype=float).reshape(-1, 3)
+    for k in range(1, len(tips)):
+        if (math.hypot(*(tips[k, :2] - tips[0, :2])) > STILL or tips[k, 2] < tips[k - 1, 2] - STILL
+                or abs(wrap_angle(float(yaws[k]) - float(yaws[0]))) > math.radians(1.0)):
+            return k
+    return len(tips)
 
 
 @dataclass(frozen=True)

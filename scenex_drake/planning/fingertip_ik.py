@@ -41,7 +41,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, within_reach, wrap_angle
-from scenex_drake.planning.clearance import STILL
+from scenex_drake.planning.clearance import rising_count
 
 #: a target this close (m) to the fingertip is where the tip already is: no move
 AT_TARGET_DISTANCE = 0.002
@@ -65,6 +65,11 @@ def pointing_error(R_WF: RotationMatrix) -> float:
     """Angle (rad) between the finger axis (F's +z) and straight down."""
     z = R_WF.matrix()[:, 2]
     return float(math.acos(np.clip(-z[2], -1.0, 1.0)))
+
+
+#: how far (m) a move from above may first slide toward the arm's base where it cannot rise, and
+#: how near (m) a seen object its fingertip may pass on that slide (the finger's corners: 19 mm)
+INWARD, TIP_REACH = 0.09, 0.025
 
 
 @dataclass
@@ -168,23 +173,14 @@ class FingertipIk:
         if c is None or c.points.shape[0] == 0 or not phases:
             return ""
         qs = np.vstack([p[0] for p in phases])
-        hit = c.first_hit([self.sphere_centers(q) for q in qs], self._rising(qs, np.vstack([p[1] for p in phases])))
+        rising = rising_count(np.vstack([p[1] for p in phases]), [self.pad_yaw(q) for q in qs])
+        hit = c.first_hit([self.sphere_centers(q) for q in qs], rising)
         if hit is None:
             return ""
         w, b, gap = hit
         tip = self.fingertip_pose(qs[w]).translation()
         return (f"collision: {c.spheres.bodies[b]} would come within {max(gap, 0.0) * 1e3:.0f} mm "
                 f"(< {c.margin * 1e3:.0f} mm) of a seen object, with the fingertip at {np.round(tip, 3).tolist()}")
-
-    def _rising(self, qs, tips) -> int:
-        """How many waypoints from the start lift the fingertip straight up (within ``STILL``
-        sideways and never down) with the pads' yaw kept within 1 degree."""
-        yaw0 = self.pad_yaw(qs[0])
-        for k in range(1, len(qs)):
-            if (math.hypot(*(tips[k, :2] - tips[0, :2])) > STILL or tips[k, 2] < tips[k - 1, 2] - STILL
-                    or abs(wrap_angle(self.pad_yaw(qs[k]) - yaw0)) > math.radians(1.0)):
-                return k
-        return len(qs)
 
     @classmethod
     def on_plant(cls, plant, fingertip_frame: str, arm_joints, base_frame: str, q_nominal=None,
@@ -413,7 +409,28 @@ class FingertipIk:
 
     def _plan_from_above(self, q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step):
         """(ok, [(q_from, qs, poses)]) of rise to ``z_top``, across (turning to
-        ``yaw``, the short way or the long way round), straight down onto ``p_WF``."""
+        ``yaw``, the short way or the long way round), straight down onto ``p_WF``.
+        Where the arm cannot rise that high (the far edge of its workspace, a tall
+        object's height to clear), it first slides level toward its base, up to
+        ``INWARD`` m in steps of 3 cm, and rises from there."""
+        ok, phases = self._rise_across_down(q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
+        if ok or p0[2] >= z_top:
+            return ok, phases
+        d = self.p_WB()[:2] - p0[:2]
+        u = d / max(float(np.linalg.norm(d)), 1e-9)
+        for k in range(1, int(round(INWARD / 0.03)) + 1):
+            p_in = np.array([p0[0] + 0.03 * k * u[0], p0[1] + 0.03 * k * u[1], p0[2]])
+            slide = cartesian_waypoints(p0, yaw0, p_in, yaw0, max_step, max_yaw_step)
+            okc, q_in, _ = self.solve_chain(q_now, slide)
+            if not okc or (self.clearance is not None and
+                           not self.clearance.clear_of(np.array([p for p, _ in slide]), TIP_REACH)):
+                break
+            ok, phases = self._rise_across_down(q_in[-1], p_in, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
+            if ok:
+                return True, [(q_now, q_in, slide)] + phases
+        return False, []
+
+    def _rise_across_down(self, q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step):
         top0, top1 = np.array([p0[0], p0[1], z_top]), np.array([p_WF[0], p_WF[1], z_top])
         rise = cartesian_waypoints(p0, yaw0, top0, yaw0, max_step, max_yaw_step)
         ok, q_rise, _ = self.solve_chain(q_now, rise)
