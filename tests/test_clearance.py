@@ -280,3 +280,24 @@ def test_where_the_arm_cannot_rise_a_move_from_above_first_slides_toward_its_bas
     ik.clearance.set_points(np.array([slide[-1]]))
     ok2, phases2, _ = ik.plan_move(q, target, 0.0, approach_z=1.03)
     assert not ok2 or max(float(p[1][:, 2].max()) for p in phases2) < 1.0
+
+
+def test_a_placement_from_above_refused_facing_a_tall_column_arrives_turned_away(arm_ik):
+    """The yaw a finger is put down with measures nothing: a descent whose other fingers would
+    go through a 25 cm column 5 cm ahead is made a quarter or half turn away instead."""
+    sc, ik, _ = arm_ik
+    ik.set_felt(None)
+    q0 = np.asarray(sc.robot.iiwa_q0, float)
+    z = sc.table.height + sc.exploration.fingertip_height
+    p0 = ik.fingertip_pose(q0).translation()
+    target = np.array([p0[0] + 0.06, p0[1], z])
+    zs = np.arange(0.005, 0.25, 0.01)
+    ik.clearance.set_points(np.c_[np.full((len(zs), 2), target[:2] + [0.05, 0.0]), sc.table.height + zs])
+    top = sc.table.height + 0.28
+    ok, phases, why = ik.plan_move(q0, target, 0.0, approach_z=top)
+    assert ok, why
+    q_end = phases[-1][0][-1]
+    assert np.allclose(ik.fingertip_pose(q_end).translation(), target, atol=0.003)
+    assert abs(np.cos(ik.pad_yaw(q_end))) < 0.05 or np.cos(ik.pad_yaw(q_end)) < -0.95   # not facing +x
+    assert max(float(p[1][:, 2].max()) for p in phases) > top - 0.005          # over the column
+    assert ik.collision(phases) == ""

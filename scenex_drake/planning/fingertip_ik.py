@@ -291,7 +291,9 @@ class FingertipIk:
         of every object), across, then straight down onto it. That is for
         placing the finger in a cell it does not measure (the first move from
         the start posture, or a hop to another part of the table), which a
-        slide would reach through whatever stands between; it falls back to
+        slide would reach through whatever stands between, so when that plan
+        is refused at ``yaw`` it is tried a quarter turn either way and a half
+        turn from it (the hand turned away from a tall box); it falls back to
         the plans below when the wrist cannot make it.
 
         Returns:
@@ -331,11 +333,12 @@ class FingertipIk:
         if approach_z is not None and (p0[2] > p_WF[2] + 0.005 or not over):
             # straight down when already over the target, else across above every object
             z_top = p0[2] if over else max(float(approach_z), p0[2])
-            ok, phases = self._plan_from_above(q_now, p0, yaw0, p_WF, yaw, z_top, max_step, max_yaw_step)
-            if ok:
-                phases = [phase(q_from, qs, poses) for q_from, qs, poses in phases]
-                if clear(phases):
-                    return True, phases, ""
+            for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi, math.pi):
+                ok, phases = self._plan_from_above(q_now, p0, yaw0, p_WF, yaw + turn, z_top, max_step, max_yaw_step)
+                if ok:
+                    phases = [phase(q_from, qs, poses) for q_from, qs, poses in phases]
+                    if clear(phases):
+                        return True, phases, ""
         if abs(p0[2] - p_WF[2]) > max(2.0 * self.position_tolerance, 1e-3):
             # off the sweep height (the start pose, or stopped in a lifted phase): first
             # straight up or down where the tip is, so the move into the target stays level
