@@ -414,3 +414,9 @@ def test_an_arm_no_plan_can_move_ends_the_exploration_instead_of_giving_up_every
     rig2.reason = lambda target: f"no IK at {np.round(target.p_WF, 3).tolist()}"
     rig2.tick(80)
     assert rig2.out("status").n_unreachable > 3
+    # an IK failure names no place: the same words for every cell prove nothing about the pose
+    rig3 = Rig()
+    rig3.motion = MotionStatus.IK_FAILED
+    rig3.reason = lambda target: "IK found no solution (SNOPT: kInfeasibleConstraints)"
+    rig3.tick(80)
+    assert rig3.out("status").n_unreachable > 3

@@ -251,9 +251,11 @@ class ExplorationPlanner(LeafSystem):
         repeats = x.no_plan_repeats
         if s.needs_plan and settled and ik_failed:
             log.debug("no plan to its own cell %s at %.3f s: %s", s.target_cell(), context.get_time(), ctrl.reason)
-            # the same reason, word for word (the link, the gap, the fingertip's place), for the
-            # cells one after the other: the arm's pose is what no plan can leave, not the cells
-            repeats = (ctrl.reason, repeats[1] + 1 if ctrl.reason == repeats[0] else 1)
+            # the same reason, word for word, naming the same place (a link's gap with the fingertip
+            # at one point), for the cells one after the other: the arm's pose is what no plan can
+            # leave, not the cells. An IK failure names no place; the same words prove nothing.
+            names_place = " at [" in ctrl.reason
+            repeats = (ctrl.reason, repeats[1] + 1 if names_place and ctrl.reason == repeats[0] else 1)
             if repeats[1] >= STUCK_REPEATS:
                 log.warning("exploration: the arm cannot leave its pose (%s, %d cells in a row); ending it",
                             ctrl.reason, repeats[1])
