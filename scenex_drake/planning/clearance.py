@@ -214,14 +214,15 @@ class Clearance:
 STILL = 1e-3
 
 
-def rising_count(tips: np.ndarray, yaws) -> int:
+def rising_count(tips: np.ndarray, yaws=None) -> int:
     """How many waypoints of a fingertip path (m x 3, world, m; the first is the start) lift it
-    straight up: within ``STILL`` of the start sideways, never down, the pads' ``yaws`` (rad)
-    within 1 degree of the start's. ``Clearance.first_hit``'s ``rising``."""
+    straight up: within ``STILL`` of the start sideways, never down, and, with ``yaws`` (rad,
+    one per waypoint), the pads within 1 degree of the start's yaw. ``Clearance.first_hit``'s
+    ``rising``."""
     tips = np.asarray(tips, dtype=float).reshape(-1, 3)
     for k in range(1, len(tips)):
         if (math.hypot(*(tips[k, :2] - tips[0, :2])) > STILL or tips[k, 2] < tips[k - 1, 2] - STILL
-                or abs(wrap_angle(float(yaws[k]) - float(yaws[0]))) > math.radians(1.0)):
+                or (yaws is not None and abs(wrap_angle(float(yaws[k]) - float(yaws[0]))) > math.radians(1.0))):
             return k
     return len(tips)
 

@@ -173,7 +173,9 @@ class FingertipIk:
         if c is None or c.points.shape[0] == 0 or not phases:
             return ""
         qs = np.vstack([p[0] for p in phases])
-        rising = rising_count(np.vstack([p[1] for p in phases]), [self.pad_yaw(q) for q in qs])
+        tips = np.vstack([p[1] for p in phases])
+        up = rising_count(tips)   # the yaws (a kinematics call each) only where the tip goes straight up
+        rising = rising_count(tips[:up], [self.pad_yaw(q) for q in qs[:up]])
         hit = c.first_hit([self.sphere_centers(q) for q in qs], rising)
         if hit is None:
             return ""
