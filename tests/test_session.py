@@ -245,15 +245,21 @@ def _walk_to(s, cell):
     return cell[0] - s.row, cell[1] - s.col
 
 
-def test_a_cell_ik_gave_up_from_one_side_is_tried_from_each_other_free_side_once():
-    # one unknown cell in the middle of known free space; IK finds no sweep into it from any side
-    shape = (3, 3)
-    prob, known = np.full(shape, 0.2), np.ones(shape, bool)
+def _one_unknown_in_the_middle():
+    """A 3 x 3 grid known free but its centre, the arm at (1, 0) with its path walked up to the
+    sweep into the centre: (session, prob, known, planner, rng, the way in)."""
+    prob, known = np.full((3, 3), 0.2), np.ones((3, 3), bool)
     known[1, 1] = False
     stc, rng = make_planner(PlannerConfig("stc")), np.random.default_rng(0)
-    s = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
+    s = ExplorationSession((3, 3), (1, 0), np.ones((3, 3), bool))
     s.plan(stc, prob, known, None, rng)
-    ways = {_walk_to(s, (1, 1))}
+    return s, prob, known, stc, rng, _walk_to(s, (1, 1))
+
+
+def test_a_cell_ik_gave_up_from_one_side_is_tried_from_each_other_free_side_once():
+    # IK finds no sweep into the unknown cell from any side
+    s, prob, known, stc, rng, way = _one_unknown_in_the_middle()
+    ways = {way}
     s.on_unreachable()
     assert s.unreachable[1, 1] and s.needs_plan
     for _ in range(5):
@@ -273,13 +279,7 @@ def test_a_cell_ik_gave_up_from_one_side_is_tried_from_each_other_free_side_once
 
 
 def test_a_retried_cell_is_measured_once_reached_and_a_blocked_cell_is_never_retried():
-    shape = (3, 3)
-    prob, known = np.full(shape, 0.2), np.ones(shape, bool)
-    known[1, 1] = False
-    stc, rng = make_planner(PlannerConfig("stc")), np.random.default_rng(0)
-    s = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
-    s.plan(stc, prob, known, None, rng)
-    _walk_to(s, (1, 1))
+    s, prob, known, stc, rng, _ = _one_unknown_in_the_middle()
     s.on_unreachable()
     s.plan(stc, prob, known, None, rng)          # the retry's hop
     s.plan(stc, prob, known, None, rng)
@@ -287,16 +287,12 @@ def test_a_retried_cell_is_measured_once_reached_and_a_blocked_cell_is_never_ret
     m = s.on_measured(True, 0.9, 0.1)            # reached from another side: a contact
     assert (m.row, m.col) == (1, 1) and s.retry_row == -1 and not s.unreachable[1, 1]
     # stopped by the arm on the way in: something is there, and a retry would push it
-    s2 = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
-    s2.plan(stc, prob, known, None, rng)
-    _walk_to(s2, (1, 1))
+    s2, *_ = _one_unknown_in_the_middle()
     s2.on_blocked()
     s2.plan(stc, prob, known, None, rng)
     assert s2.done and s2.n_retries == 0
     # the hop of a retry fails (the finger cannot be put down there): the cell is given up again
-    s3 = ExplorationSession(shape, (1, 0), np.ones(shape, bool))
-    s3.plan(stc, prob, known, None, rng)
-    _walk_to(s3, (1, 1))
+    s3, *_ = _one_unknown_in_the_middle()
     s3.on_unreachable()
     s3.plan(stc, prob, known, None, rng)
     assert s3.retry_row == 1

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import binary_dilation, generate_binary_structure
 
-from scenex_drake.core.gridpaths import grid_graph, reachable_from
+from scenex_drake.core.gridpaths import NEIGHBOURS, grid_graph, reachable_from
 from scenex_drake.errors import ScenexError
 
 # scalar slots of the state vector, in order
@@ -49,10 +49,10 @@ _SCALARS = ("row", "col", "path_len", "path_idx", "seq", "n_measurements", "n_co
             "n_replans", "n_unreachable", "needs_plan", "done", "n_blocked", "n_hops", "probing",
             "retry_row", "retry_col", "n_retries")
 
-# bit k of ``ways`` (k = index in gridpaths.NEIGHBOURS' order (+row, -row, +col, -col)): the
-# sweep into the cell in that direction has been tried and failed or is being tried;
-# RETRY: the cell was given up by IK alone, so another way in may still work
-_WAYS = ((1, 0), (-1, 0), (0, 1), (0, -1))
+# bit k of ``ways`` (k = index in gridpaths.NEIGHBOURS): the sweep into the cell in that
+# direction has been tried and failed or is being tried; RETRY: the cell was given up by IK
+# alone, so another way in may still work
+_WAYS = tuple(tuple(int(v) for v in d) for d in NEIGHBOURS)
 RETRY = 16
 
 
@@ -303,7 +303,7 @@ class ExplorationSession:
         """Sets the arm's cell to the nearest ``allowed`` known-free cell, by
         the preference of :meth:`choose_start`; unchanged when there is none."""
         occupied = known & (prob > occupied_threshold)
-        free = known & ~occupied & ~self.unreachable
+        free = self._free(prob, known, occupied_threshold)
         ring = np.ones((3, 3), bool)  # a cell and its eight neighbours; off the grid counts as not free
         ring_not_free = binary_dilation(~free, structure=ring, border_value=1)
         ring_occupied = binary_dilation(occupied, structure=ring)
@@ -371,7 +371,7 @@ class ExplorationSession:
         no cell is left to try."""
         prob = np.asarray(prob, dtype=float).reshape(self.shape)
         known = np.asarray(known, bool).reshape(self.shape)
-        free = known & ~(prob > occupied_threshold) & ~self.unreachable
+        free = self._free(prob, known, occupied_threshold)
         wanted = ((self.ways & RETRY) > 0) & ~known & self.unreachable & self.reachable
         best = None
         for r, c in np.argwhere(wanted):
@@ -393,6 +393,10 @@ class ExplorationSession:
             self.row, self.col = nr, nc
             self.n_hops += 1
         return True
+
+    def _free(self, prob, known, occupied_threshold) -> np.ndarray:
+        """Cells the finger may be put down in: known free and not given up."""
+        return known & ~(prob > occupied_threshold) & ~self.unreachable
 
     def _end_retry(self, r: int, c: int) -> None:
         """A target (r, c) was measured, blocked or found unreachable: a retry of that
