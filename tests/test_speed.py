@@ -101,3 +101,46 @@ def test_start_recording_sets_the_replay_frame_rate():
         assert recording.frame(0.8) == 4  # 0.8 s is frame 4 of the replay, not 20
     finally:
         del meshcat
+
+
+def test_a_long_transit_cruises_between_ramps_within_the_joint_limits():
+    from scenex_drake.core.motion import cruise_position, cruise_timing
+
+    v_max = np.array([1.48, 2.36])
+    a_max = np.array([8.57, 15.72])
+    # a wrist turn of 90 degrees with a little shoulder motion, as the arm turns the finger in place
+    qs = np.column_stack([np.linspace(0.0, 0.1, 10), np.linspace(0.0, np.pi / 2, 10)])
+    T_jerk, _ = phase_timing(qs, v_max, 0.9)
+    T, u, ramp = cruise_timing(qs, v_max, a_max, 0.9)
+    need = (np.pi / 2) / (0.9 * 2.36)
+    # the ramp the wrist's acceleration limit asks for: 1.5 x its cruise speed / a_max
+    assert ramp == pytest.approx(1.5 * 0.9 * 2.36 / 15.72)
+    assert T == pytest.approx(need + ramp) and T < 0.7 * T_jerk
+    s = cruise_position(np.linspace(0.0, T, 501), T, ramp)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(1.0) and np.all(np.diff(s) > 0)
+    ref = reference_from_phases(qs[0], 0.0, [(qs, None), (qs[-2:][::-1], None)], v_max, 0.5,
+                                transit_fraction=0.9, a_max=a_max)
+    ts = np.linspace(0.0, T, 3001)
+    v = np.array([ref.sample(t)[1] for t in ts])
+    a = np.array([ref.sample(t)[2] for t in ts])
+    # the wrist at its share, within the spline's overshoot at the ramps' ends
+    assert np.abs(v[:, 1]).max() == pytest.approx(0.9 * v_max[1], rel=0.05)
+    assert np.all(np.abs(v).max(axis=0) <= 1.05 * 0.9 * v_max)
+    assert np.all(np.abs(a).max(axis=0) <= a_max)
+    # the sweep after it keeps its minimum-jerk timing
+    T_sweep, _ = phase_timing(qs[-2:][::-1], v_max, 0.5)
+    assert ref.end_time == pytest.approx(T + T_sweep)
+
+
+def test_a_short_transit_keeps_minimum_jerk_and_no_limits_mean_no_cruise():
+    from scenex_drake.core.motion import cruise_timing
+
+    v_max = np.array([1.48, 2.36])
+    a_max = np.array([8.57, 15.72])
+    short = np.array([[0.0, 0.0], [0.0, 0.02]])  # its ramp would outlast a minimum-jerk move
+    T_jerk, u_jerk = phase_timing(short, v_max, 0.9)
+    T, u, ramp = cruise_timing(short, v_max, a_max, 0.9)
+    assert ramp is None and T == T_jerk and np.array_equal(u, u_jerk)
+    slow, phases, v3 = _two_phase_reference(transit_fraction=1.0, transit_tip_speed=0.2)
+    same, _, _ = _two_phase_reference(transit_fraction=1.0, transit_tip_speed=0.2, a_max=None)
+    assert same.end_time == slow.end_time

@@ -86,9 +86,56 @@ def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_sp
     return max(min_duration, 1.875 * total), u
 
 
-def knot_times(u, duration: float, samples: int = 2001) -> np.ndarray:
-    """Times (s, from the phase start) at which a minimum-jerk traversal of
-    ``duration`` reaches the path parameters ``u`` (increasing, in [0, 1]):
-    the inverse of :func:`min_jerk` at each knot."""
-    s = np.linspace(0.0, 1.0, samples)
-    return duration * np.interp(np.asarray(u, dtype=float), min_jerk(s), s)
+def cruise_timing(qs, v_max, a_max, speed_fraction: float = 0.5, tip_points=None,
+                  tip_speed: float = math.inf, min_ramp: float = 0.05) -> tuple[float, np.ndarray, float | None]:
+    """(duration s, knots ``u``, ramp s) of the faster of two traversals of ``qs``:
+    the minimum-jerk one of :func:`phase_timing` (ramp None) or a cruise at the
+    same speed share with smooth ramps (:func:`cruise_position`) whose ramp
+    time keeps every joint under its acceleration limit ``a_max`` (rad/s^2).
+
+    Minimum jerk spends 1.875x the time the speed limits need; a cruise spends
+    that time plus one ramp, so a long move (a turn of the wrist, a hop across
+    the table) takes about half as long at the same peak joint speeds.
+    """
+    T_jerk, u = phase_timing(qs, v_max, speed_fraction, tip_points, tip_speed)
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    total = T_jerk / 1.875
+    if len(qs) < 2 or total <= 0:
+        return T_jerk, u, None
+    # joint speeds while cruising: segment k is crossed in its share of the time
+    seg = np.diff(u) * total
+    moving = seg > 0
+    rates = np.abs(np.diff(qs, axis=0))[moving] / seg[moving, None]
+    ramp = max(min_ramp, 1.5 * float(np.max(rates / np.asarray(a_max, dtype=float))))
+    T_cruise = max(total + ramp, 2.0 * ramp)
+    if T_cruise >= T_jerk:
+        return T_jerk, u, None
+    return T_cruise, u, ramp
+
+
+def cruise_position(t, duration: float, ramp: float):
+    """Path parameter in [0, 1] at time ``t`` of a cruise of ``duration`` s with
+    ramps of ``ramp`` s: the speed rises as 3x^2 - 2x^3 of x = t / ramp (zero
+    acceleration at both ends of a ramp, peak 1.5 V / ramp), holds V, and falls
+    symmetrically. Needs duration >= 2 ramp."""
+    t = np.clip(np.asarray(t, dtype=float), 0.0, duration)
+    V = 1.0 / (duration - ramp)
+
+    def ramp_part(x):
+        return V * ramp * (x ** 3 - 0.5 * x ** 4)
+
+    s = 0.5 * V * ramp + V * (t - ramp)
+    s = np.where(t < ramp, ramp_part(t / ramp), s)
+    s = np.where(t > duration - ramp, 1.0 - ramp_part((duration - t) / ramp), s)
+    return s
+
+
+def knot_times(u, duration: float, samples: int = 2001, ramp: float | None = None) -> np.ndarray:
+    """Times (s, from the phase start) at which a traversal of ``duration``
+    reaches the path parameters ``u`` (increasing, in [0, 1]): the inverse of
+    :func:`min_jerk`, or of :func:`cruise_position` with ``ramp``, at each knot."""
+    if ramp is None:
+        s = np.linspace(0.0, 1.0, samples)
+        return duration * np.interp(np.asarray(u, dtype=float), min_jerk(s), s)
+    t = np.linspace(0.0, duration, samples)
+    return np.interp(np.asarray(u, dtype=float), cruise_position(t, duration, ramp), t)

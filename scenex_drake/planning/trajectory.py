@@ -16,7 +16,7 @@ import math
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from scenex_drake.core.motion import knot_times, phase_timing
+from scenex_drake.core.motion import cruise_timing, knot_times, phase_timing
 
 
 class JointReference:
@@ -114,12 +114,13 @@ class JointReference:
         return np.asarray(self._qddot.value(t)).ravel() if self._inside(t) else np.zeros_like(self.q_start)
 
 
-def phase_spline(qs, t_a: float, duration: float, u) -> PiecewisePolynomial | None:
+def phase_spline(qs, t_a: float, duration: float, u, ramp: float | None = None) -> PiecewisePolynomial | None:
     """The cubic spline of one phase: waypoints ``qs`` (m x n) reached at the
-    minimum-jerk times of their path parameters ``u``, at rest at both ends.
+    minimum-jerk times of their path parameters ``u`` (or a cruise's with
+    ``ramp``: ``core.motion.cruise_position``), at rest at both ends.
     None when the phase does not move."""
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
-    times = t_a + knot_times(u, duration)
+    times = t_a + knot_times(u, duration, ramp=ramp)
     keep = np.concatenate([[True], np.diff(times) > 1e-6])  # repeated knots (a joint-free segment)
     times, qs = times[keep], qs[keep]
     if len(times) < 2:
@@ -131,7 +132,7 @@ def phase_spline(qs, t_a: float, duration: float, u) -> PiecewisePolynomial | No
 
 def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction: float,
                           tip_speed: float = math.inf, transit_fraction: float | None = None,
-                          transit_tip_speed: float | None = None) -> JointReference:
+                          transit_tip_speed: float | None = None, a_max=None) -> JointReference:
     """A JointReference through the phases [(qs, tip points), ...] of a move,
     one after the other from ``t_start``, each timed by ``phase_timing``.
 
@@ -139,15 +140,21 @@ def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction
     ``speed_fraction`` of the joint limits and at most ``tip_speed`` (m/s);
     the phases before it (turns in place, lifts, joint-space moves: the finger
     measures nothing there) at ``transit_fraction`` and ``transit_tip_speed``
-    when given, else at the same limits."""
+    when given, else at the same limits. With the joints' acceleration limits
+    ``a_max`` (rad/s^2), a transit phase cruises at its speed share between
+    smooth ramps when that is faster (``core.motion.cruise_timing``); the sweep
+    keeps its minimum-jerk timing either way."""
     traj, t_a = None, float(t_start)
     last = len(phases) - 1
     for k, (qs, tips) in enumerate(phases):
         transit = k < last
         frac = transit_fraction if (transit and transit_fraction is not None) else speed_fraction
         v_tip = transit_tip_speed if (transit and transit_tip_speed is not None) else tip_speed
-        T, u = phase_timing(qs, v_max, frac, tips, v_tip)
-        piece = phase_spline(qs, t_a, T, u)
+        if transit and a_max is not None:
+            T, u, ramp = cruise_timing(qs, v_max, a_max, frac, tips, v_tip)
+        else:
+            (T, u), ramp = phase_timing(qs, v_max, frac, tips, v_tip), None
+        piece = phase_spline(qs, t_a, T, u, ramp)
         t_a += T
         if piece is None:
             continue

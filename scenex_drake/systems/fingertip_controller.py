@@ -332,7 +332,7 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.MOVING, target)
         elif ok:
             new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
-                                            self._transit, self._transit_tip)
+                                            self._transit, self._transit_tip, self.ik.a_max)
             report = ControllerStatus(MotionStatus.MOVING, target)
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
