@@ -91,7 +91,9 @@ def cruise_timing(qs, v_max, a_max, speed_fraction: float = 0.5, tip_points=None
     """(duration s, knots ``u``, ramp s) of the faster of two traversals of ``qs``:
     the minimum-jerk one of :func:`phase_timing` (ramp None) or a cruise at the
     same speed share with smooth ramps (:func:`cruise_position`) whose ramp
-    time keeps every joint under its acceleration limit ``a_max`` (rad/s^2).
+    time keeps every joint's speeding up under its acceleration limit
+    ``a_max`` (rad/s^2). The path's curvature is not bounded (nor is it by
+    minimum jerk): a curved joint path still adds its own acceleration.
 
     Minimum jerk spends 1.875x the time the speed limits need; a cruise spends
     that time plus one ramp, so a long move (a turn of the wrist, a hop across
