@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from scenex_drake.core.motion import phase_timing
+from scenex_drake.errors import ScenexError
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 
 
@@ -141,6 +142,10 @@ def test_a_short_transit_keeps_minimum_jerk_and_no_limits_mean_no_cruise():
     T_jerk, u_jerk = phase_timing(short, v_max, 0.9)
     T, u, ramp = cruise_timing(short, v_max, a_max, 0.9)
     assert ramp is None and T == T_jerk and np.array_equal(u, u_jerk)
-    slow, phases, v3 = _two_phase_reference(transit_fraction=1.0, transit_tip_speed=0.2)
-    same, _, _ = _two_phase_reference(transit_fraction=1.0, transit_tip_speed=0.2, a_max=None)
-    assert same.end_time == slow.end_time
+    # the same 90 degree turn as above in 4 steps: the spline through so few waypoints cannot
+    # follow a cruise (it overshot the speed share by up to 19 %), so it keeps minimum jerk
+    coarse = np.column_stack([np.linspace(0.0, 0.1, 5), np.linspace(0.0, np.pi / 2, 5)])
+    assert cruise_timing(coarse, v_max, a_max, 0.9)[2] is None
+    assert cruise_timing(coarse, v_max, a_max, 0.9, min_segments=4)[2] is not None
+    with pytest.raises(ScenexError, match="acceleration limits"):
+        cruise_timing(coarse, v_max, [8.57, np.nan], 0.9)

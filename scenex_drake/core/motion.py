@@ -10,8 +10,13 @@ import math
 
 import numpy as np
 
+from scenex_drake.errors import ScenexError
+
 #: the paper (Sec. VIII-B): every table point within 780 mm of the arm's base is reachable
 REACH_RADIUS = 0.78
+
+#: fewest segments of a phase that cruises (``cruise_timing``)
+MIN_CRUISE_SEGMENTS = 8
 
 
 def yaw_from_direction(direction_xy, fallback: float = 0.0) -> float:
@@ -63,6 +68,19 @@ def cartesian_waypoints(p0, yaw0: float, p1, yaw1: float, max_step: float = 0.01
     return [(p0 + (k / n) * (p1 - p0), wrap_angle(yaw0 + (k / n) * dyaw)) for k in range(1, n + 1)]
 
 
+def segment_needs(qs, v_max, speed_fraction: float = 0.5, tip_points=None,
+                  tip_speed: float = math.inf) -> np.ndarray:
+    """Seconds each segment of the joint waypoints ``qs`` (m x n) needs at
+    constant speed: its slowest joint at ``speed_fraction * v_max``, or its tip
+    distance at ``tip_speed`` (m/s), whichever is longer; (m - 1,)."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    need = np.max(np.abs(np.diff(qs, axis=0)) / (speed_fraction * np.asarray(v_max, dtype=float)), axis=1)
+    if tip_points is not None and math.isfinite(tip_speed):
+        need = np.maximum(need, np.linalg.norm(np.diff(np.asarray(tip_points, dtype=float), axis=0), axis=1)
+                          / tip_speed)
+    return need
+
+
 def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_speed: float = math.inf,
                  min_duration: float = 0.05) -> tuple[float, np.ndarray]:
     """Duration (s) and knots ``u`` in [0, 1] of a minimum-jerk traversal of
@@ -75,10 +93,7 @@ def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_sp
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     if len(qs) < 2:
         return min_duration, np.zeros(len(qs))
-    need = np.max(np.abs(np.diff(qs, axis=0)) / (speed_fraction * np.asarray(v_max, dtype=float)), axis=1)
-    if tip_points is not None and math.isfinite(tip_speed):
-        need = np.maximum(need, np.linalg.norm(np.diff(np.asarray(tip_points, dtype=float), axis=0), axis=1)
-                          / tip_speed)
+    need = segment_needs(qs, v_max, speed_fraction, tip_points, tip_speed)
     total = float(need.sum())
     if total <= 0:
         return min_duration, np.linspace(0.0, 1.0, len(qs))
@@ -87,28 +102,39 @@ def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_sp
 
 
 def cruise_timing(qs, v_max, a_max, speed_fraction: float = 0.5, tip_points=None,
-                  tip_speed: float = math.inf, min_ramp: float = 0.05) -> tuple[float, np.ndarray, float | None]:
+                  tip_speed: float = math.inf, min_ramp: float = 0.05,
+                  min_segments: int = MIN_CRUISE_SEGMENTS) -> tuple[float, np.ndarray, float | None]:
     """(duration s, knots ``u``, ramp s) of the faster of two traversals of ``qs``:
     the minimum-jerk one of :func:`phase_timing` (ramp None) or a cruise at the
     same speed share with smooth ramps (:func:`cruise_position`) whose ramp
     time keeps every joint's speeding up under its acceleration limit
-    ``a_max`` (rad/s^2). The path's curvature is not bounded (nor is it by
-    minimum jerk): a curved joint path still adds its own acceleration.
+    ``a_max`` (rad/s^2, finite and > 0).
 
     Minimum jerk spends 1.875x the time the speed limits need; a cruise spends
     that time plus one ramp, so a long move (a turn of the wrist, a hop across
-    the table) takes about half as long at the same peak joint speeds.
+    the table) takes about half as long at the same peak joint speeds. The
+    cubic spline through the waypoints follows the cruise only where they are
+    dense enough: phases of fewer than ``min_segments`` segments keep minimum
+    jerk (with 2-4 segments the spline overshot the speed share by up to 19 %).
+    On longer phases the spline still overshoots the ramps' acceleration by up
+    to about 15 %. The path's curvature is not bounded (nor is it by minimum
+    jerk): a curved joint path adds its own acceleration.
     """
+    a_max = np.asarray(a_max, dtype=float)
+    if not (np.all(np.isfinite(a_max)) and np.all(a_max > 0)):
+        raise ScenexError(f"cruise_timing needs finite acceleration limits > 0 rad/s^2, got {a_max.tolist()}")
     T_jerk, u = phase_timing(qs, v_max, speed_fraction, tip_points, tip_speed)
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
-    total = T_jerk / 1.875
-    if len(qs) < 2 or total <= 0:
+    if len(qs) - 1 < min_segments:
+        return T_jerk, u, None
+    need = segment_needs(qs, v_max, speed_fraction, tip_points, tip_speed)
+    total = float(need.sum())
+    moving = need > 0
+    if total <= 0:
         return T_jerk, u, None
     # joint speeds while cruising: segment k is crossed in its share of the time
-    seg = np.diff(u) * total
-    moving = seg > 0
-    rates = np.abs(np.diff(qs, axis=0))[moving] / seg[moving, None]
-    ramp = max(min_ramp, 1.5 * float(np.max(rates / np.asarray(a_max, dtype=float))))
+    rates = np.abs(np.diff(qs, axis=0))[moving] / need[moving, None]
+    ramp = max(min_ramp, 1.5 * float(np.max(rates / a_max)))
     T_cruise = max(total + ramp, 2.0 * ramp)
     if T_cruise >= T_jerk:
         return T_jerk, u, None
