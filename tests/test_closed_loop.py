@@ -152,11 +152,12 @@ def test_closed_loop_wiring():
              "contact_detector", "joint_torque_sensor", "collision_detector")
     got = {k: v for k, v in source.items() if k[0] in touch or k in expected}
     assert got == expected
-    # transit phases cruise by the arm model's acceleration limits unless the scenario asks for minimum jerk
-    assert loop.controller.ik.a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
-    jerk = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=min_jerk"]), None,
-                             strategy="stc", budget=1)
-    assert jerk.controller.ik.a_max is None
+    # transit phases are timed by minimum jerk unless the scenario asks them to cruise by the arm
+    # model's acceleration limits
+    assert loop.controller.ik.a_max is None
+    cruise = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=cruise"]), None,
+                               strategy="stc", budget=1)
+    assert cruise.controller.ik.a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 
 
 def test_closed_loop_diagram_draws_every_system():
