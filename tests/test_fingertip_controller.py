@@ -223,11 +223,12 @@ def test_a_blocked_turn_is_made_lifted_over_the_start_never_lowered_onto_the_tar
 def test_a_lifted_turn_cruises_within_the_arms_acceleration_limits_and_the_sweep_keeps_its_time(scenario):
     ik, q0 = _refusing_ik(scenario, max_turn_z=TIP_Z + 0.05)
     # drake's measured limits (MODEL_FACTS), read from models/iiwa14.sdf
-    assert ik.a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    assert ik.a_limits == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    assert ik.a_max is None  # a controller on this IK times every phase by minimum jerk
     ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)
     assert ok, reason
     slow, fast = (reference_from_phases(q0, 0.0, phases, ik.v_max, 0.5, 0.15, 0.9, 0.3, a_max)
-                  for a_max in (None, ik.a_max))
+                  for a_max in (None, ik.a_limits))
     T_sweep, _ = phase_timing(phases[-1][0], ik.v_max, 0.5, phases[-1][1], 0.15)
     # rise, turn and lower take at least a quarter less time
     assert fast.end_time - T_sweep < 0.75 * (slow.end_time - T_sweep)
@@ -243,8 +244,8 @@ def test_a_lifted_turn_cruises_within_the_arms_acceleration_limits_and_the_sweep
     assert np.all(peak_v[1] <= 1.05 * 0.9 * ik.v_max)
     # the ramps bound the speeding up; neither timing bounds the path's curvature (the rise turns
     # joint 3 at about 2.4x its limit under minimum jerk already): the cruise adds at most a quarter
-    assert np.all(peak_a[1] <= np.maximum(ik.a_max, 1.25 * peak_a[0]))
-    assert peak_a[0][2] > 2.0 * ik.a_max[2]
+    assert np.all(peak_a[1] <= np.maximum(ik.a_limits, 1.25 * peak_a[0]))
+    assert peak_a[0][2] > 2.0 * ik.a_limits[2]
 
 
 def test_the_last_resort_joint_move_is_made_lifted_then_the_finger_slides_in(scenario):
