@@ -154,10 +154,10 @@ def test_closed_loop_wiring():
     assert got == expected
     # transit phases are timed by minimum jerk unless the scenario asks them to cruise by the arm
     # model's acceleration limits
-    assert loop.controller.ik.a_max is None
+    assert loop.controller.transit_a_max is None
     cruise = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=cruise"]), None,
                                strategy="stc", budget=1)
-    assert cruise.controller.ik.a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    assert cruise.controller.transit_a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 
 
 def test_closed_loop_diagram_draws_every_system():

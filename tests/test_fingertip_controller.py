@@ -224,7 +224,7 @@ def test_a_lifted_turn_cruises_within_the_arms_acceleration_limits_and_the_sweep
     ik, q0 = _refusing_ik(scenario, max_turn_z=TIP_Z + 0.05)
     # drake's measured limits (MODEL_FACTS), read from models/iiwa14.sdf
     assert ik.a_limits == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
-    assert ik.a_max is None  # a controller on this IK times every phase by minimum jerk
+    assert FingertipController(ik).transit_a_max is None  # a controller times every phase by minimum jerk by default
     ok, phases, reason = ik.plan_move(q0, P_TO, math.pi / 2, lift_height=0.15)
     assert ok, reason
     slow, fast = (reference_from_phases(q0, 0.0, phases, ik.v_max, 0.5, 0.15, 0.9, 0.3, a_max)

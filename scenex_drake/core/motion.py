@@ -93,10 +93,14 @@ def phase_timing(qs, v_max, speed_fraction: float = 0.5, tip_points=None, tip_sp
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     if len(qs) < 2:
         return min_duration, np.zeros(len(qs))
-    need = segment_needs(qs, v_max, speed_fraction, tip_points, tip_speed)
+    return _jerk_timing(segment_needs(qs, v_max, speed_fraction, tip_points, tip_speed), min_duration)
+
+
+def _jerk_timing(need: np.ndarray, min_duration: float = 0.05) -> tuple[float, np.ndarray]:
+    """``phase_timing`` from the segments' needs (s, at least one segment)."""
     total = float(need.sum())
     if total <= 0:
-        return min_duration, np.linspace(0.0, 1.0, len(qs))
+        return min_duration, np.linspace(0.0, 1.0, len(need) + 1)
     u = np.concatenate([[0.0], np.cumsum(need) / total])
     return max(min_duration, 1.875 * total), u
 
@@ -123,15 +127,15 @@ def cruise_timing(qs, v_max, a_max, speed_fraction: float = 0.5, tip_points=None
     a_max = np.asarray(a_max, dtype=float)
     if not (np.all(np.isfinite(a_max)) and np.all(a_max > 0)):
         raise ScenexError(f"cruise_timing needs finite acceleration limits > 0 rad/s^2, got {a_max.tolist()}")
-    T_jerk, u = phase_timing(qs, v_max, speed_fraction, tip_points, tip_speed)
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     if len(qs) - 1 < min_segments:
-        return T_jerk, u, None
+        return (*phase_timing(qs, v_max, speed_fraction, tip_points, tip_speed), None)
     need = segment_needs(qs, v_max, speed_fraction, tip_points, tip_speed)
+    T_jerk, u = _jerk_timing(need)
     total = float(need.sum())
-    moving = need > 0
     if total <= 0:
         return T_jerk, u, None
+    moving = need > 0
     # joint speeds while cruising: segment k is crossed in its share of the time
     rates = np.abs(np.diff(qs, axis=0))[moving] / need[moving, None]
     ramp = max(min_ramp, 1.5 * float(np.max(rates / a_max)))

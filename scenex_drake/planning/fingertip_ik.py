@@ -131,7 +131,6 @@ class FingertipIk:
         self.v_max = np.array([j.velocity_upper_limits()[0] for j in self.arm_joints])
         a_max = np.array([j.acceleration_upper_limits()[0] for j in self.arm_joints])
         self.a_limits = a_max if np.all(np.isfinite(a_max)) else None  # the model's, rad/s^2 (or None)
-        self.a_max = None  # what times transit phases: a_limits to cruise them (sim.closed_loop), None: min jerk
         self.limit_margin = float(limit_margin)
         self.q_lower_ik = self.q_lower + self.limit_margin
         self.q_upper_ik = self.q_upper - self.limit_margin

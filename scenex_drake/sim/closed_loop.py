@@ -131,13 +131,12 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     # a reflex stop holds while the pad detector can confirm the contact (its frames in a row,
     # plus one for the sampling) and waits a little longer than that for it before it is "blocked"
     retreat_delay = (t.consecutive_frames + 1) / t.sample_rate
-    if e.transit_timing == "cruise":
-        ik.a_max = ik.a_limits  # the controller times transit phases by the IK's a_max
     ctrl = builder.AddSystem(FingertipController(ik, speed_fraction=e.joint_speed_fraction, tip_speed=e.speed,
                                                  block_distance=e.block_distance,
                                                  approach_z=scenario.table.height + e.approach_height,
                                                  retreat_delay=retreat_delay, grace=max(0.05, retreat_delay + 0.02),
-                                                 height_grid=height_grid))
+                                                 height_grid=height_grid,
+                                                 transit_a_max=ik.a_limits if e.transit_timing == "cruise" else None))
     if height_grid is not None:
         builder.Connect(vision.projection.GetOutputPort("object_heights"), ctrl.GetInputPort("object_heights"))
     builder.Connect(planner.GetOutputPort("fingertip_target"), ctrl.GetInputPort("fingertip_target"))

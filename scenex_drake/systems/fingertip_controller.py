@@ -136,7 +136,7 @@ class FingertipController(LeafSystem):
                  tolerance: float = 0.003, tip_speed: float = math.inf, lift_height: float = 0.15,
                  block_distance: float = 0.01, settle_time: float = 0.5, grace: float = 0.05,
                  transit_speed_fraction: float = 0.9, transit_tip_factor: float = 2.0,
-                 approach_z: float | None = None, retreat_delay: float = 0.03, height_grid=None):
+                 approach_z: float | None = None, retreat_delay: float = 0.03, height_grid=None, transit_a_max=None):
         """
         Args:
             ik: the IK problem (plant, fingertip frame, limits).
@@ -145,9 +145,8 @@ class FingertipController(LeafSystem):
                 a target (the haptic measurement) may use.
             tolerance: fingertip distance (m) under which the tip is at its target.
             tip_speed: peak fingertip speed (m/s) of that sweep; inf = joint limits only.
-            transit_speed_fraction: share of the joint velocity limits for the
-                phases before the sweep (turns in place, lifts: nothing is
-                measured there); the turns at a row's end dominated the run time.
+            transit_speed_fraction: share of the joint velocity limits for the phases before the
+                sweep (turns in place, lifts: nothing is measured there; they dominated the run time).
             transit_tip_factor: their peak fingertip speed, in multiples of ``tip_speed``.
             lift_height: how far the finger rises (m) to re-configure the wrist.
             block_distance: fingertip tracking error (m) that counts as blocked; 0 = never.
@@ -158,13 +157,14 @@ class FingertipController(LeafSystem):
             approach_z: world height (m) above every object at which a target
                 marked ``approach`` is crossed to from above; None = slide
                 to it at the sweep height like any other.
-            retreat_delay: seconds a reflex stop holds before backing off, so
-                that the pads, slower to confirm than the joint torques, get to
-                feel what stopped the arm (the frames their detector needs);
-                0 = back off at once.
+            retreat_delay: seconds a reflex stop holds before backing off, so that the pads, slower to
+                confirm than the joint torques, get to feel what stopped the arm (the frames their
+                detector needs); 0 = back off at once.
             height_grid: (fine GridSpec in the table frame, X_WT (4x4)) of the
                 ``object_heights`` input, declared only then; needs
                 ``ik.clearance``.
+            transit_a_max: joint acceleration limits (rad/s^2) by which those phases cruise
+                when faster (``core.motion.cruise_timing``), e.g. ``ik.a_limits``; None = minimum jerk.
         """
         super().__init__()
         if not 0 < speed_fraction <= 1:
@@ -181,17 +181,17 @@ class FingertipController(LeafSystem):
             raise ScenexError(f"ik transit_speed_fraction must be in (0, 1], got {transit_speed_fraction}")
         if not transit_tip_factor >= 1:
             raise ScenexError(f"ik transit_tip_factor must be >= 1, got {transit_tip_factor}")
+        if not 0 <= retreat_delay < grace:
+            raise ScenexError(f"ik retreat_delay must be in [0, grace = {grace}) s, got {retreat_delay}")
         self.set_name("fingertip_controller")
         self.ik = ik
         self._speed, self._tol, self._tip_speed = float(speed_fraction), float(tolerance), float(tip_speed)
         self._lift, self._block, self._settle = float(lift_height), float(block_distance), float(settle_time)
-        self._grace = float(grace)
-        if not 0 <= retreat_delay < grace:
-            raise ScenexError(f"ik retreat_delay must be in [0, grace = {grace}) s, got {retreat_delay}")
-        self._retreat_delay = float(retreat_delay)
+        self._grace, self._retreat_delay = float(grace), float(retreat_delay)
         self._approach_z = None if approach_z is None else float(approach_z)
         self._transit = max(float(transit_speed_fraction), self._speed)
         self._transit_tip = float(transit_tip_factor) * self._tip_speed
+        self.transit_a_max = None if transit_a_max is None else np.asarray(transit_a_max, dtype=float).copy()
         n = self._n = len(ik.arm_joints)
         self._target_in = self.DeclareAbstractInputPort("fingertip_target", abstract_port_model(FingertipTarget()))
         self._state_in = self.DeclareVectorInputPort("iiwa_state", 2 * n)
@@ -332,7 +332,7 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.MOVING, target)
         elif ok:
             new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
-                                            self._transit, self._transit_tip, self.ik.a_max)
+                                            self._transit, self._transit_tip, self.transit_a_max)
             report = ControllerStatus(MotionStatus.MOVING, target)
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)
