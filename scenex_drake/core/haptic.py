@@ -302,6 +302,28 @@ def likelihoods(d, phi: float, config: HapticConfig | None = None):
     return np.exp(lo), np.exp(le)
 
 
+def charged_contact_logodds(log_p_occ, log_p_emp, p_misplaced: float):
+    """Log-odds increment of a contact charged to a cell, allowing for a misplaced charge.
+
+    The detector's likelihoods (:func:`log_likelihoods`) say how sure it is
+    that *something* was touched, not that it lies in the cell the contact is
+    charged to. A contact near a cell's rim may come from an object that only
+    reaches into the cell, not over its centre. With ``eps = p_misplaced``,
+    the probability of such a charge, the empty-cell likelihood becomes the
+    mixture ``P(z | emp) = (1 - eps) P(h | emp) + eps P(h | occ)``, so that
+    ``delta = log P(h | occ) - log P(z | emp)``. That is the detector's own
+    ratio for a faint contact and at most ``log(1 / eps)`` for a hard one.
+    ``eps = 0`` is Eq. 2 with the detector's likelihoods unchanged.
+    """
+    eps = float(p_misplaced)
+    if not 0.0 <= eps < 1.0:
+        raise ScenexError(f"the probability of a misplaced contact must be in [0, 1), got {p_misplaced!r}")
+    lo, le = np.asarray(log_p_occ, dtype=float), np.asarray(log_p_emp, dtype=float)
+    if eps == 0.0:
+        return lo - le
+    return lo - np.logaddexp(np.log1p(-eps) + le, np.log(eps) + lo)
+
+
 def detect(d, phi: float) -> np.ndarray:
     """z_t = contact (True) where d > phi (Sec. IV-B)."""
     return np.asarray(d, dtype=float) > float(phi)

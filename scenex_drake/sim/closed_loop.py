@@ -93,7 +93,8 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     vision = add_vision_in_simulator(builder, station, scenario)
 
     est = builder.AddSystem(GridEstimator(spec_W, scenario.grid.fine_factor, update_period=LOOP_PERIOD,
-                                          projection=vision_params(scenario).projection))
+                                          projection=vision_params(scenario).projection,
+                                          p_misplaced=scenario.touch.p_misplaced))
     builder.Connect(vision.projection.GetOutputPort("vision_grid"), est.GetInputPort("vision_grid"))
     builder.Connect(vision.projection.GetOutputPort("view_evidence"), est.GetInputPort("view_evidence"))
     gp = builder.AddSystem(GpPredictor(spec_W.shape, gp_config(scenario), update_period=LOOP_PERIOD))

@@ -202,6 +202,11 @@ class TouchConfig:
             object pushed along by a phalanx's side: 0.5 N, 2-5 sigma per
             joint and sample). 8 (the default, 40 ms; measured on random
             seeds 0-19 and the demo, README); 1 = per sample only.
+        p_misplaced: probability that a contact is charged to a cell whose
+            centre the touched object does not cover (it only reaches into
+            the cell); caps one contact's evidence at log(1 / p_misplaced)
+            (core.haptic.charged_contact_logodds). 0 = the detector's
+            likelihoods as they are.
         seed: noise seed; None (the default) = derived from the scenario's
             ``random_seed`` (see :func:`derived_seed`).
     """
@@ -212,6 +217,7 @@ class TouchConfig:
     phi_quantile: float = 0.999999
     consecutive_frames: int = 2
     collision_window: int = 8
+    p_misplaced: float = 0.2
     seed: Optional[int] = None
 
 

@@ -322,6 +322,7 @@ def validate(sc) -> None:
     _need(int(tc.consecutive_frames) >= 1,
           f"touch.consecutive_frames must be an integer >= 1, got {tc.consecutive_frames}")
     _need(0 < tc.phi_quantile < 1, f"touch.phi_quantile must be in (0, 1), got {tc.phi_quantile}")
+    _need(0 <= tc.p_misplaced < 1, f"touch.p_misplaced must be in [0, 1), got {tc.p_misplaced}")
     _need(int(tc.collision_window) == tc.collision_window and tc.collision_window >= 1,
           f"touch.collision_window must be an integer >= 1 (torque samples), got {tc.collision_window}")
 

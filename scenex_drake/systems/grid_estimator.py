@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from scenex_drake.core.grid import CoarseFromFine, GridSpec, TwoLevelGrid, expit
+from scenex_drake.core.haptic import charged_contact_logodds
 from scenex_drake.systems.messages import GridBelief, HapticMeasurement, abstract_port_model
 from scenex_drake.vision.projection import ProjectionParams
 from scenex_drake.vision.tracking import TrackingParams, apply_relook, refresh_coarse, relook_cells
@@ -19,7 +20,10 @@ class GridEstimator(LeafSystem):
     The fine grid is initialised once from the vision projection; the coarse
     planning grid is then derived from it (``TwoLevelGrid.coarse_from_fine``).
     Every measurement updates one coarse cell and the block of fine cells it
-    covers, in log space.
+    covers, in log space. A contact's increment allows for a charge to the
+    wrong cell with probability ``p_misplaced``
+    (``core.haptic.charged_contact_logodds``); a no-contact measures the cell
+    the finger swept.
 
     Input ports:
         vision_grid: BasicVector(2 * N_fine + 1): fine-grid log-odds, fine-grid
@@ -45,9 +49,11 @@ class GridEstimator(LeafSystem):
 
     def __init__(self, coarse_spec: GridSpec, factor: int, update_period: float = 0.01,
                  rule: CoarseFromFine = CoarseFromFine(), tracking: TrackingParams = TrackingParams(),
-                 projection: ProjectionParams = ProjectionParams()):
+                 projection: ProjectionParams = ProjectionParams(), p_misplaced: float = 0.0):
         super().__init__()
         self.set_name("grid_estimator")
+        charged_contact_logodds(0.0, 0.0, p_misplaced)  # checks it
+        self._p_misplaced = float(p_misplaced)
         self._grids = TwoLevelGrid(coarse_spec, factor)
         self._rule, self._tracking, self._projection = rule, tracking, projection
         self._nc = coarse_spec.size
@@ -115,7 +121,10 @@ class GridEstimator(LeafSystem):
         g = None
         m: HapticMeasurement = self._meas.Eval(context)
         if m.seq > version:
-            delta = m.log_p_occ - m.log_p_emp
+            if m.contact:
+                delta = float(charged_contact_logodds(m.log_p_occ, m.log_p_emp, self._p_misplaced))
+            else:
+                delta = m.log_p_occ - m.log_p_emp
             if not math.isfinite(delta):
                 delta = 0.0  # both likelihoods underflowed the same way: no evidence either way
             g = self._unpack(x)
