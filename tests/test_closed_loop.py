@@ -98,8 +98,11 @@ def test_the_final_grids_are_vision_plus_every_logged_measurement(run):
     grids = TwoLevelGrid(world_grid_spec(sc), sc.grid.fine_factor)
     grids.coarse.logodds, grids.coarse.observed = saved["vision_coarse_logodds"].copy(), saved["vision_coarse_known"]
     grids.fine.logodds, grids.fine.observed = saved["vision_fine_logodds"].copy(), saved["vision_fine_known"]
+    from scenex_drake.core.haptic import charged_contact_logodds
+
     for r in m["measurements"]:
-        grids.add_cell_logodds(*r["cell"], r["log_p_occ"] - r["log_p_emp"])
+        eps = sc.touch.p_misplaced if r["contact"] else 0.0   # a no-contact measures the swept cell
+        grids.add_cell_logodds(*r["cell"], float(charged_contact_logodds(r["log_p_occ"], r["log_p_emp"], eps)))
     assert sum(not r["contact"] for r in m["measurements"]) >= 8
     np.testing.assert_allclose(saved["final_coarse_logodds"], grids.coarse.logodds, atol=1e-9)
     np.testing.assert_array_equal(saved["final_coarse_known"], grids.coarse.observed)
@@ -158,6 +161,9 @@ def test_closed_loop_wiring():
     cruise = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=cruise"]), None,
                                strategy="stc", budget=1)
     assert cruise.controller.transit_a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    # a contact's charge may be misplaced: the scenario's probability reaches the grid estimator
+    assert loop.grid_estimator.p_misplaced == 0.2
+    assert cruise.grid_estimator.p_misplaced == 0.2
 
 
 def test_closed_loop_diagram_draws_every_system():

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from scenex_drake.core.grid import GridSpec, expit, logit
+from scenex_drake.errors import ScenexError
 from scenex_drake.systems.grid_estimator import GridEstimator
 from scenex_drake.systems.messages import HapticMeasurement
 
@@ -72,3 +73,27 @@ def test_each_measurement_applied_once_to_coarse_cell_and_fine_block(system):
     assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[0, 0] >= 0.998  # capped at L_MAX
     g = est.grids_from_context(ctx)
     assert g.coarse.prob()[1, 2] == pytest.approx(0.36)
+
+
+def test_a_hard_contact_counts_log_one_over_p_misplaced_and_a_no_contact_is_untouched():
+    est = GridEstimator(GridSpec((2, 3), 0.03, (0.1, 0.2)), factor=2, p_misplaced=0.2)
+    ctx = est.CreateDefaultContext()
+    nf = est.fine_spec.size
+    est.GetInputPort("vision_grid").FixValue(ctx, _vision_vector(est, np.zeros(nf), np.zeros(nf)))
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement())
+    _step(est, ctx)
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(1, (0, 0), True, -3.3, -625.0))
+    _step(est, ctx)
+    # odds 1 : 0.2 -> 5/6, in the coarse cell and its fine block
+    assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[0, 0] == pytest.approx(5 / 6)
+    np.testing.assert_allclose(est.GetOutputPort("fine_grid").Eval(ctx).prob[0:2, 0:2], 5 / 6)
+    # a second contact in the same cell: odds 25 -> 25/26
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(2, (0, 0), True, -3.3, -40.0))
+    _step(est, ctx)
+    assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[0, 0] == pytest.approx(25 / 26, rel=1e-9)
+    # a no-contact keeps the detector's ratio: P(z|occ) = 0.1, P(z|emp) = 0.8
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(3, (1, 2), False, np.log(0.1), np.log(0.8)))
+    _step(est, ctx)
+    assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[1, 2] == pytest.approx(0.1 / 0.9)
+    with pytest.raises(ScenexError, match="misplaced contact"):
+        GridEstimator(GridSpec((2, 3), 0.03, (0.1, 0.2)), factor=2, p_misplaced=1.0)

@@ -7,6 +7,7 @@ from scenex_drake.core.grid import GridSpec, OccupancyGrid
 from scenex_drake.core.haptic import (
     HapticConfig,
     NoiseProfile,
+    charged_contact_logodds,
     detect,
     likelihoods,
     log_likelihoods,
@@ -149,3 +150,20 @@ def test_mahalanobis_from_cholesky_one_frame_and_many_match_eq1():
     want = np.sqrt(np.einsum("ij,jk,ik->i", frames - mu, np.linalg.inv(sigma), frames - mu))
     np.testing.assert_allclose(mahalanobis_cholesky(frames, mu, chol), want, rtol=1e-12)
     assert mahalanobis_cholesky(frames[2], mu, chol) == pytest.approx(want[2], rel=1e-12)
+
+
+def test_a_misplaced_charge_caps_a_hard_contact_and_keeps_a_faint_one():
+    # eps = 0: the detector's ratio, Eq. 2 as it was
+    assert charged_contact_logodds(-3.3, -625.0, 0.0) == pytest.approx(621.7)
+    # a hard press: P(z|emp) = 0.8 * e^-625 + 0.2 * e^-3.3, so the increment is log(1 / 0.2)
+    assert charged_contact_logodds(-3.3, -625.0, 0.2) == pytest.approx(np.log(5.0), abs=1e-12)
+    # a faint contact, ratio 0.85: 0.85 - log(0.8 + 0.2 e^0.85) = 0.3556..., less than the ratio
+    assert charged_contact_logodds(-3.35, -4.2, 0.2) == pytest.approx(0.85 - np.log(0.8 + 0.2 * np.exp(0.85)))
+    assert 0 < charged_contact_logodds(-3.35, -4.2, 0.2) < 0.85
+    # vectorised, and a reading for empty stays evidence for empty
+    out = charged_contact_logodds(np.array([-1.0, -1.0]), np.array([-2.0, 0.0]), 0.1)
+    np.testing.assert_allclose(out, [-np.log(0.9 * np.exp(-1.0) + 0.1), -np.log(0.9 * np.exp(1.0) + 0.1)])
+    assert out[1] < 0
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ScenexError, match="misplaced contact"):
+            charged_contact_logodds(0.0, 0.0, bad)

@@ -277,6 +277,8 @@ def test_ig_knobs_come_from_the_scenario_and_default_to_the_planners():
     ("exploration.ig_route_below=0", "exploration.ig_route_below"),
     ("exploration.ig_plan_cost=-1", "exploration.ig_plan_cost"),
     ("exploration.transit_timing=trapezoid", "exploration.transit_timing"),
+    ("touch.p_misplaced=1", "touch.p_misplaced"),
+    ("touch.p_misplaced=-0.1", "touch.p_misplaced"),
 ])
 def test_bad_ig_knob_names_its_field(override, field):
     with pytest.raises(ScenexError, match=field.replace(".", r"\.")):

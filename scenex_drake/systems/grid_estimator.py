@@ -75,6 +75,11 @@ class GridEstimator(LeafSystem):
             prerequisites_of_calc={self.discrete_state_ticket(self._relook)})
 
     @property
+    def p_misplaced(self) -> float:
+        """Probability that a contact is charged to a cell the object does not cover the centre of."""
+        return self._p_misplaced
+
+    @property
     def coarse_spec(self) -> GridSpec:
         return self._grids.coarse.spec
 
