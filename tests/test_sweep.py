@@ -119,7 +119,10 @@ def test_sweep_writes_results_csv_table_plots_and_records_failures(tmp_path):
     assert stc["final_og_auc"]["mean"] == pytest.approx(0.65) and stc["final_og_auc"]["std"] == pytest.approx(0.05)
     assert res["summary"]["u3"]["final_og_auc"]["mean"] == pytest.approx(0.75)
     assert stc["measurements"]["mean"] == pytest.approx(3.0) and stc["max_displacement_m"]["mean"] == 0.003
-    assert stc["final_og_auc_now"] == {"mean": None, "std": None}
+    assert stc["final_og_auc_now"] == {"mean": None, "std": None, "min": None, "max": None}
+    # gains over vision's 0.5: seed 0 +0.1, seed 2 +0.2; the extremes are kept with the means
+    assert stc["gain"]["min"] == pytest.approx(0.1) and stc["gain"]["max"] == pytest.approx(0.2)
+    assert stc["final_og_auc"]["min"] == pytest.approx(0.6) and stc["max_displacement_m"]["max"] == 0.003
     # the share of vision's error (1 - 0.5) left: seed 0 (1 - 0.6) / 0.5 = 0.8, seed 2 (1 - 0.7) / 0.5 = 0.6
     left = [r["error_left"] for r in runs if r["strategy"] == "stc"]
     assert left[1] is None and left[0] == pytest.approx(0.8) and left[2] == pytest.approx(0.6)
@@ -131,6 +134,8 @@ def test_sweep_writes_results_csv_table_plots_and_records_failures(tmp_path):
     assert len(rows) == 6 and rows[0]["final_og_auc"] == "0.6" and rows[2]["status"] == "failed"
     table = (tmp_path / "summary.md").read_text()
     assert "| stc | 2 | 1 | 0.500 ± 0.000 | 0.650 ± 0.050 |" in table and "seed 1 stc: random_objects" in table
+    assert ("- stc: below vision on 0 of 2 runs; smallest gain +0.1000 (seed 0); largest push 3.0 mm (seed 2)."
+            in table.splitlines())
     per_seed = (tmp_path / "per_seed.md").read_text().splitlines()
     # seed 0: vision 0.5; stc 0.6 (2 measurements, push 3 mm), u3 0.7; seed 1 failed for both
     assert per_seed[2] == "| 0 | 0.500 | – | 0.600 | 0.700 | – | 2 | 3.0 | 0.700 | 0.700 | – | 2 | 3.0 |"
@@ -502,3 +507,18 @@ def test_a_failed_ray_task_ends_the_loop_with_one_line():
 
     with pytest.raises(ScenexError, match="a Ray task failed"):
         list(run_unordered(parse_seeds, ["0-1", "bad"], workers=1, backend="ray"))
+
+
+def test_extremes_line_names_the_runs_below_vision_and_the_largest_push():
+    from scenex_drake.sim.sweep_report import extremes_line, with_derived
+
+    def rec(seed, vision, final, push, status="ok"):
+        return with_derived({"seed": seed, "strategy": "stc", "status": status, "vision_og_auc": vision,
+                             "final_og_auc": final, "max_displacement_m": push})
+
+    runs = [rec(0, 0.97, 0.969, 0.004), rec(1, 0.93, 0.96, 0.0108), rec(2, 0.98, 0.972, 0.002),
+            rec(3, 0.9, 0.5, 0.5, status="failed")]
+    assert runs[0]["gain"] == pytest.approx(-0.001)
+    assert extremes_line(runs, "stc") == ("- stc: below vision on 2 of 3 runs (seeds 0, 2); smallest gain -0.0080 "
+                                         "(seed 2); largest push 10.8 mm (seed 1).")
+    assert extremes_line(runs, "u3") == "- u3: no finished run."

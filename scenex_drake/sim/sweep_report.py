@@ -3,9 +3,12 @@
 * ``results.json``: ``{"runs": [...], "summary": {STRATEGY: {n_ok, n_failed,
   KEY: {mean, std}}}, "config": {...}}``, one run per (seed, strategy) with
   the keys of :data:`RUN_KEYS` (null when absent) and :data:`DERIVED_KEYS`
-  (``error_left``: the share of vision's remaining error left at the end);
+  (``error_left``: the share of vision's remaining error left at the end;
+  ``gain``: the final grid AUC minus vision's); each summary number also has
+  its ``min`` and ``max`` over the ok runs;
 * ``runs.csv``: the same runs, one row each;
-* ``summary.md``: mean +- std per strategy;
+* ``summary.md``: mean +- std per strategy, and per strategy the runs that
+  end below vision, the smallest gain and the largest push, with their seeds;
 * ``per_seed.md``: the strategies side by side per seed, and the seeds each wins;
 * ``final_auc.png``: final planning-grid and GP AUC of every run, per strategy;
 * ``auc_vs_measurements.png``: AUC against measurements, mean +- std over the
@@ -28,8 +31,9 @@ RUN_KEYS = ("vision_og_auc", "vision_known_fraction", "final_og_auc", "final_gp_
             "vision_og_auc_cover", "final_og_auc_cover", "measurements", "contacts", "blocked",
             "max_displacement_m", "sim_time_s", "wall_time_s", "real_time_factor")
 #: derived from a record's numbers when the report is written (so resumed runs get them too):
-#: the share of vision's remaining error (1 - AUC) that is left at the end, by centre and cover truth
-DERIVED_KEYS = ("error_left", "error_left_cover")
+#: the share of vision's remaining error (1 - AUC) that is left at the end, by centre and cover truth;
+#: the final grid AUC minus vision's
+DERIVED_KEYS = ("error_left", "error_left_cover", "gain")
 RECORD_KEYS = ("seed", "strategy", "status", "error") + RUN_KEYS + DERIVED_KEYS
 #: columns of summary.md: key, header, format
 TABLE = (("vision_og_auc", "vision AUC", "{:.3f}"), ("final_og_auc", "final grid AUC", "{:.3f}"),
@@ -55,12 +59,19 @@ def error_left(vision_auc, final_auc):
 def with_derived(record: dict) -> dict:
     """``record`` with the DERIVED_KEYS computed from its AUCs."""
     return {**record, "error_left": error_left(record.get("vision_og_auc"), record.get("final_og_auc")),
-            "error_left_cover": error_left(record.get("vision_og_auc_cover"), record.get("final_og_auc_cover"))}
+            "error_left_cover": error_left(record.get("vision_og_auc_cover"), record.get("final_og_auc_cover")),
+            "gain": gain(record.get("vision_og_auc"), record.get("final_og_auc"))}
+
+
+def gain(vision_auc, final_auc):
+    """``final - vision``: what touch added to the grid AUC; None if either is missing."""
+    v, f = _number(vision_auc), _number(final_auc)
+    return None if v is None or f is None else f - v
 
 
 def summarize(records: list[dict], strategies) -> dict:
-    """Per strategy: n_ok, n_failed and {mean, std} (None without values) of each RUN_KEYS and DERIVED_KEYS
-    number over ok runs."""
+    """Per strategy: n_ok, n_failed and {mean, std, min, max} (None without values) of each RUN_KEYS and
+    DERIVED_KEYS number over ok runs."""
     out = {}
     for strategy in strategies:
         mine = [r for r in records if r["strategy"] == strategy]
@@ -68,8 +79,8 @@ def summarize(records: list[dict], strategies) -> dict:
         s = {"n_ok": len(ok), "n_failed": len(mine) - len(ok)}
         for key in RUN_KEYS + DERIVED_KEYS:
             vals = [x for x in (_number(r.get(key)) for r in ok) if x is not None]
-            s[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))} if vals else \
-                {"mean": None, "std": None}
+            s[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "min": float(np.min(vals)),
+                      "max": float(np.max(vals))} if vals else {"mean": None, "std": None, "min": None, "max": None}
         out[strategy] = s
     return out
 
@@ -144,10 +155,30 @@ def markdown_table(results: dict) -> str:
             scale = 1e3 if key == "max_displacement_m" else 1.0
             cells.append("n/a" if m is None else f"{fmt.format(m * scale)} ± {fmt.format(sd * scale)}")
         lines.append(f"| {strategy} | {s['n_ok']} | {s['n_failed']} | " + " | ".join(cells) + " |")
+    lines += ["", "Per run:", ""] + [extremes_line(results["runs"], strategy) for strategy in results["summary"]]
     failed = [r for r in results["runs"] if r["status"] != "ok"]
     if failed:
         lines += ["", "Failed runs:", ""] + [f"- seed {r['seed']} {r['strategy']}: {r['error']}" for r in failed]
     return "\n".join(lines) + "\n"
+
+
+def extremes_line(records: list[dict], strategy: str) -> str:
+    """One line on ``strategy``'s ok runs: those ending below vision, the smallest gain and the largest
+    push, with their seeds (the per-run bars of a touch acceptance, which means hide)."""
+    ok = [r for r in records if r["strategy"] == strategy and r["status"] == "ok"]
+    gains = [(g, r["seed"]) for r in ok if (g := _number(r.get("gain"))) is not None]
+    pushes = [(p, r["seed"]) for r in ok if (p := _number(r.get("max_displacement_m"))) is not None]
+    parts = [f"- {strategy}:"]
+    if gains:
+        below = sorted(s for g, s in gains if g < 0)
+        g, s = min(gains)
+        parts.append(f"below vision on {len(below)} of {len(gains)} runs"
+                     + (f" (seeds {', '.join(str(x) for x in below)})" if below else "")
+                     + f"; smallest gain {g:+.4f} (seed {s});")
+    if pushes:
+        p, s = max(pushes)
+        parts.append(f"largest push {p * 1e3:.1f} mm (seed {s}).")
+    return " ".join(parts) if len(parts) > 1 else f"- {strategy}: no finished run."
 
 
 #: columns of per_seed.md, one group per strategy: key, header, format, scale
