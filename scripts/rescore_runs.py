@@ -15,7 +15,6 @@ Example:
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
@@ -33,8 +32,7 @@ def main(argv=None) -> int:
     from scenex_drake.core.grid import expit
     from scenex_drake.core.metrics import auc
     from scenex_drake.errors import ScenexError
-    from scenex_drake.sim.scenario import load_scenario
-    from scenex_drake.sim.vision import object_cover, object_footprints
+    from scenex_drake.sim.vision import run_folder_truths
 
     print(f"{'run':<28} {'vision':>8} {'final':>8} {'gain':>7} | {'vision':>8} {'final':>8} {'gain':>7}")
     print(f"{'':<28} {'centre truth':^25} | {'cover truth':^25}")
@@ -43,20 +41,11 @@ def main(argv=None) -> int:
         if not npz.is_file():
             print(f"{folder.name:<28} no grids.npz (unfinished run?)", file=sys.stderr)
             continue
-        overrides = list(args.set)
-        m = re.match(r"seed_(\d+)_", folder.name)
-        if m:
-            overrides.append(f"random_objects.seed={int(m.group(1))}")
         try:
-            sc = load_scenario(args.scenario, overrides=overrides)
+            _, centre, cover = run_folder_truths(args.scenario, folder, args.set)
         except ScenexError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        spec = sc.grid.coarse_spec()
-        centre = np.zeros(spec.shape, bool)
-        for mask in object_footprints(sc, spec).values():
-            centre |= mask
-        cover = object_cover(sc, spec)
         d = np.load(npz)
         row = []
         for truth in (centre, cover):

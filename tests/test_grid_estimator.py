@@ -97,3 +97,19 @@ def test_a_hard_contact_counts_log_one_over_p_misplaced_and_a_no_contact_is_unto
     assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[1, 2] == pytest.approx(0.1 / 0.9)
     with pytest.raises(ScenexError, match="misplaced contact"):
         GridEstimator(GridSpec((2, 3), 0.03, (0.1, 0.2)), factor=2, p_misplaced=1.0)
+
+
+def test_an_underflowed_likelihood_is_the_strongest_evidence_not_none(system):
+    est = system                                      # p_misplaced 0: the detector's ratio as it is
+    ctx = est.CreateDefaultContext()
+    nf = est.fine_spec.size
+    est.GetInputPort("vision_grid").FixValue(ctx, _vision_vector(est, np.zeros(nf), np.zeros(nf)))
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement())
+    _step(est, ctx)
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(1, (0, 0), True, -3.3, -np.inf))
+    _step(est, ctx)
+    assert est.GetOutputPort("coarse_grid").Eval(ctx).prob[0, 0] == pytest.approx(expit(6.9), abs=1e-4)
+    est.GetInputPort("measurement").FixValue(ctx, HapticMeasurement(2, (1, 1), False, -np.inf, -np.inf))
+    _step(est, ctx)
+    coarse = est.GetOutputPort("coarse_grid").Eval(ctx)
+    assert coarse.prob[1, 1] == 0.5 and coarse.known[1, 1]   # both underflowed: measured, no evidence

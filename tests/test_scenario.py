@@ -279,6 +279,7 @@ def test_ig_knobs_come_from_the_scenario_and_default_to_the_planners():
     ("exploration.transit_timing=trapezoid", "exploration.transit_timing"),
     ("touch.p_misplaced=1", "touch.p_misplaced"),
     ("touch.p_misplaced=-0.1", "touch.p_misplaced"),
+    ("touch.p_misplaced=.nan", "touch.p_misplaced"),
 ])
 def test_bad_ig_knob_names_its_field(override, field):
     with pytest.raises(ScenexError, match=field.replace(".", r"\.")):

@@ -159,6 +159,19 @@ def test_auc_curves_carry_a_finished_run_forward():
     assert std[4] == pytest.approx(0.0)
 
 
+def test_the_digest_follows_the_resolved_scenario_not_the_seed():
+    import dataclasses
+
+    text = SCENE.read_text()
+    spec = _spec("unused")
+    a, b = load_task_scenario(text, 0, ()), load_task_scenario(text, 7, ())
+    assert sweep.sweep_digest(spec, text, a) == sweep.sweep_digest(spec, text, b)   # the seed is the run's own
+    # the same YAML under another package default (here: the misplaced-charge probability) is another sweep
+    other = dataclasses.replace(a, touch=dataclasses.replace(a.touch, p_misplaced=0.0))
+    assert sweep.sweep_digest(spec, text, other) != sweep.sweep_digest(spec, text, a)
+    assert sweep.sweep_digest(spec, text, a) != sweep.sweep_digest(spec, text)
+
+
 def test_resume_keeps_finished_runs_and_reruns_failed_ones(tmp_path):
     run_sweep(_spec(tmp_path), task_fn=fake_task, progress=False)
     # every task would fail now: only seed 1 (failed before) is run again

@@ -311,9 +311,12 @@ def charged_contact_logodds(log_p_occ, log_p_emp, p_misplaced: float):
     reaches into the cell, not over its centre. With ``eps = p_misplaced``,
     the probability of such a charge, the empty-cell likelihood becomes the
     mixture ``P(z | emp) = (1 - eps) P(h | emp) + eps P(h | occ)``, so that
-    ``delta = log P(h | occ) - log P(z | emp)``. That is the detector's own
-    ratio for a faint contact and at most ``log(1 / eps)`` for a hard one.
-    ``eps = 0`` is Eq. 2 with the detector's likelihoods unchanged.
+    ``delta = log P(h | occ) - log P(z | emp)``: about ``(1 - eps)`` times
+    the detector's ratio for a faint contact, and at most ``log(1 / eps)``
+    for a hard one. ``eps = 0`` is Eq. 2 with the detector's likelihoods
+    unchanged. The mixture treats the cell's prior as it is: a contact in a
+    cell that several camera views saw empty (log-odds -6.9) leaves it empty
+    (-5.3), read as a charge that belongs to a neighbour.
     """
     eps = float(p_misplaced)
     if not 0.0 <= eps < 1.0:

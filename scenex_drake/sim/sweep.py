@@ -13,6 +13,7 @@ plots (:mod:`scenex_drake.sim.sweep_report`) as runs come in.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -192,10 +193,20 @@ def run_task(task: SweepTask) -> dict:
 
 
 # ------------------------------------------------------------------ the sweep
-def sweep_digest(spec: SweepSpec, scenario_text: str) -> str:
-    """Hash of what determines a run's numbers (not the seeds, strategies or backend)."""
+def sweep_digest(spec: SweepSpec, scenario_text: str, scenario=None) -> str:
+    """Hash of what determines a run's numbers (not the seeds, strategies or backend).
+
+    With ``scenario`` (the validated Scenario of one run), every resolved field
+    but the random seed is hashed too: a default that changed between two
+    versions of the package (a sensor model's parameter, say) changes the digest
+    although the YAML text did not, so ``--resume`` never mixes the two."""
     key = {"scenario_sha1": hashlib.sha1(scenario_text.encode()).hexdigest(), "budget": spec.budget,
            "overrides": list(spec.overrides), "max_sim_time": spec.max_sim_time}
+    if scenario is not None:
+        resolved = dataclasses.asdict(scenario)
+        if isinstance(resolved.get("random_objects"), dict):
+            resolved["random_objects"].pop("seed", None)
+        key["resolved"] = json.dumps(resolved, sort_keys=True, default=str)
     return hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -250,7 +261,7 @@ def run_sweep(spec: SweepSpec, task_fn=run_task, progress: bool = True) -> dict:
         raise ScenexError(f"--budget must be >= 0 measurements, got {spec.budget}")
     scenario = load_task_scenario(text, spec.seeds[0], spec.overrides, str(path))  # bad input fails here, once
     out = make_out_dir(spec.out)
-    digest = sweep_digest(spec, text)
+    digest = sweep_digest(spec, text, scenario)
     config = {"scenario": str(path.resolve()), "scenario_name": scenario.name, "config_digest": digest,
               "seeds": list(spec.seeds), "strategies": list(spec.strategies), "budget": spec.budget,
               "overrides": list(spec.overrides), "max_sim_time": spec.max_sim_time, "record": spec.record,

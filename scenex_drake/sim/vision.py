@@ -329,6 +329,29 @@ def object_cover(scenario, spec, objects=None, samples: int = 10) -> np.ndarray:
     return out
 
 
+def run_folder_truths(scenario_path, folder, overrides=()):
+    """(scenario, centre truth, cover truth) of a finished run's folder, for scoring it again.
+
+    A sweep's folder (``seed_SSSS_STRATEGY``) gives its seed from its name; ``overrides``
+    are the ``--set`` items the run was made with. Both truths are bool masks of the
+    planning grid (:func:`object_footprints` by cell centre, :func:`object_cover`)."""
+    import re
+    from pathlib import Path
+
+    from scenex_drake.sim.scenario import load_scenario
+
+    overrides = list(overrides)
+    m = re.match(r"seed_(\d+)_", Path(folder).name)
+    if m:
+        overrides.append(f"random_objects.seed={int(m.group(1))}")
+    sc = load_scenario(scenario_path, overrides=overrides)
+    spec = sc.grid.coarse_spec()
+    centre = np.zeros(spec.shape, bool)
+    for mask in object_footprints(sc, spec).values():
+        centre |= mask
+    return sc, centre, object_cover(sc, spec)
+
+
 def fixated_objects(run: VisionRun, scenario) -> list:
     """Per view, the visible object nearest (in x, y) to the fixation point (or None)."""
     visible = [o for o in run.station.object_configs if o.visible]

@@ -130,8 +130,10 @@ class GridEstimator(LeafSystem):
                 delta = float(charged_contact_logodds(m.log_p_occ, m.log_p_emp, self._p_misplaced))
             else:
                 delta = m.log_p_occ - m.log_p_emp
-            if not math.isfinite(delta):
+            if math.isnan(delta):
                 delta = 0.0  # both likelihoods underflowed the same way: no evidence either way
+            # one likelihood underflowed to 0 (a press of d ~ 1e308): as strong as the clamp allows
+            delta = min(max(delta, -self._grids.coarse.l_max), self._grids.coarse.l_max)
             g = self._unpack(x)
             g.add_cell_logodds(int(m.cell[0]), int(m.cell[1]), delta)
             version = float(m.seq)
