@@ -163,7 +163,11 @@ def test_closed_loop_wiring():
     assert cruise.controller.transit_a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
     # a contact's charge may be misplaced: the scenario's probability reaches the grid estimator
     assert loop.grid_estimator.p_misplaced == 0.2
-    assert cruise.grid_estimator.p_misplaced == 0.2
+    # the gentle pass beside believed objects is off unless the scenario sets it
+    assert loop.planner.speed_near_objects == 1.0
+    gentle = build_closed_loop(load_scenario(SCENE, overrides=["exploration.speed_near_objects=0.5"]), None,
+                               strategy="stc", budget=1)
+    assert gentle.planner.speed_near_objects == 0.5
 
 
 def test_closed_loop_diagram_draws_every_system():

@@ -512,3 +512,31 @@ def test_a_torque_stop_backs_off_away_from_where_the_torques_placed_it(ik, n_WC,
     assert back.value(t + 0.02) == pytest.approx(q, abs=1e-9)  # it holds first
     p_end = ik.fingertip_pose(back.value(back.end_time)).translation()
     assert p_end - p_stop == pytest.approx([0.0, dy, 0.0], abs=1e-3)
+
+
+def test_a_gentle_target_is_swept_into_at_its_share_of_the_tip_speed(scenario):
+    ends = {}
+    for scale in (1.0, 0.5):
+        diagram, station, ctrl = _station_with_controller(scenario)   # tip_speed 0.2 m/s
+        sim = Simulator(diagram)
+        root = sim.get_mutable_context()
+        diagram.GetInputPort("head_position").FixValue(root, scenario.head.pan_tilt(scenario.head.fixations[0]))
+        tip = station.plant.GetFrameByName(M.FINGERTIP_FRAME, station.hand)
+        p0 = tip.CalcPoseInWorld(station.plant.GetMyContextFromRoot(root)).translation()
+        # 6 cm straight ahead of the pads (+x at q0), at the start's height: one sweep, no turn
+        target = FingertipTarget((float(p0[0] + 0.06), float(p0[1]), float(p0[2])), 0.0, speed_scale=scale)
+        diagram.GetInputPort("fingertip_target").FixValue(root, target)
+        sim.Initialize()
+        sim.AdvanceTo(0.02)
+        ctx = ctrl.GetMyContextFromRoot(root)
+        assert _is(ctrl, ctx, MotionStatus.MOVING)
+        ref = ctrl.reference(ctx)
+        ts = np.linspace(ref.t_start, ref.end_time, 801)
+        qs = [ref.sample(t)[0] for t in ts]
+        speeds = np.linalg.norm(np.diff([ctrl.ik.fingertip_pose(q).translation() for q in qs], axis=0), axis=1)
+        ends[scale] = (ref.end_time - ref.t_start, float(speeds.max() / (ts[1] - ts[0])))
+    # minimum jerk peaks at 1.875x its mean: 6 cm at a 0.2 m/s peak takes 0.5625 s, at 0.1 m/s twice that
+    # (the reference also holds ~50 ms before the sweep either way)
+    assert ends[0.5][0] - ends[1.0][0] == pytest.approx(0.5625, rel=0.03)
+    assert 0.5625 < ends[1.0][0] < 0.5625 + 0.08
+    assert ends[1.0][1] == pytest.approx(0.2, rel=0.05) and ends[0.5][1] == pytest.approx(0.1, rel=0.05)

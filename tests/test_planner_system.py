@@ -4,6 +4,7 @@ from ticks import Ticker
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.planners import PlannerConfig, make_planner
+from scenex_drake.errors import ScenexError
 from scenex_drake.systems.messages import (
     ControllerStatus,
     GpPrediction,
@@ -420,3 +421,32 @@ def test_an_arm_no_plan_can_move_ends_the_exploration_instead_of_giving_up_every
     rig3.reason = lambda target: "IK found no solution (SNOPT: kInfeasibleConstraints)"
     rig3.tick(80)
     assert rig3.out("status").n_unreachable > 3
+
+
+def test_a_cell_beside_a_believed_object_is_swept_into_gently():
+    from scenex_drake.systems.planner import beside_believed_object
+
+    prob, known = np.full(SPEC.shape, 0.5), np.zeros(SPEC.shape, bool)
+    prob[2, 3], known[2, 3] = 0.95, True            # vision saw an object in the far corner
+    prob[0, 3] = 0.95                               # believed occupied but unknown: not an object yet
+    assert beside_believed_object(prob, known, (1, 2)) and beside_believed_object(prob, known, (2, 2))
+    assert not beside_believed_object(prob, known, (2, 3))    # the cell itself is not its own neighbour
+    assert not beside_believed_object(prob, known, (0, 1)) and not beside_believed_object(prob, known, (0, 2))
+    with pytest.raises(ScenexError, match="speed_near_objects"):
+        Rig(speed_near_objects=0.0)
+    rig = Rig(speed_near_objects=0.4)
+    rig.planner.GetInputPort("coarse_grid").FixValue(rig.ctx, GridBelief(prob, known, 0, 0))
+    seen = {}
+    for _ in range(120):
+        rig.tick(1)
+        t = rig.out("fingertip_target")
+        r, c = (int(v) for v in np.floor((np.asarray(t.p_WF[:2]) - SPEC.origin) / SPEC.resolution)[::-1])
+        seen[(r, c)] = t.speed_scale
+    near = {(1, 2), (1, 3), (2, 2)}
+    assert near <= set(seen) and len(seen) >= 8
+    assert all(s == (0.4 if cell in near else 1.0) for cell, s in seen.items()), seen
+    # off (the default): every sweep at the full speed
+    plain = Rig()
+    plain.planner.GetInputPort("coarse_grid").FixValue(plain.ctx, GridBelief(prob, known, 0, 0))
+    plain.tick(40)
+    assert plain.out("fingertip_target").speed_scale == 1.0

@@ -280,6 +280,8 @@ def test_ig_knobs_come_from_the_scenario_and_default_to_the_planners():
     ("touch.p_misplaced=1", "touch.p_misplaced"),
     ("touch.p_misplaced=-0.1", "touch.p_misplaced"),
     ("touch.p_misplaced=.nan", "touch.p_misplaced"),
+    ("exploration.speed_near_objects=0", "exploration.speed_near_objects"),
+    ("exploration.speed_near_objects=1.5", "exploration.speed_near_objects"),
 ])
 def test_bad_ig_knob_names_its_field(override, field):
     with pytest.raises(ScenexError, match=field.replace(".", r"\.")):

@@ -114,7 +114,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
         spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
         fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed,
         relook_every=scenario.head.relook_every, relook_after_contact=scenario.head.relook_after_contact,
-        relook_z=scenario.table.height + RELOOK_HEIGHT))
+        relook_z=scenario.table.height + RELOOK_HEIGHT, speed_near_objects=e.speed_near_objects))
     builder.Connect(est.GetOutputPort("coarse_grid"), planner.GetInputPort("coarse_grid"))
     builder.Connect(gp.GetOutputPort("prediction"), planner.GetInputPort("gp_prediction"))
     builder.Connect(planner.GetOutputPort("measurement"), est.GetInputPort("measurement"))

@@ -246,6 +246,10 @@ class ExplorationConfig:
             finger down, pads facing +-x and +-y): all four reachable from 0.46 to
             0.78 m, some at 0.38-0.42, none at 0.34.
         speed: peak fingertip speed along the path (m/s).
+        speed_near_objects: the sweep into a cell beside one the grid
+            believes occupied (P > 0.5) goes at this fraction of ``speed``, in
+            (0, 1]: a gentler pass where an object is likely met, which pushes
+            a light object less before the reflex stops the arm. 1 = off.
         joint_speed_fraction: fraction of the joint velocity limits the arm may use
             (turns of the hand at a path corner are bounded by it), in (0, 1].
         transit_timing: how the phases before a sweep (turns, lifts, hops) are
@@ -298,6 +302,7 @@ class ExplorationConfig:
     reach_radius: float = 0.78
     reach_inner_radius: float = 0.45
     speed: float = 0.15
+    speed_near_objects: float = 1.0
     joint_speed_fraction: float = 0.5
     transit_timing: str = "min_jerk"
     block_distance: float = 0.01

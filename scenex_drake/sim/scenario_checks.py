@@ -355,6 +355,9 @@ def validate(sc) -> None:
           f"got {e.approach_height}")
     _need(0 < e.joint_speed_fraction <= 1,
           f"exploration.joint_speed_fraction must be in (0, 1], got {e.joint_speed_fraction}")
+    _need(0 < e.speed_near_objects <= 1,
+          f"exploration.speed_near_objects must be in (0, 1] (a fraction of exploration.speed), "
+          f"got {e.speed_near_objects}")
     _need(e.transit_timing in ("cruise", "min_jerk"),
           f"exploration.transit_timing must be 'cruise' or 'min_jerk', got {e.transit_timing!r}")
     _need(e.budget >= 0, f"exploration.budget must be >= 0 measurements, got {e.budget}")

@@ -144,7 +144,8 @@ class FingertipController(LeafSystem):
             speed_fraction: share of each joint's velocity limit the sweep into
                 a target (the haptic measurement) may use.
             tolerance: fingertip distance (m) under which the tip is at its target.
-            tip_speed: peak fingertip speed (m/s) of that sweep; inf = joint limits only.
+            tip_speed: peak fingertip speed (m/s) of that sweep, times the target's ``speed_scale``;
+                inf = joint limits only.
             transit_speed_fraction: share of the joint velocity limits for the phases before the
                 sweep (turns in place, lifts: nothing is measured there; they dominated the run time).
             transit_tip_factor: their peak fingertip speed, in multiples of ``tip_speed``.
@@ -157,9 +158,8 @@ class FingertipController(LeafSystem):
             approach_z: world height (m) above every object at which a target
                 marked ``approach`` is crossed to from above; None = slide
                 to it at the sweep height like any other.
-            retreat_delay: seconds a reflex stop holds before backing off, so that the pads, slower to
-                confirm than the joint torques, get to feel what stopped the arm (the frames their
-                detector needs); 0 = back off at once.
+            retreat_delay: seconds a reflex stop holds before backing off, so that the pads (slower to confirm
+                than the joint torques) get the frames they need to feel it; 0 = back off at once.
             height_grid: (fine GridSpec in the table frame, X_WT (4x4)) of the
                 ``object_heights`` input, declared only then; needs
                 ``ik.clearance``.
@@ -331,8 +331,8 @@ class FingertipController(LeafSystem):
             new_ref = JointReference.hold(q_now, t)
             report = ControllerStatus(MotionStatus.MOVING, target)
         elif ok:
-            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed,
-                                            self._transit, self._transit_tip, self.transit_a_max)
+            new_ref = reference_from_phases(q_now, t, phases, self.ik.v_max, self._speed, self._tip_speed
+                                            * target.speed_scale, self._transit, self._transit_tip, self.transit_a_max)
             report = ControllerStatus(MotionStatus.MOVING, target)
         else:  # hold still where we are; the planner moves on
             new_ref = JointReference.hold(q_now, t)

@@ -157,11 +157,15 @@ class FingertipTarget:
         yaw: direction of travel about world +z (rad); the pads face it.
         approach: the target is a cell to place the finger in, not to measure
             (the arm's first cell): reach it from above, clear of the objects.
+        speed_scale: the sweep into it at this fraction of the controller's
+            tip speed, in (0, 1] (a gentler pass beside a believed object);
+            not part of the target's identity (``same_as``).
     """
 
     p_WF: tuple = (math.nan, math.nan, math.nan)
     yaw: float = 0.0
     approach: bool = False
+    speed_scale: float = 1.0
 
     def is_set(self) -> bool:
         return all(math.isfinite(v) for v in self.p_WF)

@@ -12,6 +12,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.grid import GridSpec
 from scenex_drake.core.session import ExplorationSession
+from scenex_drake.errors import ScenexError
 from scenex_drake.systems.messages import (
     ControllerStatus,
     FingertipTarget,
@@ -37,6 +38,15 @@ SIDEWAYS = 0.5
 STUCK_REPEATS = 3
 
 log = logging.getLogger("scenex_drake.exploration")
+
+
+def beside_believed_object(prob: np.ndarray, known: np.ndarray, cell) -> bool:
+    """Is a known cell believed occupied (P > 0.5) among the 8 neighbours of ``cell`` (row, col)?"""
+    r, c = int(cell[0]), int(cell[1])
+    rows, cols = slice(max(r - 1, 0), r + 2), slice(max(c - 1, 0), c + 2)
+    near = np.asarray(known, bool)[rows, cols] & (np.asarray(prob, float)[rows, cols] > 0.5)
+    near[r - rows.start, c - cols.start] = False
+    return bool(near.any())
 
 
 def reachable_cells(spec: GridSpec, p_WB_xy, reach_radius: float, min_radius: float = 0.0) -> np.ndarray:
@@ -70,6 +80,7 @@ class _State:
     held: bool = False            # the target was held back for a re-look mid-path
     progress_at: float = 0.0      # simulated time of the last measurement (or of the first target)
     no_plan_repeats: tuple = ("", 0)  # the last no-plan-to-its-own-cell reason, and how often in a row
+    gentle: bool = False          # the target cell is beside a believed object: sweep into it gently
 
     def __deepcopy__(self, memo):
         # never changed in place (``_update`` copies the session before changing it and
@@ -123,9 +134,14 @@ class ExplorationPlanner(LeafSystem):
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
                  budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
                  contact_timeout: float = 1.0, relook_every: int = 0, relook_after_contact: bool = False,
-                 relook_z: float | None = None, stall_timeout: float = STALL_TIMEOUT):
+                 relook_z: float | None = None, stall_timeout: float = STALL_TIMEOUT,
+                 speed_near_objects: float = 1.0):
         super().__init__()
         self.set_name("exploration_planner")
+        if not 0.0 < speed_near_objects <= 1.0:
+            raise ScenexError(f"speed_near_objects must be in (0, 1] (a fraction of the sweep speed), "
+                              f"got {speed_near_objects!r}")
+        self._gentle_scale = float(speed_near_objects)
         self._spec, self._planner, self._seed = spec, planner, int(seed)
         self._z = float(fingertip_z)
         self._settle = int(settle_ticks)
@@ -164,11 +180,17 @@ class ExplorationPlanner(LeafSystem):
         """A copy of the session held in ``context``."""
         return copy.deepcopy(self._x(context).session)
 
+    @property
+    def speed_near_objects(self) -> float:
+        """The share of the sweep speed for a cell beside a believed object (1 = off)."""
+        return self._gentle_scale
+
     def _target(self, x: _State) -> FingertipTarget:
         if not x.started:
             return FingertipTarget()  # the arm waits for vision to say where it can be put down
         px, py = self._spec.cell_center(*x.target_cell)
-        return FingertipTarget((float(px), float(py), self._z), float(x.yaw), approach=not x.placed)
+        return FingertipTarget((float(px), float(py), self._z), float(x.yaw), approach=not x.placed,
+                               speed_scale=self._gentle_scale if x.gentle else 1.0)
 
     # -- the loop -------------------------------------------------------------------
     def _update(self, context, state):
@@ -206,7 +228,7 @@ class ExplorationPlanner(LeafSystem):
             state.get_mutable_abstract_state(self._state).set_value(replace(x, session=s, relook_due=False))
             return EventStatus.Succeeded()
         if x.held:  # the re-look made mid-path is in the grid: on to the next cell
-            state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s))
+            state.get_mutable_abstract_state(self._state).set_value(self._retarget(replace(x, held=False), s, grid))
             return EventStatus.Succeeded()
 
         def mutable() -> ExplorationSession:
@@ -338,7 +360,7 @@ class ExplorationPlanner(LeafSystem):
                               age=x.age + 1)
                 state.get_mutable_abstract_state(self._state).set_value(new)
                 return EventStatus.Succeeded()
-        state.get_mutable_abstract_state(self._state).set_value(self._retarget(x2, s))
+        state.get_mutable_abstract_state(self._state).set_value(self._retarget(x2, s, grid))
         return EventStatus.Succeeded()
 
     def _last_relook(self, context, x: _State) -> _State:
@@ -356,14 +378,16 @@ class ExplorationPlanner(LeafSystem):
             return replace(x, relooks=x.relooks + 1, relook_due=False, since_relook=0)
         return replace(x, age=x.age + 1)
 
-    def _retarget(self, x: _State, s: ExplorationSession) -> _State:
-        """``x`` with the session's target cell (a new target restarts the age), else one tick older."""
+    def _retarget(self, x: _State, s: ExplorationSession, grid: GridBelief) -> _State:
+        """``x`` with the session's target cell (a new target restarts the age), else one tick older.
+        A new target beside a cell the grid believes occupied is swept into gently (when enabled)."""
         cell = s.target_cell()
         if cell != tuple(x.target_cell):
             yaw = x.yaw
             if cell != (s.row, s.col):
                 yaw = math.atan2(cell[0] - s.row, cell[1] - s.col)  # rows along +y, cols along +x
-            return replace(x, session=s, target_cell=cell, yaw=yaw, age=0)
+            gentle = self._gentle_scale < 1.0 and beside_believed_object(grid.prob, grid.known, cell)
+            return replace(x, session=s, target_cell=cell, yaw=yaw, age=0, gentle=gentle)
         return replace(x, session=s, age=x.age + 1)
 
     def _schedule_relook(self, x: _State, before: _State, located, blocked_now: bool) -> _State:
