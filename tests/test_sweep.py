@@ -530,8 +530,9 @@ def test_extremes_line_names_the_runs_below_vision_and_the_largest_push():
                              "final_og_auc": final, "max_displacement_m": push})
 
     runs = [rec(0, 0.97, 0.969, 0.004), rec(1, 0.93, 0.96, 0.0108), rec(2, 0.98, 0.972, 0.002),
-            rec(3, 0.9, 0.5, 0.5, status="failed")]
+            rec(3, 0.9, 0.5, 0.5, status="failed"), rec(4, 0.9822382478632479, 0.9822382478632478, 0.001)]
     assert runs[0]["gain"] == pytest.approx(-0.001)
-    assert extremes_line(runs, "stc") == ("- stc: below vision on 2 of 3 runs (seeds 0, 2); smallest gain -0.0080 "
+    # seed 4 ends with vision's map to the last bit but one: not below it
+    assert extremes_line(runs, "stc") == ("- stc: below vision on 2 of 4 runs (seeds 0, 2); smallest gain -0.0080 "
                                          "(seed 2); largest push 10.8 mm (seed 1).")
     assert extremes_line(runs, "u3") == "- u3: no finished run."

@@ -170,7 +170,7 @@ def extremes_line(records: list[dict], strategy: str) -> str:
     pushes = [(p, r["seed"]) for r in ok if (p := _number(r.get("max_displacement_m"))) is not None]
     parts = [f"- {strategy}:"]
     if gains:
-        below = sorted(s for g, s in gains if g < 0)
+        below = sorted(s for g, s in gains if g < -1e-9)   # not a map equal to vision's but for rounding
         g, s = min(gains)
         parts.append(f"below vision on {len(below)} of {len(gains)} runs"
                      + (f" (seeds {', '.join(str(x) for x in below)})" if below else "")
