@@ -536,3 +536,4 @@ def test_extremes_line_names_the_runs_below_vision_and_the_largest_push():
     assert extremes_line(runs, "stc") == ("- stc: below vision on 2 of 4 runs (seeds 0, 2); smallest gain -0.0080 "
                                          "(seed 2); largest push 10.8 mm (seed 1).")
     assert extremes_line(runs, "u3") == "- u3: no finished run."
+    assert "below vision on 1 of 3 runs (seed 2);" in extremes_line(runs[1:], "stc")

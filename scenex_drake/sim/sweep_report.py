@@ -173,7 +173,8 @@ def extremes_line(records: list[dict], strategy: str) -> str:
         below = sorted(s for g, s in gains if g < -1e-9)   # not a map equal to vision's but for rounding
         g, s = min(gains)
         parts.append(f"below vision on {len(below)} of {len(gains)} runs"
-                     + (f" (seeds {', '.join(str(x) for x in below)})" if below else "")
+                     + (f" ({'seeds' if len(below) > 1 else 'seed'} {', '.join(str(x) for x in below)})"
+                        if below else "")
                      + f"; smallest gain {g:+.4f} (seed {s});")
     if pushes:
         p, s = max(pushes)
