@@ -124,7 +124,8 @@ class ExplorationPlanner(LeafSystem):
 
     Output ports:
         fingertip_target: FingertipTarget, the target cell's centre at the
-            sweep height and the direction of travel.
+            sweep height and the direction of travel; ``speed_scale`` is
+            ``speed_near_objects`` for a cell beside a believed object, else 1.
         measurement: HapticMeasurement, the last one taken.
         path: PlannedPath, the cells still to sweep.
         status: PlannerStatus.
