@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -39,22 +38,17 @@ def main(argv=None) -> int:
 
     from scenex_drake.core.grid import expit
     from scenex_drake.errors import ScenexError
-    from scenex_drake.sim.vision import run_folder_truths
+    from scenex_drake.sim.vision import finished_runs
 
     classes = {}           # what vision said -> [contacts, centre occupied, covered]
     p_vision, occupied = [], []
-    n_runs = 0
-    for folder in map(Path, args.runs):
-        npz, log = folder / "grids.npz", folder / "measurements.jsonl"
-        if not (npz.is_file() and log.is_file()):
-            print(f"{folder}: no grids.npz or measurements.jsonl (unfinished run?); skipped", file=sys.stderr)
-            continue
-        try:
-            _, centre, cover = run_folder_truths(args.scenario, folder, args.set)
-        except ScenexError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        d = np.load(npz)
+    try:
+        runs = list(finished_runs(args.scenario, args.runs, args.set, ("grids.npz", "measurements.jsonl")))
+    except ScenexError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for folder, d, centre, cover in runs:
+        log = folder / "measurements.jsonl"
         lo, known = d["vision_coarse_logodds"], d["vision_coarse_known"]
         measured = np.zeros(known.shape, bool)
         for line in log.read_text().splitlines():
@@ -71,13 +65,12 @@ def main(argv=None) -> int:
         keep = known & ~measured
         p_vision.append(expit(lo[keep]))
         occupied.append(centre[keep])
-        n_runs += 1
-    if not n_runs:
+    if not runs:
         print("error: no finished run among the folders given", file=sys.stderr)
         return 2
 
     total = np.sum([v for v in classes.values()], axis=0) if classes else np.zeros(3, int)
-    print(f"{n_runs} runs, {int(total[0])} contacts")
+    print(f"{len(runs)} runs, {int(total[0])} contacts")
     print(f"{'vision said':<12} {'contacts':>9} {'centre occ.':>12} {'covered':>8}")
     for said in ("unknown", "occupied", "empty"):
         n, occ, cov = classes.get(said, (0, 0, 0))

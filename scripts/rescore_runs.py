@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
-
-import numpy as np
 
 
 def main(argv=None) -> int:
@@ -32,21 +29,16 @@ def main(argv=None) -> int:
     from scenex_drake.core.grid import expit
     from scenex_drake.core.metrics import auc
     from scenex_drake.errors import ScenexError
-    from scenex_drake.sim.vision import run_folder_truths
+    from scenex_drake.sim.vision import finished_runs
 
     print(f"{'run':<28} {'vision':>8} {'final':>8} {'gain':>7} | {'vision':>8} {'final':>8} {'gain':>7}")
     print(f"{'':<28} {'centre truth':^25} | {'cover truth':^25}")
-    for folder in map(Path, args.runs):
-        npz = folder / "grids.npz"
-        if not npz.is_file():
-            print(f"{folder.name:<28} no grids.npz (unfinished run?)", file=sys.stderr)
-            continue
-        try:
-            _, centre, cover = run_folder_truths(args.scenario, folder, args.set)
-        except ScenexError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        d = np.load(npz)
+    try:
+        runs = list(finished_runs(args.scenario, args.runs, args.set))
+    except ScenexError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for folder, d, centre, cover in runs:
         row = []
         for truth in (centre, cover):
             v, f = (auc(expit(d[f"{k}_coarse_logodds"]).ravel(), truth.ravel()) for k in ("vision", "final"))

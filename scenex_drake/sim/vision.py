@@ -352,6 +352,24 @@ def run_folder_truths(scenario_path, folder, overrides=()):
     return sc, centre, object_cover(sc, spec)
 
 
+def finished_runs(scenario_path, folders, overrides=(), files=("grids.npz",)):
+    """(folder, saved grids, centre truth, cover truth) of each run folder holding ``files``.
+
+    A folder without one of them (an unfinished run) is skipped with a line on
+    stderr; the grids are ``grids.npz`` loaded. Raises ScenexError when the
+    scenario does not load (see :func:`run_folder_truths`)."""
+    import sys
+    from pathlib import Path
+
+    for folder in map(Path, folders):
+        missing = [name for name in files if not (folder / name).is_file()]
+        if missing:
+            print(f"{folder}: no {' or '.join(missing)} (unfinished run?); skipped", file=sys.stderr)
+            continue
+        _, centre, cover = run_folder_truths(scenario_path, folder, overrides)
+        yield folder, np.load(folder / "grids.npz"), centre, cover
+
+
 def fixated_objects(run: VisionRun, scenario) -> list:
     """Per view, the visible object nearest (in x, y) to the fixation point (or None)."""
     visible = [o for o in run.station.object_configs if o.visible]
