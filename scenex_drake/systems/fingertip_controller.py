@@ -18,6 +18,7 @@ from scenex_drake.core.motion import cartesian_waypoints, wrap_angle
 from scenex_drake.errors import ScenexError
 from scenex_drake.planning.clearance import FeltObstacles, column_points, with_stop
 from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
+from scenex_drake.planning.torque_contact import locate_from_torques
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
     ControllerStatus,
@@ -27,10 +28,6 @@ from scenex_drake.systems.messages import (
     Shared,
     abstract_port_model,
 )
-
-#: how far from the fingertip's axis (m) a contact located by the joint torques is put:
-#: the finger's half-width (15 mm) and a little
-LOCATE_DISTANCE = 0.02
 
 #: a move from above crosses at least this high (m) over the tallest column the head saw
 APPROACH_CLEARANCE = 0.03
@@ -43,7 +40,7 @@ RETREAT_LOOKBACK = 0.02
 #: a move that would turn the hand nearer than this (m, horizontal) to the last contact point
 #: first slides straight away from that point to this distance: a turn in place swings the
 #: finger's corners about 19 mm from the tip's axis, and a contact the joint torques placed
-#: sits LOCATE_DISTANCE out, a few mm beyond the surface they felt
+#: sits torque_contact.LOCATE_DISTANCE out, a few mm beyond the surface they felt
 LEAVE_RADIUS = 0.03
 #: turns smaller than this (rad) swing the corners less than 2 mm: no need to leave first
 LEAVE_TURN = math.radians(5.0)
@@ -68,6 +65,8 @@ class _State:
     reference: Shared = Shared(None)
     contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
+    located: float = 0.0  # the horizontal tip force (N) of the torque sample that placed report.p_WC
+    before_stop: Shared = Shared(None)  # the reference a reflex stop cut, until the back-off is planned
     touched: tuple = (math.nan, math.nan, math.nan)  # the last contact point (W, m) the sensors placed
     felt: tuple = ()  # ((x, y, z), ...): where reflex stops above the sweep height were (W, m)
 
@@ -249,7 +248,23 @@ class FingertipController(LeafSystem):
         contacts = self._contacts(context)
         q_raw = np.asarray(self._state_in.Eval(context))[: self._n]
         if same and report.status == MotionStatus.STOPPED:
-            if (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach:
+            pads_felt = (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach
+            if t - x.stopped_at < self._retreat_delay - 1e-9:
+                if pads_felt or not contacts[3] or not self._tau_in.HasValue(context):
+                    return EventStatus.DidNothing()
+                # while it holds against the obstacle, the strongest torque sample places it: a light
+                # object can bounce off the finger for the one sample of the stop
+                placed = locate_from_torques(self.ik, q_raw, tuple(self._tau_in.Eval(context)))
+                if placed.force_h <= x.located:
+                    return EventStatus.DidNothing()
+                return self._set(state, replace(x, located=placed.force_h, report=replace(
+                    report, p_WC=placed.p_WC, n_WC=placed.n_WC)))
+            if x.before_stop.value is not None:  # the hold is over: back off, knowing what the hold felt
+                pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
+                q_stop = x.reference.value.value(x.stopped_at)
+                return self._set(state, replace(x, before_stop=Shared(None), reference=Shared(self._retreat(
+                    x.before_stop.value, q_stop, x.stopped_at, t, pads, report.n_WC))))
+            if pads_felt:
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
                 return EventStatus.DidNothing()
@@ -264,16 +279,14 @@ class FingertipController(LeafSystem):
                                         f"(external joint torques), on the way to {where}")
             return self._set(state, replace(x, report=felt))
         if same and self._new_contact(x.contacts_at_plan, contacts):
-            # the reflex: stop where the arm is, now, and back off: from the pad face when the
-            # pads felt it, else the way it came
+            # the reflex: stop where the arm is, now, and hold (retreat_delay) before backing off
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
-            p_WC, n_WC = self._locate(q_raw, tau)
-            pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
+            placed = locate_from_torques(self.ik, q_raw, tau)
+            p_WC = placed.p_WC
             return self._set(state, replace(
-                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, n_WC),
-                reference=Shared(self._retreat(x.reference.value, q_raw, t, t + self._retreat_delay, pads,
-                                               n_WC)),
-                stopped_at=t, felt=self._felt_after_stop(x.felt, self.ik.fingertip_pose(np.clip(
+                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, placed.n_WC),
+                reference=Shared(JointReference.hold(q_raw, t)), before_stop=x.reference,
+                stopped_at=t, located=placed.force_h, felt=self._felt_after_stop(x.felt, self.ik.fingertip_pose(np.clip(
                     q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation(), p_WC, target)))
         ref = x.reference.value
         q_cmd = ref.value(t)
@@ -376,9 +389,9 @@ class FingertipController(LeafSystem):
                 math.isfinite(v) for v in x.report.p_WC):
             return tuple(x.report.p_WC)
         if (contacts[2] > x.contacts_at_plan[2] or contacts[3]) and self._tau_in.HasValue(context):
-            p_WC, _ = self._locate(q, tuple(self._tau_in.Eval(context)))
-            if all(math.isfinite(v) for v in p_WC):
-                return p_WC
+            placed = locate_from_torques(self.ik, q, tuple(self._tau_in.Eval(context)))
+            if placed.placed():
+                return placed.p_WC
         return x.touched
 
     def _leave(self, q_now, p_WC, target: FingertipTarget, pads_on: bool) -> list:
@@ -449,21 +462,6 @@ class FingertipController(LeafSystem):
         yaws = [self.ik.pad_yaw(np.clip(ref.value(tt), self.ik.q_lower_ik, self.ik.q_upper_ik))
                 for tt in (t - RETREAT_LOOKBACK, t)]
         return abs(wrap_angle(yaws[1] - yaws[0])) > math.radians(0.2)
-
-    def _locate(self, q, tau) -> tuple[tuple, tuple]:
-        """Where the joint torques place the obstacle, (p_WC, n_WC): 2 cm from the fingertip
-        against the horizontal contact force, and that direction, if tau = J^T f at the
-        fingertip explains them; else NaN."""
-        unknown = ((math.nan,) * 3, (math.nan,) * 3)
-        if len(tau) != self._n:
-            return unknown
-        f, unexplained = self.ik.tip_force_from_torques(q, tau)
-        f_h = np.array([f[0], f[1], 0.0])
-        if unexplained > 0.5 or np.linalg.norm(f_h) < 1e-6:
-            return unknown
-        p_WF = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
-        n = -f_h / np.linalg.norm(f_h)
-        return tuple(float(v) for v in p_WF + LOCATE_DISTANCE * n), tuple(float(v) for v in n)
 
     def _sensing_ready(self, context) -> bool:
         """Every connected contact sensor (pads, joint torques) has its noise profile."""

@@ -1,0 +1,60 @@
+"""Where the arm's external joint torques place a contact (the collision sensing's localisation).
+
+The torques are explained as a force at the fingertip, tau = J_v^T f
+(``FingertipIk.tip_force_from_torques``); the obstacle is put ``distance`` from the fingertip's
+axis against the force's horizontal part. A force that leaves most of tau unexplained was not
+at the fingertip, and a horizontal part below ``min_force`` points nowhere in particular: the
+sensor's noise (0.05 N m per joint, about 0.1-0.2 N at the fingertip for this arm) turns it
+any way. Either gives no place.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: how far from the fingertip's axis (m) the obstacle is put: the finger's half-width (15 mm)
+#: and a little
+LOCATE_DISTANCE = 0.02
+#: the least horizontal tip force (N) whose direction places a contact
+LOCATE_MIN_FORCE = 0.15
+#: the largest share of |tau| a tip force may leave unexplained and still place it
+LOCATE_MAX_UNEXPLAINED = 0.5
+
+_NAN3 = (math.nan,) * 3
+
+
+@dataclass(frozen=True)
+class TorqueContact:
+    """A contact placed by the joint torques.
+
+    Attributes:
+        p_WC: the obstacle's point (W, m), NaN when the torques place nothing.
+        n_WC: the horizontal unit direction from the fingertip to it, NaN likewise.
+        force_h: the horizontal tip force (N) that placed it; 0 when nothing was placed.
+    """
+
+    p_WC: tuple = _NAN3
+    n_WC: tuple = _NAN3
+    force_h: float = 0.0
+
+    def placed(self) -> bool:
+        return all(math.isfinite(v) for v in self.p_WC)
+
+
+def locate_from_torques(ik, q, tau, distance: float = LOCATE_DISTANCE,
+                        min_force: float = LOCATE_MIN_FORCE) -> TorqueContact:
+    """The contact the external joint torques ``tau`` (N m) place with the arm at ``q``
+    (``ik``: a FingertipIk); an empty TorqueContact when they place none."""
+    if len(tau) != len(ik.arm_index):
+        return TorqueContact()
+    f, unexplained = ik.tip_force_from_torques(q, tau)
+    f_h = np.array([f[0], f[1], 0.0])
+    size = float(np.linalg.norm(f_h))
+    if unexplained > LOCATE_MAX_UNEXPLAINED or size < max(min_force, 1e-6):
+        return TorqueContact()
+    p_WF = ik.fingertip_pose(np.clip(q, ik.q_lower_ik, ik.q_upper_ik)).translation()
+    n = -f_h / size
+    return TorqueContact(tuple(float(v) for v in p_WF + distance * n), tuple(float(v) for v in n), size)
