@@ -39,8 +39,10 @@ def test_a_horizontal_force_within_the_noise_places_nothing(arm):
     ik, q, J = arm
     weak = locate_from_torques(ik, q, J.T @ np.array([0.03, 0.03, 1.4]))  # the bounce sample at 2 ms
     assert not weak.placed() and weak.force_h == 0.0
-    f = np.array([0.0, 1.2 * LOCATE_MIN_FORCE, 0.0])
-    assert locate_from_torques(ik, q, J.T @ f).placed()
+    # a corner meeting a box in a turn pushes back with about 0.3 N: placed
+    corner = locate_from_torques(ik, q, J.T @ np.array([-0.28, 0.1, 0.05]))
+    assert corner.placed() and corner.force_h == pytest.approx(np.hypot(0.28, 0.1), rel=1e-6)
+    assert LOCATE_MIN_FORCE == pytest.approx(0.25)
     # the noise floor behind the threshold: 0.05 N m per joint gives a median horizontal tip force
     # well under it
     rng = np.random.default_rng(0)

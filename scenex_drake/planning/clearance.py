@@ -273,12 +273,22 @@ class FeltObstacles:
         return self.first_hit(np.vstack([p, p - [0.0, 0.0, 2.0 * STILL]])) is not None
 
 
-def with_stop(felt: tuple, tip, p_WC, sweep_z: float, min_rise: float, kept: int) -> tuple:
+#: a reflex stop with the tip this far (m) above the sweep height (a descent, a lift) is a felt
+#: obstacle: no later move comes down within FELT_RADIUS (m, horizontal) of it below its height
+#: plus the controller's approach clearance (FeltObstacles); the latest FELT_KEPT are kept
+FELT_MIN_RISE = 0.02
+FELT_RADIUS = 0.035
+FELT_KEPT = 16
+
+
+def with_stop(felt: tuple, tip, p_WC, sweep_z: float, min_rise: float = FELT_MIN_RISE, kept: int = FELT_KEPT) -> tuple:
     """``felt`` (((x, y, z), ...), W, m) with a reflex stop added when the fingertip (at ``tip``)
     was more than ``min_rise`` above ``sweep_z``: at the tip's horizontal place and, when the
     joint torques placed the contact (``p_WC`` finite), at that one too (2 cm off, in a
-    direction that is poor for a push from above); at the tip's height. The latest ``kept``."""
+    direction that is poor for a push from above); at the tip's height. A point already kept
+    is not added again. The latest ``kept``."""
     if not tip[2] > sweep_z + min_rise:
         return felt
     places = [tip[:2]] + ([np.asarray(p_WC[:2])] if all(math.isfinite(v) for v in p_WC) else [])
-    return (*felt, *[(float(xy[0]), float(xy[1]), float(tip[2])) for xy in places])[-kept:]
+    new = [(float(xy[0]), float(xy[1]), float(tip[2])) for xy in places]
+    return (*felt, *[p for p in new if p not in felt])[-kept:]

@@ -3,9 +3,12 @@
 The torques are explained as a force at the fingertip, tau = J_v^T f
 (``FingertipIk.tip_force_from_torques``); the obstacle is put ``distance`` from the fingertip's
 axis against the force's horizontal part. A force that leaves most of tau unexplained was not
-at the fingertip, and a horizontal part below ``min_force`` points nowhere in particular: the
-sensor's noise (0.05 N m per joint, about 0.1-0.2 N at the fingertip for this arm) turns it
-any way. Either gives no place.
+at the fingertip, and a horizontal part below ``min_force`` points nowhere in particular. Either
+gives no place. The floor is set by the sensor's noise alone (0.05 N m per joint): at a
+finger-down pose it gives a horizontal tip force of median 0.08 N and 95th percentile 0.18 N,
+and a sample that both passes the explained test and exceeds the floor 3.5 % of the time at
+0.15 N, 1.3 % at 0.2 N, 0.3 % at 0.25 N (20 000 draws). A reflex stop reads 6 samples (the
+stop and its 30 ms hold), so 0.25 N keeps a noise placement near 2 %.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 #: and a little
 LOCATE_DISTANCE = 0.02
 #: the least horizontal tip force (N) whose direction places a contact
-LOCATE_MIN_FORCE = 0.15
+LOCATE_MIN_FORCE = 0.25
 #: the largest share of |tau| a tip force may leave unexplained and still place it
 LOCATE_MAX_UNEXPLAINED = 0.5
 

@@ -16,6 +16,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from scenex_drake.core.motion import cartesian_waypoints, wrap_angle
 from scenex_drake.errors import ScenexError
+from scenex_drake.planning import clearance
 from scenex_drake.planning.clearance import FeltObstacles, column_points, with_stop
 from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
 from scenex_drake.planning.torque_contact import locate_from_torques
@@ -47,12 +48,6 @@ LEAVE_TURN = math.radians(5.0)
 #: how far in front of the tip's axis (m) the pad face is: where a live pad contact is
 PAD_REACH = 0.012
 
-#: a reflex stop with the tip this far (m) above the sweep height (a descent, a lift) is a felt
-#: obstacle: no later move comes down within FELT_RADIUS (m, horizontal) of it below its height
-#: plus APPROACH_CLEARANCE (planning.clearance.FeltObstacles)
-FELT_MIN_RISE = 0.02
-FELT_RADIUS = 0.035
-FELT_KEPT = 16  # the latest
 
 
 @dataclass(frozen=True)
@@ -98,7 +93,9 @@ class FingertipController(LeafSystem):
     calibrated. The reflex: a contact that starts during a move (a new confirmed pad
     contact, or a new collision on the joint torques) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
-    within ``grace`` s is located by the external torques at the stop: when
+    within ``grace`` s is located by the external torques: by the strongest
+    sample of the stop and of its ``retreat_delay`` hold while the collision
+    lasts (a light object can bounce off for one sample). When
     a force at the fingertip explains them (``tau = J^T f``), the obstacle is
     beside the fingertip, where the force came from (a contact on the
     finger's side or the pad's rim, outside the taxels): TORQUE_CONTACT;
@@ -252,18 +249,14 @@ class FingertipController(LeafSystem):
             if t - x.stopped_at < self._retreat_delay - 1e-9:
                 if pads_felt or not contacts[3] or not self._tau_in.HasValue(context):
                     return EventStatus.DidNothing()
-                # while it holds against the obstacle, the strongest torque sample places it: a light
-                # object can bounce off the finger for the one sample of the stop
+                # the strongest torque sample of the hold places it (one may catch a bounce)
                 placed = locate_from_torques(self.ik, q_raw, tuple(self._tau_in.Eval(context)))
                 if placed.force_h <= x.located:
                     return EventStatus.DidNothing()
                 return self._set(state, replace(x, located=placed.force_h, report=replace(
                     report, p_WC=placed.p_WC, n_WC=placed.n_WC)))
-            if x.before_stop.value is not None:  # the hold is over: back off, knowing what the hold felt
-                pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
-                q_stop = x.reference.value.value(x.stopped_at)
-                return self._set(state, replace(x, before_stop=Shared(None), reference=Shared(self._retreat(
-                    x.before_stop.value, q_stop, x.stopped_at, t, pads, report.n_WC))))
+            if x.before_stop.value is not None:  # the hold is over: back off, knowing what it felt
+                return self._set(state, self._backed_off(x, t, contacts, target))
             if pads_felt:
                 return EventStatus.DidNothing()  # the pads felt it: a haptic measurement, the planner's
             if t - x.stopped_at <= self._grace:
@@ -282,12 +275,11 @@ class FingertipController(LeafSystem):
             # the reflex: stop where the arm is, now, and hold (retreat_delay) before backing off
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
             placed = locate_from_torques(self.ik, q_raw, tau)
-            p_WC = placed.p_WC
-            return self._set(state, replace(
-                x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", p_WC, placed.n_WC),
-                reference=Shared(JointReference.hold(q_raw, t)), before_stop=x.reference,
-                stopped_at=t, located=placed.force_h, felt=self._felt_after_stop(x.felt, self.ik.fingertip_pose(np.clip(
-                    q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation(), p_WC, target)))
+            x = replace(x, report=ControllerStatus(MotionStatus.STOPPED, target, "contact", placed.p_WC,
+                                                   placed.n_WC), reference=Shared(JointReference.hold(q_raw, t)),
+                        before_stop=x.reference, stopped_at=t, located=placed.force_h,
+                        felt=self._felt_after_stop(x.felt, q_raw, placed.p_WC, target))
+            return self._set(state, self._backed_off(x, t, contacts, target) if self._retreat_delay <= 0 else x)
         ref = x.reference.value
         q_cmd = ref.value(t)
         q_meas = np.clip(q_raw, self.ik.q_lower_ik, self.ik.q_upper_ik)
@@ -302,7 +294,7 @@ class FingertipController(LeafSystem):
                           f"commanded, on the way to {np.round(target.p_WF, 3).tolist()}")
                 return self._set(state, replace(x, report=ControllerStatus(MotionStatus.BLOCKED, target, reason),
                                                 reference=Shared(JointReference.hold(q_meas, t)),
-                                                felt=self._felt_after_stop(x.felt, p_meas, (math.nan,) * 3, target)))
+                                                felt=self._felt_after_stop(x.felt, q_meas, (math.nan,) * 3, target)))
             status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
             if status == report.status:
                 return EventStatus.DidNothing()
@@ -316,8 +308,8 @@ class FingertipController(LeafSystem):
         approach_z = self._approach_z
         if self._heights_in is not None and self._heights_in.HasValue(context):
             approach_z = self._obstacles(np.asarray(self._heights_in.Eval(context)), approach_z)
-        felt = FeltObstacles(np.asarray(x.felt, dtype=float).reshape(-1, 3), FELT_RADIUS, APPROACH_CLEARANCE,
-                             float(target.p_WF[2]) + 0.5 * FELT_MIN_RISE) if x.felt else None
+        felt = FeltObstacles(np.asarray(x.felt, dtype=float).reshape(-1, 3), clearance.FELT_RADIUS, APPROACH_CLEARANCE,
+                             float(target.p_WF[2]) + 0.5 * clearance.FELT_MIN_RISE) if x.felt else None
         self.ik.set_felt(felt)
         from_above = target.approach
         if felt is not None and approach_z is not None:
@@ -352,9 +344,19 @@ class FingertipController(LeafSystem):
             report = ControllerStatus(MotionStatus.IK_FAILED, target, reason)
         return self._set(state, _State(True, report, Shared(new_ref), contacts, touched=touched, felt=x.felt))
 
-    def _felt_after_stop(self, felt: tuple, p_tip, p_WC, target: FingertipTarget) -> tuple:
-        """``felt`` with the stop with the fingertip at ``p_tip`` (planning.clearance.with_stop)."""
-        return with_stop(felt, p_tip, p_WC, float(target.p_WF[2]), FELT_MIN_RISE, FELT_KEPT)
+    def _felt_after_stop(self, felt: tuple, q, p_WC, target: FingertipTarget) -> tuple:
+        """``felt`` with the stop with the arm at ``q`` (planning.clearance.with_stop)."""
+        p_tip = self.ik.fingertip_pose(np.clip(q, self.ik.q_lower_ik, self.ik.q_upper_ik)).translation()
+        return with_stop(felt, p_tip, p_WC, float(target.p_WF[2]))
+
+    def _backed_off(self, x: _State, t: float, contacts: tuple, target: FingertipTarget) -> _State:
+        """``x`` after a stop's hold: backing off from ``t`` on (``_retreat``; from the pad face
+        if the pads felt it by now), the felt obstacles with where the hold placed the contact."""
+        pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
+        q_stop = x.reference.value.q_start
+        back = self._retreat(x.before_stop.value, q_stop, x.stopped_at, t, pads, x.report.n_WC)
+        return replace(x, before_stop=Shared(None), reference=Shared(back),
+                       felt=self._felt_after_stop(x.felt, q_stop, x.report.p_WC, target))
 
     def _obstacles(self, heights: np.ndarray, approach_z: float | None) -> float | None:
         """Hands the height map to the IK's clearance check (rebuilt only when it changed); the

@@ -202,7 +202,8 @@ class ControllerStatus:
         p_WC: for a reflex stop (STOPPED, TORQUE_CONTACT), where the joint
             torques place the obstacle (m, world): the fingertip plus 2 cm
             against the contact force, NaN when the torques do not point at
-            the fingertip.
+            the fingertip or its horizontal part is within the sensor's noise
+            (``planning.torque_contact``).
         n_WC: with ``p_WC``, the horizontal unit direction from the
             fingertip to the obstacle (against the contact force); else NaN.
     """
