@@ -9,7 +9,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from scenex_drake.errors import ScenexError
-from scenex_drake.planning.clearance import Clearance, LinkSpheres, column_points, sphere_cover
+from scenex_drake.planning.clearance import Clearance, LinkSpheres, column_points, sphere_cover, with_stop
 
 SCENE = Path(__file__).parent / "data" / "small_closed_loop.yaml"
 
@@ -219,6 +219,22 @@ def test_a_felt_point_refuses_the_descents_and_low_crossings_near_it_and_nothing
     assert felt.first_hit(_line([0.51, 0.10, 0.88], [0.56, 0.10, 0.88], 6)) is None
     assert felt.first_hit(_line([0.53, 0.10, 0.88], [0.51, 0.10, 0.88], 3)) == 1
     assert FeltObstacles().first_hit(_line([0.52, 0.10, 0.90], [0.52, 0.10, 0.77])) is None
+
+
+def test_a_stop_above_the_sweep_height_is_felt_at_the_tip_and_the_torques_point_once():
+    nan3 = (np.nan,) * 3
+    # a stop at the sweep height is no felt obstacle
+    assert with_stop((), (0.5, 0.2, 0.785), (0.52, 0.2, 0.785), sweep_z=0.77) == ()
+    felt = with_stop((), (0.5, 0.2, 0.83), nan3, sweep_z=0.77)
+    assert felt == ((0.5, 0.2, 0.83),)
+    # the hold placed it later: the torques' point is added, the tip's is not added again
+    felt = with_stop(felt, (0.5, 0.2, 0.83), (0.52, 0.2, 0.83), sweep_z=0.77)
+    assert felt == ((0.5, 0.2, 0.83), (0.52, 0.2, 0.83))
+    assert with_stop(felt, (0.5, 0.2, 0.83), (0.52, 0.2, 0.83), sweep_z=0.77) == felt
+    many = ()
+    for k in range(20):
+        many = with_stop(many, (0.4 + 0.01 * k, 0.0, 0.83), nan3, sweep_z=0.77, kept=16)
+    assert len(many) == 16 and many[-1][0] == pytest.approx(0.59)
 
 
 def test_the_ik_comes_down_beside_a_felt_point_only_from_above_and_away_from_it(arm_ik):
