@@ -10,11 +10,11 @@ description: three objects, one hidden from vision (Bohg et al. 2010, Sec. VIII-
 duration: 2.0
 random_seed: 0
 plant:
-  time_step: 0.001
+  time_step: 0.002
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: lagged
 # the only continuous state is the arm controller's integral term; explicit Euler
-# steps it once per 1 ms plant step instead of RK3's three stages, each of which
+# steps it once per 2 ms plant step instead of RK3's three stages, each of which
 # re-evaluated the joint reference (same measurements; ~17 % less CPU in the loop)
 simulator:
   integration_scheme: explicit_euler

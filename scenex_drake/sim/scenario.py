@@ -34,10 +34,10 @@ from scenex_drake.sim.seeds import SEED_STREAMS, derived_seed, resolve_seeds  # 
 
 
 def _plant_defaults() -> MultibodyPlantConfig:
-    # Drake 1.51's own defaults, pinned so a Drake upgrade cannot change a run (a 2 ms step
-    # halves the plant's cost, but U3's demo then misses issue 12's bars: docs/speed.md, round 5);
-    # the coupled hand needs a SAP-based approximation ('lagged' or 'similar').
-    return MultibodyPlantConfig(time_step=1e-3, contact_model="hydroelastic_with_fallback",
+    # pinned so a Drake upgrade cannot change a run. The step is 2 ms, not Drake's 1 ms: it halves
+    # the plant's cost and the demo and twenty random tables keep their results (docs/speed.md,
+    # round 11); the coupled hand needs a SAP-based approximation ('lagged' or 'similar').
+    return MultibodyPlantConfig(time_step=2e-3, contact_model="hydroelastic_with_fallback",
                                 discrete_contact_approximation="lagged",
                                 contact_surface_representation="polygon")
 
