@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from scenex_drake.core.haptic import (
     HapticConfig,
@@ -150,6 +150,11 @@ class ContactDetector(LeafSystem):
                 | {self.input_port_ticket(self._index_in.get_index()), self.xd_ticket()})
         if not indexed:
             deps.add(self.time_ticket())  # frames are told apart by the time
+        # one evaluation of the frame serves every output and the periodic update at the same
+        # instant (the update used to evaluate it again: ~4 % of the closed loop)
+        self._frame = self.DeclareCacheEntry("frame evaluation", ValueProducer(
+            allocate=lambda: AbstractValue.Make(object()),
+            calc=lambda context, value: value.set_value(self._evaluate_now(context))), deps)
         n = len(self._names)
         self.DeclareAbstractOutputPort("haptic", lambda: abstract_port_model(HapticReading()), self._calc_haptic,
                                        prerequisites_of_calc=deps)
@@ -241,7 +246,11 @@ class ContactDetector(LeafSystem):
 
     # --- per-frame evaluation ----------------------------------------------------
     def _evaluate(self, context):
-        """(calibrated, d (n,), phi (n,), log P(h|occ) (n,), log P(h|emp) (n,))."""
+        """(calibrated, d (n,), phi (n,), log P(h|occ) (n,), log P(h|emp) (n,)) of the input
+        frame, cached (read-only arrays)."""
+        return self._frame.Eval(context)
+
+    def _evaluate_now(self, context):
         n = len(self._names)
         if context.get_discrete_state(self._meta).get_value()[1] <= 0:
             z = np.zeros(n)
@@ -257,7 +266,10 @@ class ContactDetector(LeafSystem):
                 d[i] = max(d[i], np.sqrt(self._w) * float(mahalanobis_cholesky(mean, mu, chol)))
         phi = self._thresholds(context)
         lo, le = log_likelihoods(d, phi, self._cfg)
-        return True, d, phi, np.array(lo, dtype=float), np.array(le, dtype=float)
+        out = (d, phi, np.array(lo, dtype=float), np.array(le, dtype=float))
+        for a in out:
+            a.setflags(write=False)
+        return (True, *out)
 
     def _sample_index(self, context) -> float:
         """Sample index of the frame on the inputs: the sampler's when
