@@ -24,7 +24,7 @@ from scenex_drake.systems.messages import FingertipTarget, MotionStatus
 TIP_Z = 0.77
 
 
-def _rig(mass: float, height: float = 0.06, approach_z=None):
+def _rig(mass: float, height: float = 0.06, approach_z=None, retreat_delay: float = 0.03):
     # the box starts out of the way; the test puts it in place once the finger is at rest
     box = ObjectConfig(name="box", shape="box", size=[0.06, 0.06, height], position=[0.75, -0.30], mass=mass)
     scenario = Scenario(objects=[box])
@@ -32,7 +32,7 @@ def _rig(mass: float, height: float = 0.06, approach_z=None):
     station = build_station(scenario, arm_command="state_and_acceleration")
     builder.AddSystem(station.diagram)
     ctrl = builder.AddSystem(FingertipController(fingertip_ik(make_arm_plant(scenario), scenario),
-                                                 tip_speed=0.15, approach_z=approach_z))
+                                                 tip_speed=0.15, approach_z=approach_z, retreat_delay=retreat_delay))
     builder.Connect(ctrl.GetOutputPort("iiwa_state_desired"), station.diagram.GetInputPort("iiwa_state_desired"))
     builder.Connect(ctrl.GetOutputPort("iiwa_acceleration_desired"),
                     station.diagram.GetInputPort("iiwa_acceleration_desired"))
@@ -73,13 +73,14 @@ def _tip(ctrl, station, plant_ctx):
     return ctrl.ik.fingertip_pose(station.plant.GetPositions(plant_ctx, station.iiwa)).translation()
 
 
-def _resting_beside_box(mass: float, p_box, height: float = 0.06, approach_z=None):
+def _resting_beside_box(mass: float, p_box, height: float = 0.06, approach_z=None, retreat_delay: float = 0.03):
     """The rig with the fingertip at rest at (0.55, 0.20), pads facing +x, and the box then
     put at ``p_box`` (its centre, W) and settled on the table.
 
     Returns (diagram, station, ctrl, sim, root, plant_ctx, status, box); ``status()`` is the
     controller's current MotionStatus."""
-    diagram, station, ctrl, sim, root = _rig(mass=mass, height=height, approach_z=approach_z)
+    diagram, station, ctrl, sim, root = _rig(mass=mass, height=height, approach_z=approach_z,
+                                             retreat_delay=retreat_delay)
     ctx = ctrl.GetMyContextFromRoot(root)
     plant_ctx = station.plant.GetMyContextFromRoot(root)
 
@@ -140,6 +141,27 @@ def test_a_side_hit_on_the_phalanx_stops_the_arm_within_20_ms():
     assert report.n_WC[1] > 0.9  # the direction from the fingertip to the box: +y
     moved = np.linalg.norm((station.object_body("box").EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+@pytest.mark.slow
+def test_with_no_hold_the_side_hit_backs_off_without_waiting():
+    # retreat_delay 0: the back-off is planned at the stop itself, the way the finger came (-y)
+    diagram, station, ctrl, sim, root, plant_ctx, status, box = _resting_beside_box(
+        0.3, [0.55, 0.20 + 0.015 + 0.012 + 0.03, 0.75 + 0.03], retreat_delay=0.0)
+    diagram.GetInputPort("fingertip_target").FixValue(root, FingertipTarget((0.55, 0.26, TIP_Z), 0.0))
+    t_give_up = root.get_time() + 2.0
+    while root.get_time() < t_give_up and status() != MotionStatus.STOPPED:
+        sim.AdvanceTo(root.get_time() + 0.001)
+    assert status() == MotionStatus.STOPPED
+    y_stop = _tip(ctrl, station, plant_ctx)[1]
+    sim.AdvanceTo(root.get_time() + 0.03)
+    # already on its way back where the default would still hold (< 1.5 mm)
+    back = y_stop - _tip(ctrl, station, plant_ctx)[1]
+    print(f"backed {1e3 * back:.2f} mm 30 ms after the stop")
+    assert back > 0.002
+    sim.AdvanceTo(root.get_time() + 0.27)
+    assert y_stop - _tip(ctrl, station, plant_ctx)[1] == pytest.approx(0.008, abs=0.003)
+    assert not _box_contact_with_hand(station, root)
 
 
 @pytest.mark.slow
