@@ -26,7 +26,7 @@ from scenex_drake.vision.projection import (
     view_evidence,
     view_heights,
 )
-from scenex_drake.vision.stereo import CameraIntrinsics, StereoView
+from scenex_drake.vision.stereo import CameraIntrinsics, StereoView, depth_points_W
 
 SPEC = GridSpec((10, 10), 0.01, (0.0, 0.0))
 HIDDEN = SceneObject("hidden_box", "box", (0.08, 0.08, 0.10), (0.95, -0.33), (0.9, 0.8, 0.1, 1.0), visible=False)
@@ -293,3 +293,38 @@ def test_space_behind_objects_stays_unknown(rendered_grid):
     # while the table in front of it (-x) was seen empty
     r, c, _ = grid.spec.cell_of([[box.xy[0] - 0.08, box.xy[1]]])
     assert grid.observed[r[0], c[0]] and grid.prob()[r[0], c[0]] < 0.5
+
+
+def test_the_table_under_an_excluded_objects_overhang_is_not_seen_empty():
+    """A hidden slab 3-8 cm over the table (the overhang of a lying ellipsoid, in a box): from
+    the camera the table under its near edge is in plain view, 0.03 * 0.55 / 0.47 = 3.5 cm
+    deep, and counted free without the slab's surface points; with them its footprint stays
+    unknown and the table in front of it is still seen empty."""
+    slab = (0.05, 0.15, -0.05, 0.05, 0.03, 0.08)
+    view, on_slab = _ray_cast_view(slab)
+    surface = view.p_W[on_slab].copy()
+    view.excluded = on_slab
+    view.disparity[on_slab] = np.nan
+    view.p_W[on_slab] = np.nan
+    xy = VIEW_SPEC.cell_centers().reshape(VIEW_SPEC.rows, VIEW_SPEC.cols, 2)
+    foot = (np.abs(xy[..., 0] - 0.10) < 0.05) & (np.abs(xy[..., 1]) < 0.05)
+    _, emp_before = view_evidence(view, None, np.eye(4), VIEW_SPEC, INTR)
+    assert emp_before[_cell(0.055, 0.0)] and emp_before[_cell(0.065, 0.0)]  # under the near edge
+    print(f"footprint cells seen empty without the surface points: {emp_before[foot].sum()} of {foot.sum()}")
+    view.excluded_p_W = surface
+    occ, emp = view_evidence(view, None, np.eye(4), VIEW_SPEC, INTR)
+    assert not occ.any() and not emp[foot].any()
+    assert emp[_cell(-0.1, 0.0)] and emp[_cell(0.0, 0.15)]
+    assert (emp_before & ~emp & ~foot).sum() <= 12  # only cells the slab's edge points fall in
+
+
+def test_depth_points_are_the_rendered_surface_in_world():
+    X_WC = look_at(EYE, [0.1, 0.0, 0.0]).GetAsMatrix4()
+    view, on_box = _ray_cast_view()
+    # the depth along the optical axis of the ray-cast points, as the renderer gives it
+    p_C = (view.p_W - X_WC[:3, 3]) @ X_WC[:3, :3]
+    depth = np.where(np.isfinite(p_C[..., 2]), p_C[..., 2], np.inf)
+    pts = depth_points_W(depth, on_box, INTR, X_WC)
+    assert pts.shape == (on_box.sum(), 3)
+    assert np.allclose(pts, view.p_W[on_box], atol=1e-9)
+    assert depth_points_W(np.full(depth.shape, np.inf), on_box, INTR, X_WC).shape == (0, 3)

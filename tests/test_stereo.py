@@ -140,3 +140,41 @@ def test_stereo_depth_periodic_sampling_counts_events(scene):
     sim.AdvanceTo(0.25)  # events at t = 0, 0.1, 0.2
     assert sys.GetOutputPort("sample_count").Eval(ctx)[0] == 3
     assert len(sys.GetOutputPort("point_cloud").Eval(ctx)) > 50_000
+
+
+def test_excluded_pixels_get_no_disparity_and_the_occluding_ones_keep_their_rendered_points(scene):
+    """Two objects masked by label; only the one named occluding leaves its surface points
+    (the renderer's depth at its pixels, in world) in the view, for view_evidence's veto."""
+    from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
+
+    v = scene.views[1]
+    names = sorted(scene.labels)[:2]
+    masked = [scene.labels[n] for n in names]
+    sys = StereoDepth(scene.intrinsics, scene.baseline, excluded_labels=masked, occluding_labels=masked[:1])
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("left_color_image").FixValue(ctx, _image(v.left))
+    sys.GetInputPort("right_color_image").FixValue(ctx, _image(v.right))
+    sys.GetInputPort("X_WC_left").FixValue(ctx, RigidTransform(v.X_WC))
+    h, w = v.label.shape
+    label, depth = ImageLabel16I(w, h), ImageDepth32F(w, h)
+    label.mutable_data[:, :, 0] = v.label
+    depth.mutable_data[:, :, 0] = v.depth
+    sys.GetInputPort("left_label_image").FixValue(ctx, label)
+    force_update(sys, ctx)
+    view = sys.GetOutputPort("stereo_view").Eval(ctx)
+    first, both = v.label == masked[0], np.isin(v.label, masked)
+    assert first.sum() > 100 and (both & ~first).sum() > 100
+    assert view.excluded_p_W is None  # no depth connected: nothing kept
+    assert not np.isfinite(view.disparity[both]).any()
+    sys.GetInputPort("left_depth_image").FixValue(ctx, depth)
+    force_update(sys, ctx)
+    view = sys.GetOutputPort("stereo_view").Eval(ctx)
+    X = np.asarray(v.X_WC, float)
+    vv, uu = np.nonzero(first)
+    z = v.depth[first].astype(float)
+    p_C = np.column_stack([(uu - scene.intrinsics.cx) * z / scene.intrinsics.fx,
+                           (vv - scene.intrinsics.cy) * z / scene.intrinsics.fy, z])
+    assert view.excluded_p_W.shape == (first.sum(), 3)
+    assert np.allclose(view.excluded_p_W, p_C @ X[:3, :3].T + X[:3, 3], atol=1e-6)
+    with pytest.raises(ValueError):
+        view.excluded_p_W[0, 0] = 0.0  # part of the read-only snapshot

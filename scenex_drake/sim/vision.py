@@ -89,6 +89,7 @@ def connect_vision_chain(builder: DiagramBuilder, station, systems: VisionSystem
     builder.Connect(station.GetOutputPort("X_WC_left"), stereo.GetInputPort("X_WC_left"))
     if label_masking:
         builder.Connect(station.GetOutputPort("left_label_image"), stereo.GetInputPort("left_label_image"))
+        builder.Connect(station.GetOutputPort("left_depth_image"), stereo.GetInputPort("left_depth_image"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), segm.GetInputPort("stereo_view"))
     builder.Connect(segm.GetOutputPort("labelled_points"), agg.GetInputPort("labelled_points"))
     builder.Connect(stereo.GetOutputPort("stereo_view"), proj.GetInputPort("stereo_view"))

@@ -76,7 +76,7 @@ def add_vision_in_simulator(builder: DiagramBuilder, station, scenario, params=N
     # their kinematic model; here the renderer's labels of the robot's bodies stand in for it.
     hidden = station.hidden_labels() + (station.robot_labels() if self_filter else [])
     stereo = builder.AddSystem(StereoDepth(intr, B, params.sgbm, max_depth=params.max_depth, excluded_labels=hidden,
-                                           triggered=(period, 0.25 * period)))
+                                           triggered=(period, 0.25 * period), occluding_labels=station.hidden_labels()))
     segm = builder.AddSystem(Segmentation(intr, B, params.segmentation, triggered=(period, 0.5 * period),
                                           support_z=scenario.table.height))
     agg = builder.AddSystem(CloudAggregator(outlier_k=params.outlier_k, outlier_std_ratio=params.outlier_std_ratio))

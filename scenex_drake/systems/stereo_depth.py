@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
-from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
 from scenex_drake.systems.messages import Shared
 from scenex_drake.vision.stereo import (
@@ -60,12 +60,22 @@ class StereoDepth(LeafSystem):
             taken when more captures were requested than samples taken.
         left_label_image: ImageLabel16I, the renderer's labels of the left
             image; only with ``excluded_labels``.
+        left_depth_image: ImageDepth32F (m), the renderer's depth of the left
+            image, read at the excluded pixels only; only with
+            ``excluded_labels``, optional.
 
     ``excluded_labels`` (render label values, e.g. body indices) mark objects
     excluded from visual observation (the paper's hidden object): they are
     rendered, so they occlude, but their pixels get no disparity and give no
-    evidence. Reading the renderer's label image is a staging device for this
-    one purpose only; nothing else in the vision chain uses ground truth.
+    evidence. With the depth connected, the view also keeps the surface
+    points of the ``occluding_labels`` among them (default: all;
+    ``StereoView.excluded_p_W``), so the table seen under a hidden object's
+    overhang is not taken for free space: a hidden object hides the table
+    under it, as an occluded one would. The robot's own links are excluded
+    but not occluding: they stand high over the table, which is seen under
+    them. Reading the renderer's labels
+    and depth is a staging device for this one purpose only; nothing else in
+    the vision chain uses ground truth.
 
     Output ports:
         point_cloud: ndarray (N, 6) [x, y, z (m, world), r, g, b (0..1)] of the
@@ -77,7 +87,7 @@ class StereoDepth(LeafSystem):
 
     def __init__(self, intrinsics: CameraIntrinsics, baseline: float, params: SgbmParams = SgbmParams(),
                  period: float | None = None, max_depth: float = 2.5, excluded_labels=(),
-                 triggered: tuple | None = None, name: str = "stereo_depth"):
+                 triggered: tuple | None = None, name: str = "stereo_depth", occluding_labels=None):
         super().__init__()
         self.set_name(name)
         self.intrinsics, self.baseline, self.params, self.max_depth = intrinsics, float(baseline), params, max_depth
@@ -87,9 +97,12 @@ class StereoDepth(LeafSystem):
         self._right = self.DeclareAbstractInputPort("right_color_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._X_WC = self.DeclareAbstractInputPort("X_WC_left", AbstractValue.Make(RigidTransform()))
         self.excluded_labels = np.array(sorted(int(v) for v in excluded_labels), np.int64)
-        self._label = None
+        self.occluding_labels = (self.excluded_labels if occluding_labels is None
+                                 else np.array(sorted(int(v) for v in occluding_labels), np.int64))
+        self._label = self._depth = None
         if len(self.excluded_labels):
             self._label = self.DeclareAbstractInputPort("left_label_image", AbstractValue.Make(ImageLabel16I(w, h)))
+            self._depth = self.DeclareAbstractInputPort("left_depth_image", AbstractValue.Make(ImageDepth32F(w, h)))
         self._view = self.DeclareAbstractState(AbstractValue.Make(Shared(self._empty_view())))
         self._count = self.DeclareDiscreteState(1)
         self.DeclareForcedUnrestrictedUpdateEvent(self._sample)
@@ -117,10 +130,14 @@ class StereoDepth(LeafSystem):
         left = self._left.Eval(context).data
         right = self._right.Eval(context).data
         X_WC = self._X_WC.Eval(context).GetAsMatrix4()
-        excluded = None
+        excluded = depth = occluding = None
         if self._label is not None:
-            excluded = np.isin(self._label.Eval(context).data[:, :, 0], self.excluded_labels)
-        sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth, excluded)
+            labels = self._label.Eval(context).data[:, :, 0]
+            excluded = np.isin(labels, self.excluded_labels)
+            if self._depth.HasValue(context) and len(self.occluding_labels):
+                depth, occluding = self._depth.Eval(context).data[:, :, 0], np.isin(labels, self.occluding_labels)
+        sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth, excluded,
+                         depth, occluding)
         disp = sv.disparity.astype(np.float32)
         rgb = sv.rgb.astype(np.uint8)
         X_WC = np.array(X_WC, float)
@@ -128,8 +145,10 @@ class StereoDepth(LeafSystem):
         # the points from the stored float32 disparity, as every consumer of this view sees it
         p_W = transform_points(X_WC, disparity_to_camera_points(disp, self.intrinsics, self.baseline))
         p_W[~np.isfinite(disp)] = np.nan
-        frozen(rgb, disp, p_W, X_WC, excluded)
-        state.get_mutable_abstract_state(self._view).set_value(Shared(StereoView(rgb, disp, p_W, X_WC, excluded)))
+        hidden = sv.excluded_p_W
+        frozen(rgb, disp, p_W, X_WC, excluded, hidden)
+        state.get_mutable_abstract_state(self._view).set_value(
+            Shared(StereoView(rgb, disp, p_W, X_WC, excluded, hidden)))
         count = state.get_mutable_discrete_state(self._count)
         count.set_value(context.get_discrete_state(self._count).get_value() + 1)
         return EventStatus.Succeeded()

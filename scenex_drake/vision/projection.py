@@ -178,7 +178,8 @@ def view_evidence(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridS
     * empty: cells with at least ``min_table_points`` points on the table
       plane, except cells shadowed by anything above the table or excluded
       from observation (the pixel's ray continued down to the table), cells
-      under an object resting on the table, and occupied cells.
+      under an object resting on the table or under an excluded object's
+      surface (``view.excluded_p_W``), and occupied cells.
 
     Args:
         view: a StereoView (``p_W`` per pixel, NaN invalid; ``X_WC``;
@@ -235,6 +236,13 @@ def view_evidence(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridS
         under = np.zeros(spec.shape, bool)
         under[rows[inside], cols[inside]] = True
         veto |= under
+    # under an excluded object: the table seen below a round one's overhang is no sign of free
+    # space (a hidden ellipsoid's cells were seen "empty" from its rim inwards, random seed 15)
+    hidden = getattr(view, "excluded_p_W", None)
+    if hidden is not None and len(hidden):
+        q = np.asarray(hidden, float) @ X_TW[:3, :3].T + X_TW[:3, 3]
+        rows, cols, inside = spec.cell_of(q[:, :2])
+        veto[rows[inside], cols[inside]] = True
     return occupied, empty & ~veto & ~occupied
 
 

@@ -177,6 +177,9 @@ class StereoView:
         X_WC: left camera pose in world, 4x4.
         excluded: (H, W) bool of pixels excluded from observation (their
             disparity is NaN; they give no evidence but do occlude), or None.
+        excluded_p_W: (N, 3) world points (m) of the excluded objects'
+            surfaces seen in this view, or None. They only withhold evidence:
+            no cell under them is seen empty (``view_evidence``).
     """
 
     rgb: np.ndarray
@@ -184,6 +187,7 @@ class StereoView:
     p_W: np.ndarray
     X_WC: np.ndarray
     excluded: np.ndarray | None = None
+    excluded_p_W: np.ndarray | None = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -195,8 +199,21 @@ class StereoView:
         return self.p_W[m], self.rgb[m]
 
 
+def depth_points_W(depth: np.ndarray, mask: np.ndarray, intrinsics: CameraIntrinsics, X_WC) -> np.ndarray:
+    """(N, 3) world points (m) of the ``mask`` pixels of a depth image (Z along
+    the optical axis, m; non-finite or non-positive depths are left out)."""
+    v, u = np.nonzero(np.asarray(mask, bool))
+    z = np.asarray(depth, np.float64)[v, u]
+    ok = np.isfinite(z) & (z > 0)
+    u, v, z = u[ok], v[ok], z[ok]
+    p_C = np.column_stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z])
+    X = np.asarray(X_WC, float)
+    return p_C @ X[:3, :3].T + X[:3, 3]
+
+
 def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC,
-                params: SgbmParams = SgbmParams(), max_depth: float = np.inf, excluded=None) -> StereoView:
+                params: SgbmParams = SgbmParams(), max_depth: float = np.inf, excluded=None,
+                excluded_depth=None, occluding=None) -> StereoView:
     """Disparity, reprojection and transform to world of one stereo pair.
 
     Args:
@@ -210,8 +227,17 @@ def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC
         excluded: (H, W) bool of left pixels excluded from observation
             (invalid disparity), or None. It is grown by the matcher's half
             window: a pixel beside an excluded object can take its disparity.
+        excluded_depth: the renderer's depth image (H, W) in m, read only at
+            the ``occluding`` pixels for the view's ``excluded_p_W``; None =
+            unknown.
+        occluding: (H, W) bool, the excluded pixels of objects that hide the
+            table under them (the scene's hidden objects, not the robot's own
+            links, which are masked but stand high over the table); default
+            all of ``excluded`` (before the growing).
     """
     disp = compute_disparity(left, right, params)
+    hidden = (None if excluded is None or excluded_depth is None
+              else depth_points_W(excluded_depth, excluded if occluding is None else occluding, intrinsics, X_WC))
     if excluded is not None:
         grow = params.block_size // 2 + 1
         kernel = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
@@ -223,4 +249,4 @@ def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC
     p_W = transform_points(X_WC, p_C)
     p_W[~np.isfinite(disp)] = np.nan
     return StereoView(_rgb(left).copy(), disp, p_W, np.asarray(X_WC, dtype=float).copy(),
-                      None if excluded is None else excluded.copy())
+                      None if excluded is None else excluded.copy(), hidden)
