@@ -18,6 +18,7 @@ from pydrake.geometry import (
     Cylinder,
     DepthRange,
     DepthRenderCamera,
+    Ellipsoid,
     GeometryInstance,
     IllustrationProperties,
     MakeRenderEngineVtk,
@@ -56,7 +57,7 @@ def look_at(eye, target) -> RigidTransform:
 @dataclass
 class SceneObject:
     name: str
-    shape: str  # "box" (size = lx, ly, lz) | "cylinder" (size = r, length)
+    shape: str  # "box" (size = lx, ly, lz) | "cylinder" (size = r, length) | "ellipsoid" (semi-axes a, b, c)
     size: tuple
     xy: tuple
     rgba: tuple
@@ -67,11 +68,15 @@ class SceneObject:
         dx, dy = x - self.xy[0], y - self.xy[1]
         if self.shape == "box":
             return (np.abs(dx) <= self.size[0] / 2) & (np.abs(dy) <= self.size[1] / 2)
+        if self.shape == "ellipsoid":
+            return (dx / self.size[0]) ** 2 + (dy / self.size[1]) ** 2 <= 1.0
         return dx**2 + dy**2 <= self.size[0] ** 2
 
     @property
     def height(self) -> float:
-        return self.size[2] if self.shape == "box" else self.size[1]
+        if self.shape == "cylinder":
+            return self.size[1]
+        return self.size[2] * (2 if self.shape == "ellipsoid" else 1)
 
 
 DEFAULT_OBJECTS = (
@@ -129,7 +134,7 @@ def build_scene(view_specs, objects=DEFAULT_OBJECTS, table_size=(1.0, 0.9)) -> S
                        RigidTransform([0.6, 0.0, TABLE_TOP - 0.02]), (0.75, 0.72, 0.65, 1.0), SPECKLE_PNG)
     labels = {}
     for o in objects:
-        shape = Box(*o.size) if o.shape == "box" else Cylinder(o.size[0], o.size[1])
+        shape = {"box": Box, "ellipsoid": Ellipsoid}.get(o.shape, Cylinder)(*o.size)
         # an invisible object is rendered too (it occludes); users mask its pixels by its label
         labels[o.name] = _add(plant, o.name, shape, RigidTransform([o.xy[0], o.xy[1], TABLE_TOP + o.height / 2]),
                               o.rgba, SPECKLE_PNG)

@@ -155,6 +155,13 @@ def test_closed_loop_wiring():
              "contact_detector", "joint_torque_sensor", "collision_detector")
     got = {k: v for k, v in source.items() if k[0] in touch or k in expected}
     assert got == expected
+    # the stereo chain reads the hidden object's labels and depth (its surface points withhold the
+    # table under it); the robot's own links are masked but not occluding
+    assert source[("stereo_depth", "left_label_image")] == ("station", "left_label_image")
+    assert source[("stereo_depth", "left_depth_image")] == ("station", "left_depth_image")
+    stereo, hidden, robot = loop.vision.stereo, loop.station.hidden_labels(), loop.station.robot_labels()
+    assert hidden and stereo.occluding_labels.tolist() == sorted(hidden)
+    assert set(robot) <= set(stereo.excluded_labels.tolist()) and not set(robot) & set(hidden)
     # transit phases are timed by minimum jerk unless the scenario asks them to cruise by the arm
     # model's acceleration limits
     assert loop.controller.transit_a_max is None

@@ -328,3 +328,32 @@ def test_depth_points_are_the_rendered_surface_in_world():
     assert pts.shape == (on_box.sum(), 3)
     assert np.allclose(pts, view.p_W[on_box], atol=1e-9)
     assert depth_points_W(np.full(depth.shape, np.inf), on_box, INTR, X_WC).shape == (0, 3)
+
+
+def test_a_hidden_lying_ellipsoid_leaves_its_footprint_unknown_in_rendered_views():
+    """The case of random seed 15, rendered: the table under a hidden ellipsoid's rim is in plain
+    view from the head; its cells were counted empty until the view kept the hidden object's
+    surface points (the renderer's depth at its pixels)."""
+    egg = SceneObject("hidden_egg", "ellipsoid", (0.05, 0.045, 0.03), (0.40, -0.02), (0.9, 0.8, 0.1, 1.0),
+                      visible=False)
+    scene = build_scene(default_views(), objects=DEFAULT_OBJECTS + (egg,))
+    spec = GridSpec((90, 100), 0.01, (0.1, -0.45))
+    xy = spec.cell_centers()
+    foot = egg.footprint(xy[:, 0], xy[:, 1]).reshape(spec.shape)
+    grids = {}
+    for with_depth in (False, True):
+        grid = OccupancyGrid(spec)
+        for k, v in enumerate(scene.views):
+            hidden = v.label == scene.labels[egg.name]
+            r = process_view(v.left, v.right, scene.intrinsics, scene.baseline, v.X_WC, v.target, k, k,
+                             excluded=hidden, excluded_depth=v.depth if with_depth else None)
+            project_view(grid, r.stereo, r.segmentation.labels == seg.FIGURE, np.eye(4), scene.intrinsics)
+        grids[with_depth] = grid
+    seen_free = {k: int((g.observed & (g.prob() < 0.5))[foot].sum()) for k, g in grids.items()}
+    print(f"hidden ellipsoid: {foot.sum()} footprint cells; seen free without its points {seen_free[False]}, "
+          f"with {seen_free[True]}")
+    assert seen_free[False] >= 4  # 5 here
+    assert seen_free[True] == 0
+    # the table in front of it is still seen: the veto is the footprint's, not a halo
+    r0, c0, _ = spec.cell_of([[0.40 - 0.08, -0.02]])
+    assert grids[True].observed[r0[0], c0[0]] and grids[True].prob()[r0[0], c0[0]] < 0.5

@@ -178,3 +178,5 @@ def test_excluded_pixels_get_no_disparity_and_the_occluding_ones_keep_their_rend
     assert np.allclose(view.excluded_p_W, p_C @ X[:3, :3].T + X[:3, 3], atol=1e-6)
     with pytest.raises(ValueError):
         view.excluded_p_W[0, 0] = 0.0  # part of the read-only snapshot
+    with pytest.raises(ScenexError, match="occluding_labels"):
+        StereoDepth(scene.intrinsics, scene.baseline, excluded_labels=masked[:1], occluding_labels=masked[1:])

@@ -8,6 +8,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
+from scenex_drake.errors import ScenexError
 from scenex_drake.systems.messages import Shared
 from scenex_drake.vision.stereo import (
     CameraIntrinsics,
@@ -61,8 +62,9 @@ class StereoDepth(LeafSystem):
         left_label_image: ImageLabel16I, the renderer's labels of the left
             image; only with ``excluded_labels``.
         left_depth_image: ImageDepth32F (m), the renderer's depth of the left
-            image, read at the excluded pixels only; only with
-            ``excluded_labels``, optional.
+            image, evaluated (rendered) only when an occluding object is in
+            view and read at its pixels only; only with ``excluded_labels``;
+            unconnected = no ``excluded_p_W``.
 
     ``excluded_labels`` (render label values, e.g. body indices) mark objects
     excluded from visual observation (the paper's hidden object): they are
@@ -72,16 +74,18 @@ class StereoDepth(LeafSystem):
     ``StereoView.excluded_p_W``), so the table seen under a hidden object's
     overhang is not taken for free space: a hidden object hides the table
     under it, as an occluded one would. The robot's own links are excluded
-    but not occluding: they stand high over the table, which is seen under
-    them. Reading the renderer's labels
-    and depth is a staging device for this one purpose only; nothing else in
-    the vision chain uses ground truth.
+    but not occluding: the grid maps the objects, not the robot, so the table
+    seen under the hand or the arm is free. Reading the renderer's labels and
+    depth is a staging device for this one purpose only; nothing else in the
+    vision chain uses ground truth.
 
     Output ports:
         point_cloud: ndarray (N, 6) [x, y, z (m, world), r, g, b (0..1)] of the
             valid disparities of the last sample (empty before any sample).
         stereo_view: StereoView of the last sample (disparity image in px,
-            world points per pixel, colours, X_WC), for the segmentation.
+            world points per pixel, colours, X_WC, the excluded pixels and the
+            occluding objects' surface points), for the segmentation and the
+            grid projection.
         sample_count: BasicVector(1), samples taken so far.
     """
 
@@ -99,6 +103,10 @@ class StereoDepth(LeafSystem):
         self.excluded_labels = np.array(sorted(int(v) for v in excluded_labels), np.int64)
         self.occluding_labels = (self.excluded_labels if occluding_labels is None
                                  else np.array(sorted(int(v) for v in occluding_labels), np.int64))
+        if not np.isin(self.occluding_labels, self.excluded_labels).all():
+            raise ScenexError(f"{name}: occluding_labels {self.occluding_labels.tolist()} must be among "
+                              f"excluded_labels {self.excluded_labels.tolist()} (a visible object's table "
+                              "is seen, not hidden)")
         self._label = self._depth = None
         if len(self.excluded_labels):
             self._label = self.DeclareAbstractInputPort("left_label_image", AbstractValue.Make(ImageLabel16I(w, h)))
@@ -134,8 +142,9 @@ class StereoDepth(LeafSystem):
         if self._label is not None:
             labels = self._label.Eval(context).data[:, :, 0]
             excluded = np.isin(labels, self.excluded_labels)
-            if self._depth.HasValue(context) and len(self.occluding_labels):
-                depth, occluding = self._depth.Eval(context).data[:, :, 0], np.isin(labels, self.occluding_labels)
+            occluding = np.isin(labels, self.occluding_labels)
+            if occluding.any() and self._depth.HasValue(context):  # rendering the depth costs a render
+                depth = self._depth.Eval(context).data[:, :, 0]
         sv = stereo_view(left, right, self.intrinsics, self.baseline, X_WC, self.params, self.max_depth, excluded,
                          depth, occluding)
         disp = sv.disparity.astype(np.float32)

@@ -112,7 +112,7 @@ def labelled_cloud(view, labels: np.ndarray, object_index: int, view_index: int 
 
 def process_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC, p_WFix=None,
                  object_index: int = 0, view_index: int = 0, params: VisionParams = VisionParams(),
-                 excluded=None) -> ViewResult:
+                 excluded=None, excluded_depth=None) -> ViewResult:
     """Stereo, then segmentation around the fixation, of one view.
 
     Args:
@@ -125,9 +125,11 @@ def process_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_W
             LABEL_OBJECT + object_index).
         view_index: stored with every point.
         excluded: (H, W) bool of pixels excluded from observation, or None.
+        excluded_depth: the renderer's depth (H, W) in m, for the excluded
+            objects' surface points (``StereoView.excluded_p_W``), or None.
     """
     t0 = time.perf_counter()
-    sv = stereo_view(left, right, intrinsics, baseline, X_WC, params.sgbm, params.max_depth, excluded)
+    sv = stereo_view(left, right, intrinsics, baseline, X_WC, params.sgbm, params.max_depth, excluded, excluded_depth)
     t1 = time.perf_counter()
     if p_WFix is None:
         fix_px = np.array([intrinsics.cx, intrinsics.cy])

@@ -183,7 +183,8 @@ def view_evidence(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridS
 
     Args:
         view: a StereoView (``p_W`` per pixel, NaN invalid; ``X_WC``;
-            ``excluded`` pixels give no evidence and cast a shadow).
+            ``excluded`` pixels give no evidence and cast a shadow; no cell
+            under an ``excluded_p_W`` point is empty).
         figure: (H, W) bool of the segmented object's pixels, or None.
         X_WT: table frame in W (4x4). spec: the fine grid (in T).
         intrinsics: the left camera's CameraIntrinsics.

@@ -177,8 +177,9 @@ class StereoView:
         X_WC: left camera pose in world, 4x4.
         excluded: (H, W) bool of pixels excluded from observation (their
             disparity is NaN; they give no evidence but do occlude), or None.
-        excluded_p_W: (N, 3) world points (m) of the excluded objects'
-            surfaces seen in this view, or None. They only withhold evidence:
+        excluded_p_W: (N, 3) world points (m) of the occluding excluded
+            objects' surfaces seen in this view (the hidden objects, not the
+            robot's masked links), or None. They only withhold evidence:
             no cell under them is seen empty (``view_evidence``).
     """
 
