@@ -241,7 +241,7 @@ def view_evidence(view, figure: np.ndarray | None, X_WT: np.ndarray, spec: GridS
     # space (a hidden ellipsoid's cells were seen "empty" from its rim inwards, random seed 15)
     hidden = getattr(view, "excluded_p_W", None)
     if hidden is not None and len(hidden):
-        q = np.asarray(hidden, float) @ X_TW[:3, :3].T + X_TW[:3, 3]
+        q = to_table_frame(X_WT, np.asarray(hidden, float))
         rows, cols, inside = spec.cell_of(q[:, :2])
         veto[rows[inside], cols[inside]] = True
     return occupied, empty & ~veto & ~occupied

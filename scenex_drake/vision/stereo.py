@@ -208,8 +208,7 @@ def depth_points_W(depth: np.ndarray, mask: np.ndarray, intrinsics: CameraIntrin
     ok = np.isfinite(z) & (z > 0)
     u, v, z = u[ok], v[ok], z[ok]
     p_C = np.column_stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z])
-    X = np.asarray(X_WC, float)
-    return p_C @ X[:3, :3].T + X[:3, 3]
+    return transform_points(X_WC, p_C)
 
 
 def stereo_view(left, right, intrinsics: CameraIntrinsics, baseline: float, X_WC,
