@@ -34,6 +34,17 @@ Q_NOMINAL = np.array(Scenario().robot.iiwa_q0)
 
 
 # ------------------------------------------------------------------ pure logic
+
+def test_a_target_is_the_same_within_a_micrometre_and_a_milliradian_whatever_its_speed():
+    a = FingertipTarget((0.5, 0.1, 0.77), 0.3)
+    assert a.same_as(FingertipTarget((0.5 + 9e-7, 0.1, np.float64(0.77)), 0.3 + 2 * math.pi + 5e-4))
+    assert a.same_as(FingertipTarget((0.5, 0.1, 0.77), 0.3, speed_scale=0.5))
+    assert not a.same_as(FingertipTarget((0.5, 0.1 - 2e-6, 0.77), 0.3))
+    assert not a.same_as(FingertipTarget((0.5, 0.1, 0.77), 0.3 + 2e-3))
+    assert not a.same_as(FingertipTarget((0.5, 0.1, 0.77), 0.3, approach=True))
+    assert not a.same_as(FingertipTarget()) and not FingertipTarget().same_as(FingertipTarget())
+
+
 def test_yaw_from_direction_and_wrap():
     assert yaw_from_direction([1, 0]) == 0.0
     assert yaw_from_direction([0, 2]) == pytest.approx(math.pi / 2)

@@ -13,6 +13,7 @@ from scenex_drake.core.haptic import (
     log_likelihoods,
     mahalanobis,
     mahalanobis_cholesky,
+    mahalanobis_one,
     profile_threshold,
     threshold,
 )
@@ -150,6 +151,17 @@ def test_mahalanobis_from_cholesky_one_frame_and_many_match_eq1():
     want = np.sqrt(np.einsum("ij,jk,ik->i", frames - mu, np.linalg.inv(sigma), frames - mu))
     np.testing.assert_allclose(mahalanobis_cholesky(frames, mu, chol), want, rtol=1e-12)
     assert mahalanobis_cholesky(frames[2], mu, chol) == pytest.approx(want[2], rel=1e-12)
+
+
+def test_the_one_frame_path_solves_against_the_lower_factor():
+    # L = [[2, 0], [1, 1]]: L y = h - mu with h - mu = (2, 3) gives y = (1, 2), d = sqrt(5)
+    chol, mu = np.array([[2.0, 0.0], [1.0, 1.0]]), np.array([1.0, -1.0])
+    assert mahalanobis_one(np.array([3.0, 2.0]), mu, chol) == pytest.approx(np.sqrt(5.0), rel=1e-15)
+    # the detectors' per-frame path gives what the checked entry point gives, to the bit
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(9, 9))
+    chol, mu, h = np.linalg.cholesky(a @ a.T + 9 * np.eye(9)), rng.normal(size=9), rng.normal(size=9)
+    assert mahalanobis_one(h, mu, chol) == mahalanobis_cholesky(h, mu, chol)
 
 
 def test_a_misplaced_charge_caps_a_hard_contact_and_keeps_a_faint_one():

@@ -214,12 +214,19 @@ def mahalanobis_cholesky(h, mean, chol) -> np.ndarray:
         raise ScenexError(f"tactile frame has {hh.shape[-1]} taxels, the noise profile expects {mean.shape[0]}")
     chol = np.asarray(chol, dtype=float)
     if single:
-        # one frame per tick in the loop: the bare BLAS triangular solve (L^T's F-order view of a
-        # C-order L, transposed back) costs ~10 us against ~60 us through solve_triangular
-        y = scipy.linalg.blas.dtrsv(chol.T, hh[0] - mean, lower=0, trans=1)
-        return float(np.sqrt(y @ y))
+        return mahalanobis_one(hh[0], mean, chol)
     y = scipy.linalg.solve_triangular(chol, (hh - mean).T, lower=True, check_finite=False)
     return np.sqrt(np.einsum("ij,ij->j", y, y))
+
+
+def mahalanobis_one(h: np.ndarray, mean: np.ndarray, chol: np.ndarray) -> float:
+    """:func:`mahalanobis_cholesky` of one frame, without its checks: ``h`` and ``mean``
+    float (k,) arrays, ``chol`` the (k, k) C-order lower factor (the detectors' per-frame
+    path, ~900 calls a simulated second)."""
+    # the bare BLAS triangular solve (L^T's F-order view of a C-order L, transposed back)
+    # costs ~10 us against ~60 us through solve_triangular
+    y = scipy.linalg.blas.dtrsv(chol.T, h - mean, lower=0, trans=1)
+    return float(np.sqrt(y @ y))
 
 
 def threshold(dim: int, quantile: float = 0.999, n_frames: int | None = None, diagonal: bool = True) -> float:

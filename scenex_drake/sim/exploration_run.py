@@ -277,10 +277,13 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
     rows: list[dict] = []
     pending: dict[int, dict] = {}
     state = {"last_seq": 0, "t_done": None}
+    # the monitor runs at every step boundary (~900 a simulated second): ports looked up once
+    measurement_port, status_port = planner.GetOutputPort("measurement"), planner.GetOutputPort("status")
+    prediction_port, coarse_port = gp.GetOutputPort("prediction"), est.GetOutputPort("coarse_grid")
 
     def expected():
         # the ETA follows the reachable unknown cells, not the budget (STC and U3 usually stop early)
-        known = est.GetOutputPort("coarse_grid").Eval(e_ctx).known
+        known = coarse_port.Eval(e_ctx).known
         return expected_total(len(rows), cells_left(known, planner.session(p_ctx).unreachable), budget)
 
     bar = tqdm(total=expected() if progress else budget, desc="[simulate] haptic measurements", unit="meas",
@@ -292,16 +295,16 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
 
     def monitor(root_context):
         t = root_context.get_time()
-        m = planner.GetOutputPort("measurement").Eval(p_ctx)
+        m = measurement_port.Eval(p_ctx)
         if m.seq > state["last_seq"]:
             pending[m.seq] = {"index": m.seq, "sim_time": m.time, "cell": [int(m.cell[0]), int(m.cell[1])],
                               "contact": bool(m.contact), "log_p_occ": m.log_p_occ, "log_p_emp": m.log_p_emp}
             state["last_seq"] = m.seq
         if pending:
-            pred = gp.GetOutputPort("prediction").Eval(g_ctx)
+            pred = prediction_port.Eval(g_ctx)
             ready = [s for s in pending if s <= pred.version]
             if ready:
-                grid = est.GetOutputPort("coarse_grid").Eval(e_ctx)
+                grid = coarse_port.Eval(e_ctx)
                 og = _grid_auc(grid.prob, loop.truth)
                 gpa = _grid_auc(gp_map_from(pred.probability, grid.prob, grid.known, GP_MAP), loop.truth)
                 shift = max(_object_displacements(loop, root_context).values(), default=0.0)
@@ -318,7 +321,7 @@ def _touch(loop, diagram, context, out, budget, meshcat, progress, max_sim_time,
                     follow_cells_left()
         if ctl is not None and ctl.poll():
             return EventStatus.ReachedTermination(planner, "stopped from Meshcat")
-        if planner.GetOutputPort("status").Eval(p_ctx).done and not pending:
+        if status_port.Eval(p_ctx).done and not pending:
             if state["t_done"] is None:
                 state["t_done"] = t
             elif t - state["t_done"] > 0.1:   # let the last update reach the grid and the GP

@@ -11,7 +11,7 @@ from scenex_drake.core.haptic import (
     HapticConfig,
     NoiseProfile,
     log_likelihoods,
-    mahalanobis_cholesky,
+    mahalanobis_one,
     profile_threshold,
 )
 from scenex_drake.core.tactile import fired_centroid
@@ -177,17 +177,17 @@ class ContactDetector(LeafSystem):
         if done:
             # the input now is the frame the outputs have been reporting since the last event
             ok, d, phi, lo, le = self._evaluate(context)
-            run = self._run_length(context, ok, d, phi)
+            index = self._sample_index(context)
+            run = self._run_length(context, ok, d, phi, index)
             n_contacts = meta[4]
             if run >= self._m > meta[2]:
                 # a contact is confirmed by this frame: latch it until the next one
                 i = int(np.argmax(lo - le))
                 n_contacts += 1
                 discrete_state.set_value(self._latch, np.concatenate(
-                    [[self._sample_index(context), self._sample_index(context) * self._period, i, lo[i], le[i]],
-                     *self._contact_point(context, i)]))
-            discrete_state.set_value(self._meta, [count, 1.0, run, self._sample_index(context), n_contacts])
-            self._push_frames(context, discrete_state)
+                    [[index, index * self._period, i, lo[i], le[i]], *self._contact_point(context, i)]))
+            discrete_state.set_value(self._meta, [count, 1.0, run, index, n_contacts])
+            self._push_frames(context, discrete_state, index)
             return
         for port, idx, k in zip(self._inputs, self._pad_state, self._sizes):
             s = discrete_state.get_mutable_value(idx)
@@ -218,9 +218,8 @@ class ContactDetector(LeafSystem):
         return out
 
     # --- the windowed test ------------------------------------------------------
-    def _push_frames(self, context, discrete_state):
-        """Stores the input frames in the rings (once per sample index)."""
-        index = self._sample_index(context)
+    def _push_frames(self, context, discrete_state, index: float):
+        """Stores the input frames, of sample ``index``, in the rings (once per sample index)."""
         for port, ring, k in zip(self._inputs, self._ring, self._sizes):
             r = discrete_state.get_mutable_value(ring)
             if r[0] == index:
@@ -229,17 +228,18 @@ class ContactDetector(LeafSystem):
             r[2 + (n % self._w) * k: 2 + (n % self._w + 1) * k] = port.Eval(context)
             r[0], r[1] = index, n + 1
 
-    def _window_mean(self, context, pad: int):
-        """Mean of the last W frames ending with the input frame, or None while fewer were seen."""
+    def _window_mean(self, context, pad: int, index: float, h: np.ndarray):
+        """Mean of the last W frames ending with the input frame ``h`` (sample ``index``), or
+        None while fewer were seen."""
         k, r = self._sizes[pad], context.get_discrete_state(self._ring[pad]).get_value()
         n = int(r[1])
         stored = r[2:].reshape(self._w, k)
-        if r[0] == self._sample_index(context):     # the input frame is the newest stored one
+        if r[0] == index:     # the input frame is the newest stored one
             return stored.mean(axis=0) if n >= self._w else None
         if n < self._w - 1:
             return None
         older = [(n - 1 - j) % self._w for j in range(self._w - 1)]
-        return (stored[older].sum(axis=0) + self._inputs[pad].Eval(context)) / self._w
+        return (stored[older].sum(axis=0) + h) / self._w
 
     def _thresholds(self, context) -> np.ndarray:
         return np.array([context.get_discrete_state(idx).get_value()[-2] for idx in self._pad_state])
@@ -251,20 +251,24 @@ class ContactDetector(LeafSystem):
         return self._frame.Eval(context)
 
     def _evaluate_now(self, context):
+        # once per frame (the cache entry above), ~900 times a simulated second for the two
+        # detectors: each port and state is read once
         n = len(self._names)
         if context.get_discrete_state(self._meta).get_value()[1] <= 0:
             z = np.zeros(n)
             return False, z, z, z, z
-        d = np.empty(n)
+        d, phi = np.empty(n), np.empty(n)
+        index = self._sample_index(context) if self._w > 1 else None
         for i, (port, idx, k) in enumerate(zip(self._inputs, self._pad_state, self._sizes)):
             s = context.get_discrete_state(idx).get_value()
             o = self._n_cal * k
             mu, chol = s[o : o + k], s[o + k : o + k + k * k].reshape(k, k)
-            d[i] = mahalanobis_cholesky(port.Eval(context), mu, chol)
-            mean = self._window_mean(context, i) if self._w > 1 else None
+            h = port.Eval(context)
+            d[i] = mahalanobis_one(h, mu, chol)
+            phi[i] = s[-2]
+            mean = self._window_mean(context, i, index, h) if self._w > 1 else None
             if mean is not None:
-                d[i] = max(d[i], np.sqrt(self._w) * float(mahalanobis_cholesky(mean, mu, chol)))
-        phi = self._thresholds(context)
+                d[i] = max(d[i], np.sqrt(self._w) * mahalanobis_one(mean, mu, chol))
         lo, le = log_likelihoods(d, phi, self._cfg)
         out = (d, phi, np.array(lo, dtype=float), np.array(le, dtype=float))
         for a in out:
@@ -280,14 +284,14 @@ class ContactDetector(LeafSystem):
             raise ScenexError(f"{self.get_name()}: indexed=True needs its sample_index input connected")
         return float(round(context.get_time() / self._period))
 
-    def _run_length(self, context, ok, d, phi) -> float:
-        """Consecutive exceeding frames ending with the current input frame
-        (frames told apart by their sample index: the sampler and this
-        system may tick at the same instant or one after the other)."""
+    def _run_length(self, context, ok, d, phi, index: float | None = None) -> float:
+        """Consecutive exceeding frames ending with the current input frame, of sample
+        ``index`` (default the input's; frames told apart by their sample index: the
+        sampler and this system may tick at the same instant or one after the other)."""
         if not (ok and np.any(d > phi)):
             return 0.0
         meta = context.get_discrete_state(self._meta).get_value()
-        counted = self._sample_index(context) == meta[3]
+        counted = (self._sample_index(context) if index is None else index) == meta[3]
         return float(meta[2] if counted else meta[2] + 1.0)
 
     def _contact_point(self, context, pad: int) -> tuple[np.ndarray, np.ndarray]:
@@ -308,30 +312,30 @@ class ContactDetector(LeafSystem):
     def last_touch(self, context) -> TouchEvent:
         """The latest confirmed contact held in ``context``."""
         meta = context.get_discrete_state(self._meta).get_value()
-        x = context.get_discrete_state(self._latch).get_value()
-        return TouchEvent(int(meta[4]), int(x[0]), float(x[1]), int(x[2]), float(x[3]), float(x[4]),
-                          tuple(float(v) for v in x[5:8]), tuple(float(v) for v in x[8:11]))
+        x = context.get_discrete_state(self._latch).get_value().tolist()
+        return TouchEvent(int(meta[4]), int(x[0]), x[1], int(x[2]), x[3], x[4], tuple(x[5:8]), tuple(x[8:11]))
 
-    def _confirmed(self, context, ok, d, phi) -> bool:
+    def _confirmed(self, context, ok, d, phi, index: float | None = None) -> bool:
         """Some pad exceeds phi now and in the min_consecutive - 1 frames before."""
-        return bool(ok and self._run_length(context, ok, d, phi) >= self._m)
+        return bool(ok and self._run_length(context, ok, d, phi, index) >= self._m)
 
-    def _verdict(self, context):
-        """(calibrated, contact, deciding pad, log P(h|occ), log P(h|emp)) of the current frame."""
+    def _verdict(self, context, index: float | None = None):
+        """(calibrated, contact, deciding pad, log P(h|occ), log P(h|emp)) of the current frame
+        (of sample ``index``, default the input's)."""
         ok, d, phi, lo, le = self._evaluate(context)
         if not ok:
             return False, False, -1, 0.0, 0.0
         i = int(np.argmax(lo - le))
-        confirmed = self._confirmed(context, ok, d, phi)
-        if np.any(d > phi) and not confirmed:
+        confirmed = self._confirmed(context, ok, d, phi, index)
+        if not confirmed and np.any(d > phi):
             return True, False, -1, float(le[i]), float(le[i])  # an unconfirmed outlier: no evidence
         return True, confirmed, (i if confirmed else -1), float(lo[i]), float(le[i])
 
     def _calc_haptic(self, context, output):
-        ok, contact, pad, lo, le = self._verdict(context)
+        index = self._sample_index(context)
+        ok, contact, pad, lo, le = self._verdict(context, index)
         output.set_value(HapticReading(calibrated=ok, contact=contact, log_p_occ=lo, log_p_emp=le,
-                                       frame=int(self._sample_index(context)), pad=pad,
-                                       last_touch=self.last_touch(context)))
+                                       frame=int(index), pad=pad, last_touch=self.last_touch(context)))
 
     def _calc_contact(self, context, output):
         ok, d, phi, _, _ = self._evaluate(context)

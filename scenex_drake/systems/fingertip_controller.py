@@ -49,7 +49,6 @@ LEAVE_TURN = math.radians(5.0)
 PAD_REACH = 0.012
 
 
-
 @dataclass(frozen=True)
 class _State:
     """The controller's state: the target it planned for, what became of it,
@@ -235,14 +234,15 @@ class FingertipController(LeafSystem):
         if not x.initialised:
             return self._initialise(context, state)
         target: FingertipTarget = self._target_in.Eval(context)
-        if not target.is_set() or not self._sensing_ready(context):
+        readings = self._readings(context) if target.is_set() else ()
+        if not readings or not all(h.calibrated for h in readings if h is not None):
             return EventStatus.DidNothing()  # no move before the contact sensing can stop it
         report = x.report
         same = report.about(target)
         if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.TORQUE_CONTACT):
             return EventStatus.DidNothing()
         t = context.get_time()
-        contacts = self._contacts(context)
+        contacts = self._contacts(readings)
         q_raw = np.asarray(self._state_in.Eval(context))[: self._n]
         if same and report.status == MotionStatus.STOPPED:
             pads_felt = (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach
@@ -465,16 +465,16 @@ class FingertipController(LeafSystem):
                 for tt in (t - RETREAT_LOOKBACK, t)]
         return abs(wrap_angle(yaws[1] - yaws[0])) > math.radians(0.2)
 
-    def _sensing_ready(self, context) -> bool:
-        """Every connected contact sensor (pads, joint torques) has its noise profile."""
-        return all(port.Eval(context).calibrated for port in (self._haptic_in, self._collision_in)
-                   if port.HasValue(context))
+    def _readings(self, context) -> tuple:
+        """The HapticReadings of the pads and of the joint torques; None where not connected."""
+        return tuple(p.Eval(context) if p.HasValue(context) else None for p in (self._haptic_in, self._collision_in))
 
-    def _contacts(self, context) -> tuple:
+    @staticmethod
+    def _contacts(readings: tuple) -> tuple:
         """(pad contacts confirmed so far, pad contact now, arm collisions so far, collision now)."""
         out = []
-        for port in (self._haptic_in, self._collision_in):
-            h = port.Eval(context) if port.HasValue(context) else HapticReading()
+        for h in readings:
+            h = HapticReading() if h is None else h
             out += [h.last_touch.count, bool(h.contact)]
         return tuple(out)
 

@@ -168,12 +168,13 @@ class FingertipTarget:
     speed_scale: float = 1.0
 
     def is_set(self) -> bool:
-        return all(math.isfinite(v) for v in self.p_WF)
+        return all(map(math.isfinite, self.p_WF))
 
     def same_as(self, other: FingertipTarget, tol: float = 1e-6, yaw_tol: float = 1e-3) -> bool:
         if not (self.is_set() and other.is_set()):
             return False
-        d = float(np.max(np.abs(np.subtract(self.p_WF, other.p_WF))))
+        # plain floats: the controller asks this at every tick (numpy costs ~30 us here)
+        d = max(abs(float(a) - float(b)) for a, b in zip(self.p_WF, other.p_WF, strict=True))
         dyaw = math.remainder(self.yaw - other.yaw, 2.0 * math.pi)
         return d < tol and abs(dyaw) < yaw_tol and self.approach == other.approach
 
