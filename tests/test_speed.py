@@ -1,13 +1,15 @@
 """The closed loop's speed-ups keep its numbers: the joint reference's one-shot
 sample, transit phases that leave the sweep alone, states shared by Drake's
-copies, and the replay recorded at its own frame rate."""
+copies, and the replay recorded at its own frame rate; the kinematic bound on
+how fast the finger can measure."""
 
 import copy
+import math
 
 import numpy as np
 import pytest
 
-from scenex_drake.core.motion import phase_timing
+from scenex_drake.core.motion import phase_timing, rest_to_rest_time, touch_time_bound
 from scenex_drake.errors import ScenexError
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 
@@ -149,3 +151,49 @@ def test_a_short_transit_keeps_minimum_jerk_and_no_limits_mean_no_cruise():
     assert cruise_timing(coarse, v_max, a_max, 0.9, min_segments=4)[2] is not None
     with pytest.raises(ScenexError, match="acceleration limits"):
         cruise_timing(coarse, v_max, [8.57, np.nan], 0.9)
+
+
+def test_rest_to_rest_time_coasts_when_the_move_is_long_and_not_when_it_is_short():
+    assert rest_to_rest_time(0.1, 1.0, 1.0) == pytest.approx(2.0 * math.sqrt(0.1))  # never at full speed
+    assert rest_to_rest_time(math.pi / 2, math.pi / 2, 2 * math.pi) == pytest.approx(1.25)  # 1 s coasting + 0.25
+    assert rest_to_rest_time(-0.3, 0.15) == pytest.approx(2.0)
+    with pytest.raises(ScenexError, match="speed > 0"):
+        rest_to_rest_time(0.1, 0.0)
+
+
+def test_the_touch_bound_charges_a_sweep_per_cell_a_turn_per_change_of_way_and_a_hop_across():
+    # two cells straight on, a quarter turn into the third, a hop three cells along
+    cells = [(0, 0), (1, 0), (2, 0), (2, 1), (5, 1)]
+    got = touch_time_bound(cells, 0.03, 0.15, math.pi / 2)
+    np.testing.assert_allclose(got, [0.2, 0.2, 1.0, 0.4])  # the turn outlasts its sweep; hop 6 cm at 0.3 m/s
+    got = touch_time_bound(cells, 0.03, 0.15, math.pi / 2, yaw_accel=2 * math.pi, hop_speed=0.6)
+    np.testing.assert_allclose(got, [0.2, 0.2, 1.25, 0.3])
+    # turning back (a half turn) costs twice the quarter turn's coasting; a slow turn never beats the sweep
+    assert touch_time_bound([(0, 0), (1, 0), (0, 0)], 0.03, 0.15, math.pi / 2)[1] == pytest.approx(2.0)
+    assert touch_time_bound([(0, 0), (1, 0), (1, 1)], 0.03, 0.15, 100.0)[1] == pytest.approx(0.2)
+    with pytest.raises(ScenexError, match="yaw_rate"):
+        touch_time_bound(cells, 0.03, 0.15, 0.0)
+
+
+def test_the_bound_script_prints_a_run_against_its_bound_and_names_a_file_that_is_not_a_run(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "bound_touch_time.py"
+    cells, times = [(0, 0), (1, 0), (2, 0), (2, 1), (5, 1)], [2.0, 2.5, 3.0, 4.5, 5.5]
+    run = tmp_path / "metrics.json"
+    run.write_text(json.dumps({"measurements": [{"cell": c, "sim_time": t} for c, t in zip(cells, times)],
+                               "grid": {"cell": 0.03}, "sim_time_s": 6.0}))
+    out = subprocess.run([sys.executable, str(script), str(tmp_path), "--yaw-rate-deg", "90", "--yaw-accel", "1e9"],
+                         capture_output=True, text=True, check=True).stdout
+    row = [c.strip() for c in out.splitlines()[-1].split("|")[1:-1]]
+    # 6 s for 5; bound (0.2 + 0.2 + 1.0 + 0.4) / 4 intervals, and with the 2 s start over 5
+    assert row[1:5] == ["5", "1.20", "0.45", "0.76"]
+    assert row[5:] == ["2, 1.0 / 0.4", "1, 1.5 / 1.0", "1, 1.0 / 0.4"]  # straight, turn, hop: taken / bound
+    bad = tmp_path / "bad" / "metrics.json"
+    bad.parent.mkdir()
+    bad.write_text("[1, 2]")
+    res = subprocess.run([sys.executable, str(script), str(bad)], capture_output=True, text=True)
+    assert res.returncode == 2 and "bad/metrics.json: not a run's metrics.json" in res.stderr

@@ -171,3 +171,54 @@ def knot_times(u, duration: float, samples: int = 2001, ramp: float | None = Non
         return duration * np.interp(np.asarray(u, dtype=float), min_jerk(s), s)
     t = np.linspace(0.0, duration, samples)
     return np.interp(np.asarray(u, dtype=float), cruise_position(t, duration, ramp), t)
+
+
+def rest_to_rest_time(distance: float, speed: float, accel: float = math.inf) -> float:
+    """Least time (s) to cover ``distance`` from rest to rest at most at ``speed`` and
+    ``accel`` (bang-bang, or accelerate-coast-brake); ``accel`` inf: distance / speed."""
+    distance = abs(float(distance))
+    if not (speed > 0 and accel > 0):
+        raise ScenexError(f"rest_to_rest_time needs speed > 0 and accel > 0, got {speed!r}, {accel!r}")
+    if math.isinf(accel):
+        return distance / speed
+    if distance <= speed * speed / accel:  # never reaches the speed
+        return 2.0 * math.sqrt(distance / accel)
+    return distance / speed + speed / accel
+
+
+def touch_time_bound(cells, cell: float, tip_speed: float, yaw_rate: float, yaw_accel: float = math.inf,
+                     hop_speed: float | None = None) -> np.ndarray:
+    """Kinematic lower bound (s) of each interval between consecutive haptic measurements.
+
+    The pads face the direction of motion (Sec. VIII-B), so a sweep into a cell
+    that changes direction turns the hand by the change, at most at ``yaw_rate``
+    (rad/s; joint 7's limit when the wrist alone turns it) and ``yaw_accel``; a
+    sweep takes a cell at ``tip_speed`` with no speeding up (a straight run need not
+    stop), a turn takes the longer of the two; a move to a cell that is not a
+    neighbour crosses at ``hop_speed`` (default 2x ``tip_speed``) and then sweeps
+    into it, the turn ignored. Nothing else counts (no settling, no contact).
+
+    Args:
+        cells: (N, 2) grid indices of the measured cells, in order.
+        cell: cell size (m).
+
+    Returns:
+        (N - 1,) seconds, interval k being from measurement k to k + 1.
+    """
+    c = np.asarray(cells, dtype=float).reshape(-1, 2)
+    if not (cell > 0 and tip_speed > 0 and yaw_rate > 0):
+        raise ScenexError(f"touch_time_bound needs cell, tip_speed and yaw_rate > 0, got {cell!r}, "
+                          f"{tip_speed!r}, {yaw_rate!r}")
+    hop = 2.0 * tip_speed if hop_speed is None else float(hop_speed)
+    sweep = cell / tip_speed
+    out, heading = [], None
+    for step in np.diff(c, axis=0):
+        if np.abs(step).sum() == 1:  # into a neighbour: a sweep, turning first if the way changed
+            yaw = math.atan2(step[1], step[0])
+            turn = 0.0 if heading is None else abs(wrap_angle(yaw - heading))
+            out.append(max(sweep, rest_to_rest_time(turn, yaw_rate, yaw_accel)) if turn > 1e-9 else sweep)
+            heading = yaw
+        else:  # a hop (or a re-measure of the same cell): across, then a sweep in
+            out.append(max(float(np.hypot(*step)) - 1.0, 0.0) * cell / hop + sweep)
+            heading = None
+    return np.asarray(out, dtype=float)
