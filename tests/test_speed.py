@@ -4,7 +4,11 @@ copies, and the replay recorded at its own frame rate; the kinematic bound on
 how fast the finger can measure."""
 
 import copy
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,11 +180,6 @@ def test_the_touch_bound_charges_a_sweep_per_cell_a_turn_per_change_of_way_and_a
 
 
 def test_the_bound_script_prints_a_run_against_its_bound_and_names_a_file_that_is_not_a_run(tmp_path):
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
     script = Path(__file__).resolve().parents[1] / "scripts" / "bound_touch_time.py"
     cells, times = [(0, 0), (1, 0), (2, 0), (2, 1), (5, 1)], [2.0, 2.5, 3.0, 4.5, 5.5]
     run = tmp_path / "metrics.json"
