@@ -173,7 +173,7 @@ class FingertipTarget:
     def same_as(self, other: FingertipTarget, tol: float = 1e-6, yaw_tol: float = 1e-3) -> bool:
         if not (self.is_set() and other.is_set()):
             return False
-        # plain floats: the controller asks this at every tick (numpy costs ~30 us here)
+        # plain floats: the controller asks this at every tick (numpy on three numbers: 5.5 us, this 2.6)
         d = max(abs(float(a) - float(b)) for a, b in zip(self.p_WF, other.p_WF, strict=True))
         dyaw = math.remainder(self.yaw - other.yaw, 2.0 * math.pi)
         return d < tol and abs(dyaw) < yaw_tol and self.approach == other.approach
