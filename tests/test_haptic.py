@@ -157,11 +157,14 @@ def test_the_one_frame_path_solves_against_the_lower_factor():
     # L = [[2, 0], [1, 1]]: L y = h - mu with h - mu = (2, 3) gives y = (1, 2), d = sqrt(5)
     chol, mu = np.array([[2.0, 0.0], [1.0, 1.0]]), np.array([1.0, -1.0])
     assert mahalanobis_one(np.array([3.0, 2.0]), mu, chol) == pytest.approx(np.sqrt(5.0), rel=1e-15)
-    # the detectors' per-frame path gives what the checked entry point gives, to the bit
+    # a full covariance: Eq. 1 from the inverse, and the many-frame path (solve_triangular)
     rng = np.random.default_rng(7)
     a = rng.normal(size=(9, 9))
-    chol, mu, h = np.linalg.cholesky(a @ a.T + 9 * np.eye(9)), rng.normal(size=9), rng.normal(size=9)
-    assert mahalanobis_one(h, mu, chol) == mahalanobis_cholesky(h, mu, chol)
+    sigma = a @ a.T + 9 * np.eye(9)
+    chol, mu, h = np.linalg.cholesky(sigma), rng.normal(size=9), rng.normal(size=9)
+    want = np.sqrt((h - mu) @ np.linalg.inv(sigma) @ (h - mu))
+    assert mahalanobis_one(h, mu, chol) == pytest.approx(want, rel=1e-12)
+    assert mahalanobis_one(h, mu, chol) == pytest.approx(mahalanobis_cholesky(h[None, :], mu, chol)[0], rel=1e-13)
 
 
 def test_a_misplaced_charge_caps_a_hard_contact_and_keeps_a_faint_one():

@@ -177,20 +177,28 @@ def test_the_touch_bound_charges_a_sweep_per_cell_a_turn_per_change_of_way_and_a
     assert touch_time_bound([(0, 0), (1, 0), (1, 1)], 0.03, 0.15, 100.0)[1] == pytest.approx(0.2)
     with pytest.raises(ScenexError, match="yaw_rate"):
         touch_time_bound(cells, 0.03, 0.15, 0.0)
+    # the same cell again or a diagonal neighbour is a hop: no turn charged, neither on the sweep after it
+    got = touch_time_bound([(0, 0), (0, 0), (1, 1), (2, 1), (2, 2)], 0.03, 0.15, math.pi / 2)
+    np.testing.assert_allclose(got, [0.2, 0.2 + (math.sqrt(2.0) - 1.0) * 0.1, 0.2, 1.0])
+    with pytest.raises(ScenexError, match=r"\(N, 2\)"):
+        touch_time_bound([(0, 0, 0), (1, 0, 0)], 0.03, 0.15, 1.0)
+    with pytest.raises(ScenexError, match="hop_speed > 0"):
+        touch_time_bound(cells, 0.03, 0.15, 1.0, hop_speed=0.0)
 
 
 def test_the_bound_script_prints_a_run_against_its_bound_and_names_a_file_that_is_not_a_run(tmp_path):
     script = Path(__file__).resolve().parents[1] / "scripts" / "bound_touch_time.py"
-    cells, times = [(0, 0), (1, 0), (2, 0), (2, 1), (5, 1)], [2.0, 2.5, 3.0, 4.5, 5.5]
+    cells, times = [(0, 0), (1, 0), (2, 0), (2, 1), (5, 1), (5, 2)], [2.0, 2.5, 3.0, 4.5, 5.5, 6.2]
     run = tmp_path / "metrics.json"
     run.write_text(json.dumps({"measurements": [{"cell": c, "sim_time": t} for c, t in zip(cells, times)],
-                               "grid": {"cell": 0.03}, "sim_time_s": 6.0}))
+                               "grid": {"cell": 0.03}, "sim_time_s": 7.0}))
     out = subprocess.run([sys.executable, str(script), str(tmp_path), "--yaw-rate-deg", "90", "--yaw-accel", "1e9"],
                          capture_output=True, text=True, check=True).stdout
     row = [c.strip() for c in out.splitlines()[-1].split("|")[1:-1]]
-    # 6 s for 5; bound (0.2 + 0.2 + 1.0 + 0.4) / 4 intervals, and with the 2 s start over 5
-    assert row[1:5] == ["5", "1.20", "0.45", "0.76"]
-    assert row[5:] == ["2, 1.0 / 0.4", "1, 1.5 / 1.0", "1, 1.0 / 0.4"]  # straight, turn, hop: taken / bound
+    # 7 s for 6; floor (0.2 + 0.2 + 1.0 + 0.4 + 0.2) / 5 intervals, and with the 2 s start over 6
+    assert row[1:5] == ["6", "1.17", "0.40", "0.67"]
+    # straight, turn, the sweep after the hop, the hop: n, taken / floor
+    assert row[5:] == ["2, 1.0 / 0.4", "1, 1.5 / 1.0", "1, 0.7 / 0.2", "1, 1.0 / 0.4"]
     bad = tmp_path / "bad" / "metrics.json"
     bad.parent.mkdir()
     bad.write_text("[1, 2]")

@@ -220,9 +220,9 @@ def mahalanobis_cholesky(h, mean, chol) -> np.ndarray:
 
 
 def mahalanobis_one(h: np.ndarray, mean: np.ndarray, chol: np.ndarray) -> float:
-    """:func:`mahalanobis_cholesky` of one frame, without its checks: ``h`` and ``mean``
-    float (k,) arrays, ``chol`` the (k, k) C-order lower factor (the detectors' per-frame
-    path, ~900 calls a simulated second)."""
+    """d (Eq. 1, unitless) of one frame, as :func:`mahalanobis_cholesky` without its
+    checks: ``h`` and ``mean`` float (k,) arrays, ``chol`` the (k, k) C-order lower factor
+    (the detectors' per-frame path, ~900 calls a simulated second)."""
     # the bare BLAS triangular solve (L^T's F-order view of a C-order L, transposed back)
     # costs ~10 us against ~60 us through solve_triangular
     y = scipy.linalg.blas.dtrsv(chol.T, h - mean, lower=0, trans=1)

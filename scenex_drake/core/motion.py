@@ -188,33 +188,45 @@ def rest_to_rest_time(distance: float, speed: float, accel: float = math.inf) ->
 
 def touch_time_bound(cells, cell: float, tip_speed: float, yaw_rate: float, yaw_accel: float = math.inf,
                      hop_speed: float | None = None) -> np.ndarray:
-    """Kinematic lower bound (s) of each interval between consecutive haptic measurements.
+    """A kinematic floor (s) under each interval between consecutive haptic measurements.
 
-    The pads face the direction of motion (Sec. VIII-B), so a sweep into a cell
-    that changes direction turns the hand by the change, at most at ``yaw_rate``
-    (rad/s; joint 7's limit when the wrist alone turns it) and ``yaw_accel``; a
-    sweep takes a cell at ``tip_speed`` with no speeding up (a straight run need not
-    stop), a turn takes the longer of the two; a move to a cell that is not a
-    neighbour crosses at ``hop_speed`` (default 2x ``tip_speed``) and then sweeps
-    into it, the turn ignored. Nothing else counts (no settling, no contact).
+    The model: the pads face the direction of motion (Sec. VIII-B), so a sweep
+    into a neighbour that changes direction turns the hand by the change, from
+    rest to rest at most at ``yaw_rate`` and ``yaw_accel`` (joint 7's limits when
+    the wrist alone turns it); a sweep takes a cell at ``tip_speed`` with no
+    speeding up (a straight run need not stop), and a turn the longer of the two
+    (they may overlap); a move to a cell that is not a neighbour crosses at
+    ``hop_speed`` and then sweeps into it, its turns ignored. Nothing else
+    counts: no settling, no contact, no re-look. It is a floor for the model,
+    not a proof: an interval can beat it where the run did something else, e.g.
+    a contact met before the cell was swept, or a turn already made in the move
+    before.
 
     Args:
-        cells: (N, 2) grid indices of the measured cells, in order.
+        cells: (N, 2) [row, col] grid indices of the measured cells, in order
+            (row along the table's +y, col along +x).
         cell: cell size (m).
+        tip_speed: sweep speed (m/s).
+        yaw_rate: turning rate of the hand (rad/s); yaw_accel: its
+            acceleration (rad/s^2), inf for none.
+        hop_speed: crossing speed of a hop (m/s); default 2 x ``tip_speed``.
 
     Returns:
         (N - 1,) seconds, interval k being from measurement k to k + 1.
     """
-    c = np.asarray(cells, dtype=float).reshape(-1, 2)
-    if not (cell > 0 and tip_speed > 0 and yaw_rate > 0):
-        raise ScenexError(f"touch_time_bound needs cell, tip_speed and yaw_rate > 0, got {cell!r}, "
-                          f"{tip_speed!r}, {yaw_rate!r}")
+    c = np.asarray(cells, dtype=float)
+    if c.ndim != 2 or c.shape[1] != 2 or not np.all(np.isfinite(c)):
+        raise ScenexError(f"touch_time_bound needs finite (N, 2) [row, col] cells, got shape {c.shape}")
     hop = 2.0 * tip_speed if hop_speed is None else float(hop_speed)
+    for name, v in (("cell", cell), ("tip_speed", tip_speed), ("yaw_rate", yaw_rate), ("yaw_accel", yaw_accel),
+                    ("hop_speed", hop)):
+        if not v > 0:
+            raise ScenexError(f"touch_time_bound needs {name} > 0, got {v!r}")
     sweep = cell / tip_speed
     out, heading = [], None
     for step in np.diff(c, axis=0):
         if np.abs(step).sum() == 1:  # into a neighbour: a sweep, turning first if the way changed
-            yaw = math.atan2(step[1], step[0])
+            yaw = math.atan2(step[0], step[1])
             turn = 0.0 if heading is None else abs(wrap_angle(yaw - heading))
             out.append(max(sweep, rest_to_rest_time(turn, yaw_rate, yaw_accel)) if turn > 1e-9 else sweep)
             heading = yaw
