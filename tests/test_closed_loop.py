@@ -162,12 +162,12 @@ def test_closed_loop_wiring():
     stereo, hidden, robot = loop.vision.stereo, loop.station.hidden_labels(), loop.station.robot_labels()
     assert hidden and stereo.occluding_labels.tolist() == sorted(hidden)
     assert set(robot) <= set(stereo.excluded_labels.tolist()) and not set(robot) & set(hidden)
-    # transit phases are timed by minimum jerk unless the scenario asks them to cruise by the arm
-    # model's acceleration limits
-    assert loop.controller.transit_a_max is None
-    cruise = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=cruise"]), None,
-                               strategy="stc", budget=1)
-    assert cruise.controller.transit_a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    # transit phases cruise by the arm model's acceleration limits unless the scenario asks for
+    # minimum jerk
+    assert loop.controller.transit_a_max == pytest.approx([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+    jerk = build_closed_loop(load_scenario(SCENE, overrides=["exploration.transit_timing=min_jerk"]), None,
+                             strategy="stc", budget=1)
+    assert jerk.controller.transit_a_max is None
     # a contact's charge may be misplaced: the scenario's probability reaches the grid estimator
     assert loop.grid_estimator.p_misplaced == 0.2
     # the gentle pass beside believed objects is off unless the scenario sets it

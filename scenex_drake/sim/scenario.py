@@ -253,11 +253,10 @@ class ExplorationConfig:
         joint_speed_fraction: fraction of the joint velocity limits the arm may use
             (turns of the hand at a path corner are bounded by it), in (0, 1].
         transit_timing: how the phases before a sweep (turns, lifts, hops) are
-            timed: 'min_jerk' (as the sweep itself) or 'cruise' (at their speed
-            share between smooth ramps set by the arm's acceleration limits, when
-            faster: ``core.motion.cruise_timing``; about 20 % less simulated time,
-            the same grid AUC over 20 random tables within the noise, but one
-            table pushed 10.8 mm: README, round 9).
+            timed: 'cruise' (at their speed share between smooth ramps set by the
+            arm's acceleration limits, when faster: ``core.motion.cruise_timing``;
+            a fifth less simulated time than 'min_jerk', the same grid AUC over
+            20 random tables: README, round 14) or 'min_jerk' (as the sweep itself).
         block_distance: the arm counts as blocked when its fingertip lags
             this far (m) behind the commanded one (an object against the
             finger's side or back, which has no pads); it stops and the cell
@@ -304,7 +303,7 @@ class ExplorationConfig:
     speed: float = 0.15
     speed_near_objects: float = 1.0
     joint_speed_fraction: float = 0.5
-    transit_timing: str = "min_jerk"
+    transit_timing: str = "cruise"
     block_distance: float = 0.01
     approach_height: float = 0.20
     link_clearance: float = 0.0
