@@ -86,8 +86,10 @@ def _sim_bench(n_moves: int):
         builder.Connect(head.get_output_port(), station.diagram.GetInputPort("head_position"))
         ctrl = None
         if with_ik:
-            ctrl = builder.AddSystem(FingertipController(fingertip_ik(station.arm_plant, sc),
-                                                         tip_speed=sc.exploration.speed))
+            ik = fingertip_ik(station.arm_plant, sc)
+            cruise = sc.exploration.transit_timing == "cruise"  # the scenario's timing, as in the closed loop
+            ctrl = builder.AddSystem(FingertipController(ik, tip_speed=sc.exploration.speed,
+                                                         transit_a_max=ik.a_limits if cruise else None))
             for name in ("iiwa_state_desired", "iiwa_acceleration_desired"):
                 builder.Connect(ctrl.GetOutputPort(name), station.diagram.GetInputPort(name))
             builder.Connect(station.diagram.GetOutputPort("iiwa_state"), ctrl.GetInputPort("iiwa_state"))
