@@ -11,7 +11,9 @@ a hop to a cell that is not a neighbour crosses at twice that speed, and
 nothing else costs time: no settling, no contact, no re-look
 (``core.motion.touch_time_bound``). ``--yaw-rate-deg`` asks what a faster
 turn would give (e.g. 220: joint 1's 85 deg/s added to joint 7's, were the
-whole arm to help).
+whole arm to help). ``--faithful`` keeps the closed loop's touch rules: the
+hand turns before the sweep, not during it, and every sweep is the loop's
+minimum-jerk move peaking at the tip speed (1.875x a sweep at that speed).
 
 Example:
     python scripts/bound_touch_time.py docs/demo/stc_metrics.json docs/demo/u3_metrics.json
@@ -92,6 +94,8 @@ def main(argv=None) -> int:
                         help="turning rate of the hand (deg/s; default joint 7's limit)")
     parser.add_argument("--yaw-accel", type=float, default=None,
                         help="turning acceleration (rad/s^2; default joint 7's limit)")
+    parser.add_argument("--faithful", action="store_true",
+                        help="the loop's touch rules: turn, then a minimum-jerk sweep peaking at the tip speed")
     args = parser.parse_args(argv)
     if not args.tip_speed > 0:
         parser.error(f"--tip-speed must be > 0 m/s, got {args.tip_speed}")
@@ -112,7 +116,8 @@ def main(argv=None) -> int:
     except FileNotFoundError as exc:
         print(f"bound_touch_time: error: {exc}", file=sys.stderr)
         return 2
-    print(f"hand turning at {math.degrees(rate):.0f} deg/s and {accel:.3g} rad/s^2, sweeps at "
+    sweeps = "minimum-jerk sweeps after the turn, peaking at" if args.faithful else "sweeps at"
+    print(f"hand turning at {math.degrees(rate):.0f} deg/s and {accel:.3g} rad/s^2, {sweeps} "
           f"{args.tip_speed:.3g} m/s, hops at {2 * args.tip_speed:.3g} m/s")
     print("| run | measurements | simulated s / measurement | floor, touch only | floor, with the run's start | "
           + " | ".join(f"{k}: n, taken / floor (s)" for k in KINDS) + " |")
@@ -132,7 +137,7 @@ def main(argv=None) -> int:
         if n < 2:
             print(f"| {f} | {n} | |" + " |" * (2 + len(KINDS)))
             continue
-        bound = touch_time_bound(cells, cell, args.tip_speed, rate, accel)
+        bound = touch_time_bound(cells, cell, args.tip_speed, rate, accel, faithful=args.faithful)
         taken = np.diff(times)
         kinds = interval_kinds(cells)
         cols = []

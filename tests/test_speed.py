@@ -184,6 +184,9 @@ def test_the_touch_bound_charges_a_sweep_per_cell_a_turn_per_change_of_way_and_a
         touch_time_bound([(0, 0, 0), (1, 0, 0)], 0.03, 0.15, 1.0)
     with pytest.raises(ScenexError, match="hop_speed > 0"):
         touch_time_bound(cells, 0.03, 0.15, 1.0, hop_speed=0.0)
+    # under the loop's rules the turn comes before a minimum-jerk sweep of 0.375 s (0.03 m at 0.15 m/s peak)
+    got = touch_time_bound(cells, 0.03, 0.15, math.pi / 2, faithful=True)
+    np.testing.assert_allclose(got, [0.375, 0.375, 1.375, 0.2 + 0.375])
 
 
 def test_the_bound_script_prints_a_run_against_its_bound_and_names_a_file_that_is_not_a_run(tmp_path):

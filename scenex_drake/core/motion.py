@@ -15,6 +15,10 @@ from scenex_drake.errors import ScenexError
 #: the paper (Sec. VIII-B): every table point within 780 mm of the arm's base is reachable
 REACH_RADIUS = 0.78
 
+#: peak over mean speed of a minimum-jerk move (:func:`min_jerk`): it takes 1.875x
+#: the time of the same distance at its peak speed
+MIN_JERK_PEAK = 1.875
+
 #: fewest segments of a phase that cruises (``cruise_timing``)
 MIN_CRUISE_SEGMENTS = 8
 
@@ -187,7 +191,7 @@ def rest_to_rest_time(distance: float, speed: float, accel: float = math.inf) ->
 
 
 def touch_time_bound(cells, cell: float, tip_speed: float, yaw_rate: float, yaw_accel: float = math.inf,
-                     hop_speed: float | None = None) -> np.ndarray:
+                     hop_speed: float | None = None, faithful: bool = False) -> np.ndarray:
     """A kinematic floor (s) under each interval between consecutive haptic measurements.
 
     The model: the pads face the direction of motion (Sec. VIII-B), so a sweep
@@ -201,6 +205,12 @@ def touch_time_bound(cells, cell: float, tip_speed: float, yaw_rate: float, yaw_
     not a proof: an interval can beat it where the run did something else, e.g.
     a contact met before the cell was swept, or a turn already made in the move
     before.
+
+    With ``faithful`` the sweeps keep the closed loop's touch rules: the hand
+    turns first and then sweeps (the pads face the way for the whole sweep), and
+    each sweep is a rest-to-rest minimum-jerk move peaking at ``tip_speed``
+    (1.875 cell / tip_speed, where an object is met on the profile's slopes),
+    so a turn costs its turn plus that sweep.
 
     Args:
         cells: (N, 2) [row, col] grid indices of the measured cells, in order
@@ -222,13 +232,14 @@ def touch_time_bound(cells, cell: float, tip_speed: float, yaw_rate: float, yaw_
                     ("hop_speed", hop)):
         if not v > 0:
             raise ScenexError(f"touch_time_bound needs {name} > 0, got {v!r}")
-    sweep = cell / tip_speed
+    sweep = (MIN_JERK_PEAK if faithful else 1.0) * cell / tip_speed
     out, heading = [], None
     for step in np.diff(c, axis=0):
         if np.abs(step).sum() == 1:  # into a neighbour: a sweep, turning first if the way changed
             yaw = math.atan2(step[0], step[1])
             turn = 0.0 if heading is None else abs(wrap_angle(yaw - heading))
-            out.append(max(sweep, rest_to_rest_time(turn, yaw_rate, yaw_accel)) if turn > 1e-9 else sweep)
+            t_turn = rest_to_rest_time(turn, yaw_rate, yaw_accel) if turn > 1e-9 else 0.0
+            out.append(t_turn + sweep if faithful else max(sweep, t_turn))
             heading = yaw
         else:  # a hop (or a re-measure of the same cell): across, then a sweep in
             out.append(max(float(np.hypot(*step)) - 1.0, 0.0) * cell / hop + sweep)
