@@ -207,3 +207,39 @@ def test_the_bound_script_prints_a_run_against_its_bound_and_names_a_file_that_i
     bad.write_text("[1, 2]")
     res = subprocess.run([sys.executable, str(script), str(bad)], capture_output=True, text=True)
     assert res.returncode == 2 and "bad/metrics.json: not a run's metrics.json" in res.stderr
+
+
+def test_the_motion_log_records_every_phase_and_the_budget_script_sums_them_by_kind(tmp_path, caplog):
+    import logging
+
+    with caplog.at_level(logging.DEBUG, logger="scenex_drake.motion"):
+        ref, phases, v_max = _two_phase_reference()
+    lines = [r.getMessage() for r in caplog.records if r.name == "scenex_drake.motion"]
+    assert len(lines) == 2 and lines[0].startswith("phase t=1.0000 ") and "sweep=0" in lines[0]
+    assert "sweep=1 xy=0.0300 z=0.0000" in lines[1] and "timing=min_jerk" in lines[1]
+    T_turn = float(lines[0].split("T=")[1].split()[0])
+    assert float(lines[1].split("t=")[1].split()[0]) == pytest.approx(1.0 + T_turn, abs=1e-4)
+    # the last joint stands for joint 7 in this 3-joint arm (0.1 rad); the largest move is 0.5 rad
+    assert "q7=0.1000 dq=0.5000" in lines[0]
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        import phase_budget
+    finally:
+        sys.path.pop(0)
+    assert [phase_budget.phase_kind(*a) for a in ((True, 0.03, 0.0, 0.0), (True, 0.0, 0.18, 0.0),
+                                                  (False, 0.0, 0.0, 1.3), (False, 0.0, 0.0, 0.002),
+                                                  (False, 0.0, 0.1, 0.0), (False, 0.09, 0.0, 0.2))] == [
+        "sweep", "descent", "turn", "touch-up", "rise", "across"]
+    log = tmp_path / "debug.log"
+    log.write_text("\n".join(f"2026-12-24 scenex_drake.motion DEBUG: {x}" for x in lines) + "\nnoise\n")
+    (tmp_path / "metrics.json").write_text(json.dumps({"sim_time_s": 3.5}))
+    script = Path(__file__).resolve().parents[1] / "scripts" / "phase_budget.py"
+    out = subprocess.run([sys.executable, str(script), str(log)], capture_output=True, text=True, check=True).stdout
+    row = [c.strip() for c in out.splitlines()[-1].split("|")[1:-1]]
+    T_sweep = float(lines[1].split("T=")[1].split()[0])
+    assert row[1] == f"{T_turn + T_sweep:.1f}" and row[2] == "3.5"
+    assert row[3].startswith("1, ") and row[4].startswith("1, ") and row[5] == "0, 0.0 (0 %)"
+    empty = tmp_path / "empty.log"
+    empty.write_text("nothing here\n")
+    res = subprocess.run([sys.executable, str(script), str(empty)], capture_output=True, text=True)
+    assert res.returncode == 2 and "no 'phase' lines" in res.stderr

@@ -11,12 +11,17 @@ velocity and acceleration (no velocity kinks at the waypoints).
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from scenex_drake.core.motion import cruise_timing, knot_times, phase_timing
+
+#: ``scenex simulate --debug scenex_drake.motion``: one line per timed phase of every move
+#: (``scripts/phase_budget.py`` sums them by kind)
+log = logging.getLogger("scenex_drake.motion")
 
 
 class JointReference:
@@ -154,6 +159,8 @@ def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction
             T, u, ramp = cruise_timing(qs, v_max, a_max, frac, tips, v_tip)
         else:
             (T, u), ramp = phase_timing(qs, v_max, frac, tips, v_tip), None
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug("%s", phase_record(t_a, T, ramp, qs, tips, sweep=not transit))
         piece = phase_spline(qs, t_a, T, u, ramp)
         t_a += T
         if piece is None:
@@ -168,6 +175,19 @@ def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction
                                              piece.start_time()))
             traj.ConcatenateInTime(piece)
     return JointReference(q_start, t_start, traj)
+
+
+def phase_record(t_a: float, duration: float, ramp: float | None, qs, tips, sweep: bool) -> str:
+    """One phase as ``phase key=value ...``: start ``t`` and duration ``T`` (s), the
+    timing (``cruise`` or ``min_jerk``), whether it is the move's sweep, the tip's
+    horizontal path ``xy`` and vertical travel ``z`` (m), joint 7's turn ``q7`` and
+    the largest joint move ``dq`` (rad)."""
+    qs, tips = np.atleast_2d(np.asarray(qs, dtype=float)), np.atleast_2d(np.asarray(tips, dtype=float))
+    d = np.diff(tips, axis=0)
+    dq = np.abs(qs[-1] - qs[0])
+    return (f"phase t={t_a:.4f} T={duration:.4f} timing={'min_jerk' if ramp is None else 'cruise'} "
+            f"sweep={int(sweep)} xy={float(np.hypot(d[:, 0], d[:, 1]).sum()):.4f} "
+            f"z={float(np.abs(d[:, 2]).sum()):.4f} q7={float(dq[-1]):.4f} dq={float(dq.max()):.4f}")
 
 
 def _rest(q, t_a: float, t_b: float) -> PiecewisePolynomial:
