@@ -243,3 +243,24 @@ def test_the_motion_log_records_every_phase_and_the_budget_script_sums_them_by_k
     empty.write_text("nothing here\n")
     res = subprocess.run([sys.executable, str(script), str(empty)], capture_output=True, text=True)
     assert res.returncode == 2 and "no 'phase' lines" in res.stderr
+
+
+def test_a_descent_onto_the_table_cruises_at_the_sweep_speed_and_a_level_sweep_keeps_minimum_jerk():
+    from scenex_drake.planning.trajectory import is_descent
+
+    v_max, a_max = np.array([1.5, 1.5, 2.0]), np.array([8.0, 8.0, 15.0])
+    n = 18  # 18 cm down in 1 cm steps, the joints moving little (the tip speed decides)
+    qs = np.column_stack([np.linspace(0.0, 0.05, n + 1), np.linspace(0.0, -0.08, n + 1), np.zeros(n + 1)])
+    down = np.column_stack([np.full(n + 1, 0.5), np.zeros(n + 1), np.linspace(0.95, 0.77, n + 1)])
+    level = np.column_stack([np.linspace(0.5, 0.68, n + 1), np.zeros(n + 1), np.full(n + 1, 0.77)])
+    assert is_descent(down) and not is_descent(level) and not is_descent(down[::-1]) and not is_descent(None)
+    jerk_T = phase_timing(qs, v_max, 0.5, down, 0.15)[0]
+    assert jerk_T == pytest.approx(1.875 * 0.18 / 0.15)
+    ref = reference_from_phases(qs[0], 0.0, [(qs, down)], v_max, 0.5, 0.15, a_max=a_max)
+    # 0.18 m at 0.15 m/s plus one ramp (at least 0.05 s): well under minimum jerk's 2.25 s
+    assert 1.2 < ref.end_time < 0.7 * jerk_T
+    # without the acceleration limits (minimum jerk everywhere) it keeps minimum jerk
+    assert reference_from_phases(qs[0], 0.0, [(qs, down)], v_max, 0.5, 0.15).end_time == pytest.approx(jerk_T)
+    # a level sweep of the same length keeps minimum jerk with them too
+    assert reference_from_phases(qs[0], 0.0, [(qs, level)], v_max, 0.5, 0.15, a_max=a_max).end_time == \
+        pytest.approx(jerk_T)

@@ -148,14 +148,17 @@ def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction
     when given, else at the same limits. With the joints' acceleration limits
     ``a_max`` (rad/s^2), a transit phase cruises at its speed share between
     smooth ramps when that is faster (``core.motion.cruise_timing``); the sweep
-    keeps its minimum-jerk timing either way."""
+    keeps its minimum-jerk timing either way, but a last phase that goes
+    straight down (a move from above putting the finger on the table) cruises
+    at the sweep's own speed: never faster than the sweep's peak, in about half
+    its minimum-jerk time."""
     traj, t_a = None, float(t_start)
     last = len(phases) - 1
     for k, (qs, tips) in enumerate(phases):
         transit = k < last
         frac = transit_fraction if (transit and transit_fraction is not None) else speed_fraction
         v_tip = transit_tip_speed if (transit and transit_tip_speed is not None) else tip_speed
-        if transit and a_max is not None:
+        if a_max is not None and (transit or is_descent(tips)):
             T, u, ramp = cruise_timing(qs, v_max, a_max, frac, tips, v_tip)
         else:
             (T, u), ramp = phase_timing(qs, v_max, frac, tips, v_tip), None
@@ -177,13 +180,23 @@ def reference_from_phases(q_start, t_start: float, phases, v_max, speed_fraction
     return JointReference(q_start, t_start, traj)
 
 
+def is_descent(tips, min_drop: float = 0.05, max_side: float = 0.01) -> bool:
+    """Does the tip path ``tips`` (m x 3, m) go down more than ``min_drop`` while moving
+    less than ``max_side`` sideways? False without a tip path (None)."""
+    if tips is None:
+        return False
+    tips = np.atleast_2d(np.asarray(tips, dtype=float))
+    d = np.diff(tips, axis=0)
+    return bool(tips[0, 2] - tips[-1, 2] > min_drop and np.hypot(d[:, 0], d[:, 1]).sum() < max_side)
+
+
 def phase_record(t_a: float, duration: float, ramp: float | None, qs, tips, sweep: bool) -> str:
     """One phase as ``phase key=value ...``: start ``t`` and duration ``T`` (s), the
     timing (``cruise`` or ``min_jerk``), whether it is the move's sweep, the tip's
-    horizontal path ``xy`` and vertical travel ``z`` (m), joint 7's turn ``q7`` and
-    the largest joint move ``dq`` (rad)."""
-    qs, tips = np.atleast_2d(np.asarray(qs, dtype=float)), np.atleast_2d(np.asarray(tips, dtype=float))
-    d = np.diff(tips, axis=0)
+    horizontal path ``xy`` and vertical travel ``z`` (m; 0 without a tip path), joint
+    7's turn ``q7`` and the largest joint move ``dq`` (rad)."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    d = np.diff(np.zeros((1, 3)) if tips is None else np.atleast_2d(np.asarray(tips, dtype=float)), axis=0)
     dq = np.abs(qs[-1] - qs[0])
     return (f"phase t={t_a:.4f} T={duration:.4f} timing={'min_jerk' if ramp is None else 'cruise'} "
             f"sweep={int(sweep)} xy={float(np.hypot(d[:, 0], d[:, 1]).sum()):.4f} "
