@@ -39,7 +39,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--debug", action="append", default=[], metavar="LOGGER",
                         help="write LOGGER's DEBUG messages to OUT/debug.log as they come (repeatable), e.g. "
-                             "scenex_drake.tracking: every re-look's matches, shifts and verdicts")
+                             "scenex_drake.tracking: every re-look's matches, shifts and verdicts; "
+                             "scenex_drake.motion: every timed phase of the arm's moves "
+                             "(summed by scripts/phase_budget.py)")
 
 
 def check_debug_loggers(names) -> list[str]:
