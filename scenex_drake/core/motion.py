@@ -106,7 +106,7 @@ def _jerk_timing(need: np.ndarray, min_duration: float = 0.05) -> tuple[float, n
     if total <= 0:
         return min_duration, np.linspace(0.0, 1.0, len(need) + 1)
     u = np.concatenate([[0.0], np.cumsum(need) / total])
-    return max(min_duration, 1.875 * total), u
+    return max(min_duration, MIN_JERK_PEAK * total), u
 
 
 def cruise_timing(qs, v_max, a_max, speed_fraction: float = 0.5, tip_points=None,
