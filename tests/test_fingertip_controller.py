@@ -17,7 +17,8 @@ from scenex_drake.core.motion import (
     wrap_angle,
     yaw_from_direction,
 )
-from scenex_drake.planning.fingertip_ik import FingertipIk, finger_down_rotation, pointing_error, solve_fingertip_ik
+from scenex_drake.planning.finger_pose import finger_down_rotation, pointing_error
+from scenex_drake.planning.fingertip_ik import FingertipIk, solve_fingertip_ik
 from scenex_drake.planning.trajectory import reference_from_phases
 from scenex_drake.sim import models as M
 from scenex_drake.sim.params import fingertip_ik

@@ -309,3 +309,18 @@ def test_a_descent_stopped_on_an_unseen_top_is_not_made_again_beside_it():
     assert status() == MotionStatus.AT_TARGET, ctrl.GetOutputPort("status").Eval(ctx).reason
     moved = np.linalg.norm((box.EvalPoseInWorld(plant_ctx).translation() - p_box0)[:2])
     assert moved <= 0.005, f"the box was pushed {1e3 * moved:.1f} mm"
+
+
+def test_a_contact_on_when_the_move_was_planned_is_not_new_until_it_lets_go():
+    from scenex_drake.planning.reflex import began_since, new_to_move, rebased
+
+    planned = (0, True, 0, False)             # planned during the hold: the pads still live, not latched
+    assert not new_to_move(planned, (1, True, 0, False))   # the same contact's count latched a tick late
+    assert began_since(planned, (1, True, 0, False))       # (the stop's own test still sees it)
+    assert rebased(planned, (1, True, 0, False)) == planned  # still on: nothing re-based
+    free = rebased(planned, (1, False, 0, False))
+    assert free == (1, False, 0, False)
+    assert new_to_move(free, (1, True, 0, False)) and new_to_move(free, (2, False, 0, False))
+    # a sensor that was free at planning stops the move at once, the other's state aside
+    assert new_to_move((3, True, 0, False), (3, True, 0, True))
+    assert not new_to_move((3, False, 2, False), (3, False, 2, False))

@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from scenex_drake.planning.torque_contact import LOCATE_DISTANCE, LOCATE_MIN_FORCE, locate_from_torques
+from scenex_drake.planning.torque_contact import (
+    LOCATE_DISTANCE,
+    LOCATE_MIN_FORCE,
+    locate_from_torques,
+    tip_force_from_torques,
+)
 from scenex_drake.sim.params import fingertip_ik
 from scenex_drake.sim.scenario import Scenario
 from scenex_drake.sim.station import make_arm_plant
@@ -46,7 +51,7 @@ def test_a_horizontal_force_within_the_noise_places_nothing(arm):
     # the noise floor behind the threshold: 0.05 N m per joint gives a median horizontal tip force
     # well under it
     rng = np.random.default_rng(0)
-    f_h = [np.linalg.norm(ik.tip_force_from_torques(q, rng.normal(0.0, 0.05, 7))[0][:2]) for _ in range(400)]
+    f_h = [np.linalg.norm(tip_force_from_torques(ik, q, rng.normal(0.0, 0.05, 7))[0][:2]) for _ in range(400)]
     assert np.median(f_h) < 0.6 * LOCATE_MIN_FORCE
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import linprog
 
 from scenex_drake.errors import ScenexError
 
@@ -70,6 +71,48 @@ def cartesian_waypoints(p0, yaw0: float, p1, yaw1: float, max_step: float = 0.01
             math.ceil(abs(dyaw) / max_yaw_step - 1e-9))
     n = min(n, max_count)
     return [(p0 + (k / n) * (p1 - p0), wrap_angle(yaw0 + (k / n) * dyaw)) for k in range(1, n + 1)]
+
+
+def fastest_yaw_step(J, dyaw: float, v_max, q=None, q_lower=None, q_upper=None) -> np.ndarray | None:
+    """The joint step (rad) turning the fingertip by ``dyaw`` (rad) about the world
+    vertical in least time, with the tip and its tilt held: the linear program
+    min t s.t. J dq = [0, 0, dyaw, 0, 0, 0], |dq_i| <= v_max_i t, and q + dq inside
+    [q_lower, q_upper] when given.
+
+    Least squares on dq (an IK kept near the previous waypoint) leaves most of the
+    turn to the last wrist joint; the fastest turn drives two joints at their
+    limits and shares the rest (the shoulder and elbow rolls), about a third
+    faster on the iiwa.
+
+    Args:
+        J: (6, n) spatial velocity Jacobian of the fingertip in world,
+            rows [w_x, w_y, w_z, v_x, v_y, v_z].
+        dyaw: the turn (rad), small (a waypoint step): J is its linearisation.
+        v_max: (n,) joint velocity limits (rad/s); only their ratios matter.
+
+    Returns:
+        (n,) dq, or None when no step keeps the joints inside their limits.
+    """
+    J = np.asarray(J, dtype=float)
+    v = np.asarray(v_max, dtype=float)
+    n = J.shape[1]
+    if J.shape[0] != 6 or v.shape != (n,) or not np.all(v > 0):
+        raise ScenexError(f"fastest_yaw_step needs a (6, n) Jacobian and n positive limits, "
+                          f"got {J.shape} and {v.shape}")
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    if q is not None:
+        lo = np.asarray(q_lower, dtype=float) - np.asarray(q, dtype=float)
+        hi = np.asarray(q_upper, dtype=float) - np.asarray(q, dtype=float)
+    # variables [dq, t]: minimise t
+    cost = np.zeros(n + 1)
+    cost[-1] = 1.0
+    eye = np.eye(n)
+    A_ub = np.vstack([np.hstack([eye, -v[:, None]]), np.hstack([-eye, -v[:, None]])])
+    A_eq = np.hstack([J, np.zeros((6, 1))])
+    b_eq = np.array([0.0, 0.0, float(dyaw), 0.0, 0.0, 0.0])
+    bounds = [(float(a), float(b)) for a, b in zip(np.minimum(lo, 0.0), np.maximum(hi, 0.0))] + [(0.0, None)]
+    res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(2 * n), A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    return res.x[:n] if res.status == 0 else None
 
 
 def segment_needs(qs, v_max, speed_fraction: float = 0.5, tip_points=None,

@@ -40,31 +40,12 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, within_reach, wrap_angle
+from scenex_drake.core.motion import REACH_RADIUS, cartesian_waypoints, fastest_yaw_step, within_reach, wrap_angle
 from scenex_drake.planning.clearance import rising_count
+from scenex_drake.planning.finger_pose import finger_down_rotation, rotation_error
 
 #: a target this close (m) to the fingertip is where the tip already is: no move
 AT_TARGET_DISTANCE = 0.002
-
-
-def finger_down_rotation(yaw: float) -> RotationMatrix:
-    """R_WF of the fingertip frame F (+z out of the tip, +x = pad normal) with
-    the finger pointing straight down (F's z = -W's z) and the pads facing the
-    horizontal direction ``yaw`` (F's x = [cos yaw, sin yaw, 0])."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    # columns: x_F, y_F = z_F x x_F, z_F
-    return RotationMatrix(np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]]))
-
-
-def rotation_error(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
-    """Angle (rad) of the rotation taking ``R_a`` to ``R_b``."""
-    return float(R_a.InvertAndCompose(R_b).ToAngleAxis().angle())
-
-
-def pointing_error(R_WF: RotationMatrix) -> float:
-    """Angle (rad) between the finger axis (F's +z) and straight down."""
-    z = R_WF.matrix()[:, 2]
-    return float(math.acos(np.clip(-z[2], -1.0, 1.0)))
 
 
 #: how far (m) a move from above may first slide toward the arm's base where it cannot rise, and
@@ -132,6 +113,9 @@ class FingertipIk:
         a_max = np.array([j.acceleration_upper_limits()[0] for j in self.arm_joints])
         self.a_limits = a_max if np.all(np.isfinite(a_max)) else None  # the model's, rad/s^2 (or None)
         self.limit_margin = float(limit_margin)
+        # a turn's joints ramp no slower than the wrist's own (a cruise's ramp is set by its slowest)
+        self._turn_rates = (self.v_max if self.a_limits is None else
+                            np.minimum(self.v_max, self.a_limits * self.v_max[-1] / self.a_limits[-1]))
         self.q_lower_ik = self.q_lower + self.limit_margin
         self.q_upper_ik = self.q_upper - self.limit_margin
         self.q_nominal = np.clip(np.asarray(q_nominal, dtype=float) if q_nominal is not None
@@ -247,19 +231,13 @@ class FingertipIk:
                         seed[-1] = q7
                         yield seed
 
-    def tip_force_from_torques(self, q_arm, tau) -> tuple[np.ndarray, float]:
-        """The force on the fingertip (world, N) that best explains the arm's
-        external joint torques ``tau`` (N m), tau = J_v(q)^T f, with J_v the
-        fingertip's translational Jacobian; and the share of |tau| it leaves
-        unexplained (near 0: the contact is at the fingertip; near 1: elsewhere)."""
+    def jacobian(self, q_arm) -> np.ndarray:
+        """(6, n) spatial velocity Jacobian of the fingertip in world at ``q_arm``: rows
+        [w_x, w_y, w_z, v_x, v_y, v_z] per arm joint rate."""
         self.plant.SetPositions(self.context, self._full_q(q_arm))
         W = self.plant.world_frame()
-        J = self.plant.CalcJacobianTranslationalVelocity(self.context, JacobianWrtVariable.kV, self.frame_F,
-                                                         np.zeros(3), W, W)[:, self.arm_index]
-        tau = np.asarray(tau, dtype=float)
-        f, *_ = np.linalg.lstsq(J.T, tau, rcond=None)
-        norm = float(np.linalg.norm(tau))
-        return f, (float(np.linalg.norm(tau - J.T @ f)) / norm if norm > 0 else 1.0)
+        return self.plant.CalcJacobianSpatialVelocity(self.context, JacobianWrtVariable.kV, self.frame_F,
+                                                      np.zeros(3), W, W)[:, self.arm_index]
 
     def pad_yaw(self, q_arm) -> float:
         """Yaw (rad) the pads (fingertip +x) face at ``q_arm``."""
@@ -274,7 +252,8 @@ class FingertipIk:
         (ok, the q of every pose solved, reason of the first failure)."""
         qs, q = [], np.asarray(q_start, dtype=float)
         for p_WF, yaw in poses:
-            res = self._solve_once(np.asarray(p_WF, dtype=float), finger_down_rotation(yaw), q, q)
+            q_lead = self._turn_lead(q, np.asarray(p_WF, dtype=float), yaw)
+            res = self._solve_once(np.asarray(p_WF, dtype=float), finger_down_rotation(yaw), q_lead, q_lead)
             if not res.ok:
                 return False, qs, res.reason
             jump = float(np.max(np.abs(res.q - q)))
@@ -283,6 +262,16 @@ class FingertipIk:
             q = res.q
             qs.append(q)
         return True, qs, ""
+
+    def _turn_lead(self, q, p_WF, yaw: float) -> np.ndarray:
+        """Where a turn in place from ``q`` to ``yaw`` at ``p_WF`` goes fastest (the IK stays near
+        it: ``core.motion.fastest_yaw_step``); ``q`` itself for any other step."""
+        dyaw = wrap_angle(yaw - self.pad_yaw(q))
+        if float(np.linalg.norm(self.fingertip_pose(q).translation() - p_WF)) > 1e-3 or abs(dyaw) < 1e-6:
+            return q
+        J = self.jacobian(q)
+        dq = fastest_yaw_step(J, dyaw, self._turn_rates, q, self.q_lower_ik, self.q_upper_ik)
+        return q if dq is None else q + dq
 
     def plan_move(self, q_now, p_WF, yaw: float, lift_height: float = 0.15,
                   max_step: float = 0.01, max_yaw_step: float = math.radians(10.0),
@@ -360,6 +349,13 @@ class FingertipIk:
 
         # 1. turn in place (the short way, else the long way round), then slide
         reason = ""
+        if abs(wrap_angle(yaw - yaw0)) <= 2.0 * self.angle_tolerance:
+            # no turn: the sweep's first waypoint takes up what the IK's tolerance left (a phase of
+            # its own would be a 0.05 s stop)
+            slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
+            ok2, q_slide, reason = self.solve_chain(q_now, slide)
+            if ok2 and clear([phase(q_now, q_slide, slide)]):
+                return True, [phase(q_now, q_slide, slide)], ""
         for long_way in (False, True):
             turn = cartesian_waypoints(p0, yaw0, p0, yaw, max_step, max_yaw_step, long_way=long_way)
             ok1, q_turn, reason = self.solve_chain(q_now, turn)

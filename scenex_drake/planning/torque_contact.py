@@ -1,7 +1,7 @@
 """Where the arm's external joint torques place a contact (the collision sensing's localisation).
 
 The torques are explained as a force at the fingertip, tau = J_v^T f
-(``FingertipIk.tip_force_from_torques``); the obstacle is put ``distance`` from the fingertip's
+(:func:`tip_force_from_torques`); the obstacle is put ``distance`` from the fingertip's
 axis against the force's horizontal part. A force that leaves most of tau unexplained was not
 at the fingertip, and a horizontal part below ``min_force`` points nowhere in particular. Either
 gives no place. The floor is set by the sensor's noise alone (0.05 N m per joint): at a
@@ -29,6 +29,18 @@ LOCATE_MAX_UNEXPLAINED = 0.5
 _NAN3 = (math.nan,) * 3
 
 
+def tip_force_from_torques(ik, q_arm, tau) -> tuple[np.ndarray, float]:
+    """The force on the fingertip (world, N) that best explains the arm's external joint torques
+    ``tau`` (N m), tau = J_v(q)^T f, with J_v the fingertip's translational Jacobian
+    (``FingertipIk.jacobian``); and the share of |tau| it leaves unexplained (near 0: the contact
+    is at the fingertip; near 1: elsewhere)."""
+    J = ik.jacobian(q_arm)[3:]
+    tau = np.asarray(tau, dtype=float)
+    f, *_ = np.linalg.lstsq(J.T, tau, rcond=None)
+    norm = float(np.linalg.norm(tau))
+    return f, (float(np.linalg.norm(tau - J.T @ f)) / norm if norm > 0 else 1.0)
+
+
 @dataclass(frozen=True)
 class TorqueContact:
     """A contact placed by the joint torques.
@@ -53,7 +65,7 @@ def locate_from_torques(ik, q, tau, distance: float = LOCATE_DISTANCE,
     (``ik``: a FingertipIk); an empty TorqueContact when they place none."""
     if len(tau) != len(ik.arm_index):
         return TorqueContact()
-    f, unexplained = ik.tip_force_from_torques(q, tau)
+    f, unexplained = tip_force_from_torques(ik, q, tau)
     f_h = np.array([f[0], f[1], 0.0])
     size = float(np.linalg.norm(f_h))
     if unexplained > LOCATE_MAX_UNEXPLAINED or size < max(min_force, 1e-6):

@@ -19,6 +19,7 @@ from scenex_drake.errors import ScenexError
 from scenex_drake.planning import clearance
 from scenex_drake.planning.clearance import FeltObstacles, column_points, with_stop
 from scenex_drake.planning.fingertip_ik import AT_TARGET_DISTANCE, FingertipIk
+from scenex_drake.planning.reflex import NO_CONTACT, began_since, contact_counts, new_to_move, rebased
 from scenex_drake.planning.torque_contact import locate_from_torques
 from scenex_drake.planning.trajectory import JointReference, reference_from_phases
 from scenex_drake.systems.messages import (
@@ -57,7 +58,7 @@ class _State:
     initialised: bool = False
     report: ControllerStatus = ControllerStatus()
     reference: Shared = Shared(None)
-    contacts_at_plan: tuple = (0, False, 0, False)  # (pad count, pad live, arm count, arm live) when planned
+    contacts_at_plan: tuple = NO_CONTACT  # (pad count, pad live, arm count, arm live) when planned
     stopped_at: float = 0.0
     located: float = 0.0  # the horizontal tip force (N) of the torque sample that placed report.p_WC
     before_stop: Shared = Shared(None)  # the reference a reflex stop cut, until the back-off is planned
@@ -90,7 +91,8 @@ class FingertipController(LeafSystem):
 
     The arm does not move before every connected contact sensor is
     calibrated. The reflex: a contact that starts during a move (a new confirmed pad
-    contact, or a new collision on the joint torques) stops the arm where it
+    contact, or a new collision on the joint torques; one already on when the move was
+    planned is not new until it lets go: ``planning.reflex``) stops the arm where it
     is at the next tick (``period``): STOPPED. A stop with no pad contact
     within ``grace`` s is located by the external torques: by the strongest
     sample of the stop and of its ``retreat_delay`` hold while the collision
@@ -242,7 +244,7 @@ class FingertipController(LeafSystem):
         if same and report.status in (MotionStatus.IK_FAILED, MotionStatus.BLOCKED, MotionStatus.TORQUE_CONTACT):
             return EventStatus.DidNothing()
         t = context.get_time()
-        contacts = self._contacts(readings)
+        contacts = contact_counts(readings)
         q_raw = np.asarray(self._state_in.Eval(context))[: self._n]
         if same and report.status == MotionStatus.STOPPED:
             pads_felt = (contacts[0] > x.contacts_at_plan[0] or contacts[1]) and not target.approach
@@ -271,7 +273,9 @@ class FingertipController(LeafSystem):
                 felt = ControllerStatus(MotionStatus.BLOCKED, target, "blocked: contact off the pads "
                                         f"(external joint torques), on the way to {where}")
             return self._set(state, replace(x, report=felt))
-        if same and self._new_contact(x.contacts_at_plan, contacts):
+        at_plan = rebased(x.contacts_at_plan, contacts) if same else x.contacts_at_plan
+        let_go, x = at_plan != x.contacts_at_plan, replace(x, contacts_at_plan=at_plan)
+        if same and new_to_move(at_plan, contacts):
             # the reflex: stop where the arm is, now, and hold (retreat_delay) before backing off
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
             placed = locate_from_torques(self.ik, q_raw, tau)
@@ -296,8 +300,8 @@ class FingertipController(LeafSystem):
                                                 reference=Shared(JointReference.hold(q_meas, t)),
                                                 felt=self._felt_after_stop(x.felt, q_meas, (math.nan,) * 3, target)))
             status = MotionStatus.AT_TARGET if (t >= ref.end_time and miss <= self._tol) else MotionStatus.MOVING
-            if status == report.status:
-                return EventStatus.DidNothing()
+            if status == report.status:  # (keeping the counts of a contact that let go)
+                return self._set(state, x) if let_go else EventStatus.DidNothing()
             return self._set(state, replace(x, report=ControllerStatus(status, target)))
         # a stopped or deflected arm starts its next move from where it is
         q_now = q_meas if lag > self._tol else q_cmd
@@ -352,7 +356,7 @@ class FingertipController(LeafSystem):
     def _backed_off(self, x: _State, t: float, contacts: tuple, target: FingertipTarget) -> _State:
         """``x`` after a stop's hold: backing off from ``t`` on (``_retreat``; from the pad face
         if the pads felt it by now), the felt obstacles with where the hold placed the contact."""
-        pads = self._new_contact(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
+        pads = began_since(x.contacts_at_plan[:2] + (0, False), contacts[:2] + (0, False))
         q_stop = x.reference.value.q_start
         back = self._retreat(x.before_stop.value, q_stop, x.stopped_at, t, pads, x.report.n_WC)
         return replace(x, before_stop=Shared(None), reference=Shared(back),
@@ -468,20 +472,6 @@ class FingertipController(LeafSystem):
     def _readings(self, context) -> tuple:
         """The HapticReadings of the pads and of the joint torques; None where not connected."""
         return tuple(p.Eval(context) if p.HasValue(context) else None for p in (self._haptic_in, self._collision_in))
-
-    @staticmethod
-    def _contacts(readings: tuple) -> tuple:
-        """(pad contacts confirmed so far, pad contact now, arm collisions so far, collision now)."""
-        out = []
-        for h in readings:
-            h = HapticReading() if h is None else h
-            out += [h.last_touch.count, bool(h.contact)]
-        return tuple(out)
-
-    @staticmethod
-    def _new_contact(at_plan: tuple, now: tuple) -> bool:
-        """A pad contact or an arm collision that began after the move was planned."""
-        return any(now[i] > at_plan[i] or (now[i + 1] and not at_plan[i + 1]) for i in (0, 2))
 
     # -- outputs (evaluated several times per plant step: one sample serves them all)
     def _calc_desired_state(self, context, output):

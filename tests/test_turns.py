@@ -1,0 +1,91 @@
+"""The hand's turns in place: the whole arm shares the yaw (core.motion.fastest_yaw_step), and a
+sweep that keeps its heading has no turn phase of its own."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scenex_drake.core.motion import cruise_timing, fastest_yaw_step
+from scenex_drake.errors import ScenexError
+from scenex_drake.planning import fingertip_ik as fik
+from scenex_drake.planning.finger_pose import pointing_error
+from scenex_drake.sim.params import fingertip_ik
+from scenex_drake.sim.scenario import Scenario
+from scenex_drake.sim.station import make_arm_plant
+
+TIP_Z = 0.75 + 0.02
+
+
+def _toy_jacobian():
+    # joints 0 and 1 yaw the tip (w_z = 1); joint 0 also pushes it along x, which joint 2
+    # (a pure slide) must undo
+    J = np.zeros((6, 3))
+    J[2, 0] = J[2, 1] = 1.0
+    J[3, 0], J[3, 2] = 0.5, 1.0
+    return J
+
+
+def test_the_fastest_yaw_step_drives_both_yaw_joints_at_their_limits_and_holds_the_tip():
+    J, v = _toy_jacobian(), np.array([2.0, 1.0, 4.0])
+    dq = fastest_yaw_step(J, 0.1, v)
+    # both at their limits for the same time t: 2 t + 1 t = 0.1, and joint 2 undoes 0.5 dq_0
+    t = 0.1 / 3.0
+    assert dq == pytest.approx([2 * t, t, -t], abs=1e-9)
+    assert J @ dq == pytest.approx([0, 0, 0.1, 0, 0, 0], abs=1e-9)
+    # least squares (what an IK kept near the last waypoint does) takes longer at these limits
+    ls = np.linalg.lstsq(J, np.array([0, 0, 0.1, 0, 0, 0]), rcond=None)[0]
+    assert np.max(np.abs(ls) / v) > 1.2 * np.max(np.abs(dq) / v)
+
+
+def test_the_fastest_yaw_step_keeps_a_joint_at_its_limit_and_says_when_none_can_turn():
+    J, v = _toy_jacobian(), np.array([2.0, 1.0, 4.0])
+    q, lo, hi = np.zeros(3), -np.ones(3), np.array([0.0, 1.0, 1.0])  # joint 0 at its upper limit
+    dq = fastest_yaw_step(J, 0.1, v, q, lo, hi)
+    assert dq == pytest.approx([0.0, 0.1, 0.0], abs=1e-9)
+    assert fastest_yaw_step(J, 0.1, v, q, lo, np.zeros(3)) is None
+    with pytest.raises(ScenexError, match="Jacobian"):
+        fastest_yaw_step(np.zeros((3, 3)), 0.1, v)
+
+
+@pytest.fixture(scope="module")
+def ik():
+    sc = Scenario()
+    return fingertip_ik(make_arm_plant(sc), sc), np.array(sc.robot.iiwa_q0)
+
+
+def _turn_seconds(ik, q, x, y, yaw, turn):
+    yaw1 = yaw + turn
+    ok, phases, why = ik.plan_move(q, [x + 0.03 * math.cos(yaw1), y + 0.03 * math.sin(yaw1), TIP_Z], yaw1)
+    assert ok and len(phases) == 2, why
+    qs, tips = phases[0]
+    return cruise_timing(qs, ik.v_max, ik.a_limits, 0.9, tips, 0.3)[0], qs, tips
+
+
+def test_a_turn_in_place_shares_the_yaw_with_the_arm_and_is_faster_than_the_wrist_led_one(ik, monkeypatch):
+    ik, q0 = ik
+    cases = [(0.55, 0.0, 0.0, 0.5 * math.pi), (0.65, 0.2, 0.5 * math.pi, -0.5 * math.pi),
+             (0.6, -0.25, 0.0, math.pi)]
+    solved = [ik.solve([x, y, TIP_Z], yaw, q0) for x, y, yaw, _ in cases]
+    assert all(r.ok for r in solved)
+    starts = [r.q for r in solved]
+    fast = []
+    for (x, y, yaw, turn), q in zip(cases, starts):
+        T, qs, tips = _turn_seconds(ik, q, x, y, yaw, turn)
+        fast.append(T)
+        assert np.max(np.linalg.norm(tips - tips[0], axis=1)) < 1e-3  # the tip stays where it is
+        assert all(math.degrees(pointing_error(ik.fingertip_pose(qq).rotation())) < 0.5 for qq in qs)
+        assert abs(qs[-1, -1] - qs[0, -1]) < 0.8 * abs(turn)  # the wrist makes under 80 % of it
+    monkeypatch.setattr(fik.FingertipIk, "_turn_lead", lambda self, q, p, yaw: q)
+    slow = [_turn_seconds(ik, q, x, y, yaw, turn)[0] for (x, y, yaw, turn), q in zip(cases, starts)]
+    assert all(f < s for f, s in zip(fast, slow)), (fast, slow)
+    assert sum(fast) < 0.95 * sum(slow), (fast, slow)
+
+
+def test_a_sweep_that_keeps_its_heading_has_no_turn_phase(ik):
+    ik, q0 = ik
+    q = ik.solve([0.55, 0.0, TIP_Z], 0.0, q0).q
+    ok, phases, why = ik.plan_move(q, [0.58, 0.0, TIP_Z], 0.0)
+    assert ok and len(phases) == 1, (why, len(phases))
+    ok, phases, why = ik.plan_move(q, [0.58, 0.0, TIP_Z], math.radians(1.0))  # a real turn keeps its phase
+    assert ok and len(phases) == 2, (why, len(phases))
