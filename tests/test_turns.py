@@ -2,13 +2,15 @@
 sweep that keeps its heading has no turn phase of its own."""
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from scenex_drake.core.motion import cruise_timing, fastest_yaw_step
 from scenex_drake.errors import ScenexError
-from scenex_drake.planning import fingertip_ik as fik
 from scenex_drake.planning.finger_pose import pointing_error
 from scenex_drake.sim.params import fingertip_ik
 from scenex_drake.sim.scenario import Scenario
@@ -76,7 +78,7 @@ def test_a_turn_in_place_shares_the_yaw_with_the_arm_and_is_faster_than_the_wris
         assert np.max(np.linalg.norm(tips - tips[0], axis=1)) < 1e-3  # the tip stays where it is
         assert all(math.degrees(pointing_error(ik.fingertip_pose(qq).rotation())) < 0.5 for qq in qs)
         assert abs(qs[-1, -1] - qs[0, -1]) < 0.8 * abs(turn)  # the wrist makes under 80 % of it
-    monkeypatch.setattr(fik.FingertipIk, "_turn_lead", lambda self, q, p, yaw: q)
+    monkeypatch.setattr(ik, "whole_arm_turns", False)
     slow = [_turn_seconds(ik, q, x, y, yaw, turn)[0] for (x, y, yaw, turn), q in zip(cases, starts)]
     assert all(f < s for f, s in zip(fast, slow)), (fast, slow)
     assert sum(fast) < 0.95 * sum(slow), (fast, slow)
@@ -89,3 +91,14 @@ def test_a_sweep_that_keeps_its_heading_has_no_turn_phase(ik):
     assert ok and len(phases) == 1, (why, len(phases))
     ok, phases, why = ik.plan_move(q, [0.58, 0.0, TIP_Z], math.radians(1.0))  # a real turn keeps its phase
     assert ok and len(phases) == 2, (why, len(phases))
+
+
+def test_the_turn_benchmark_prints_both_ways_and_names_a_bad_option():
+    script = Path(__file__).resolve().parents[1] / "scripts" / "bench_turns.py"
+    run = subprocess.run([sys.executable, str(script), "--points", "1"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "| whole arm | quarter turn |" in run.stdout and "| wrist-led (least squares) | quarter turn |" in run.stdout
+    ratio = float(run.stdout.split("ratio ")[1].split("x")[0])
+    assert ratio > 1.02, run.stdout
+    bad = subprocess.run([sys.executable, str(script), "--points", "0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--points must be in 1..8" in bad.stderr

@@ -92,12 +92,15 @@ class FingertipIk:
         limit_margin: solutions keep this far inside the position limits
             (rad); a target on a limit makes the simulated joint-limit
             constraint fight the position controller.
+        whole_arm_turns: a turn in place goes at the fastest share of the yaw between the
+            joints (``core.motion.fastest_yaw_step``); False: as any other step (the IK kept
+            near the last waypoint, which leaves most of it to the wrist).
     """
 
     def __init__(self, plant, fingertip_frame, arm_joints, plant_context=None, base_frame=None,
                  reach_radius: float = REACH_RADIUS, position_tolerance: float = 2.5e-4,
                  angle_tolerance: float = 2e-3, q_nominal=None, limit_margin: float = 0.03,
-                 nominal_weight: float = 0.05):
+                 nominal_weight: float = 0.05, whole_arm_turns: bool = True):
         self.plant = plant
         self.frame_F = fingertip_frame
         self.arm_joints = list(arm_joints)
@@ -113,6 +116,7 @@ class FingertipIk:
         a_max = np.array([j.acceleration_upper_limits()[0] for j in self.arm_joints])
         self.a_limits = a_max if np.all(np.isfinite(a_max)) else None  # the model's, rad/s^2 (or None)
         self.limit_margin = float(limit_margin)
+        self.whole_arm_turns = bool(whole_arm_turns)
         # a turn's joints ramp no slower than the wrist's own (a cruise's ramp is set by its slowest)
         self._turn_rates = (self.v_max if self.a_limits is None else
                             np.minimum(self.v_max, self.a_limits * self.v_max[-1] / self.a_limits[-1]))
@@ -267,7 +271,8 @@ class FingertipIk:
         """Where a turn in place from ``q`` to ``yaw`` at ``p_WF`` goes fastest (the IK stays near
         it: ``core.motion.fastest_yaw_step``); ``q`` itself for any other step."""
         dyaw = wrap_angle(yaw - self.pad_yaw(q))
-        if float(np.linalg.norm(self.fingertip_pose(q).translation() - p_WF)) > 1e-3 or abs(dyaw) < 1e-6:
+        if (not self.whole_arm_turns or abs(dyaw) < 1e-6
+                or float(np.linalg.norm(self.fingertip_pose(q).translation() - p_WF)) > 1e-3):
             return q
         J = self.jacobian(q)
         dq = fastest_yaw_step(J, dyaw, self._turn_rates, q, self.q_lower_ik, self.q_upper_ik)
