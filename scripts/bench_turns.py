@@ -11,7 +11,8 @@ process: with the yaw shared between the joints at its fastest
 every waypoint kept near the last one (the named alternative: least squares,
 which leaves most of the turn to joint 7). Prints one row per kind of turn
 (quarter turns, half turns, the long way round: the wrist's range forced it)
-with medians, and the total and ratio.
+with medians (and the wall time of planning the move, the price of the linear programs),
+and the total and ratio.
 
 Example:
     python scripts/bench_turns.py --points 6
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 
 import numpy as np
 from tqdm import tqdm
@@ -33,7 +35,7 @@ POINTS = [(0.55, 0.0), (0.65, 0.2), (0.6, -0.25), (0.5, 0.3), (0.7, 0.0), (0.5, 
 TRANSIT_FRACTION, TRANSIT_TIP_SPEED = 0.9, 0.3
 
 
-def _turns(ik, q0, z: float, points, whole_arm: bool) -> list[tuple[str, float]]:
+def _turns(ik, q0, z: float, points, whole_arm: bool) -> list[tuple[str, float, float]]:
     from scenex_drake.core.motion import cruise_timing
 
     ik.whole_arm_turns = whole_arm
@@ -45,15 +47,17 @@ def _turns(ik, q0, z: float, points, whole_arm: bool) -> list[tuple[str, float]]
                 continue
             for turn in (0.5 * math.pi, -0.5 * math.pi, math.pi):
                 y1 = yaw + turn
+                t0 = time.perf_counter()
                 ok, phases, _ = ik.plan_move(start.q, [x + 0.03 * math.cos(y1), y + 0.03 * math.sin(y1), z], y1)
+                wall = time.perf_counter() - t0
                 if not ok or len(phases) != 2:
-                    out.append(("no plan", math.nan))
+                    out.append(("no plan", math.nan, wall))
                     continue
                 qs, tips = phases[0]
                 T = cruise_timing(qs, ik.v_max, ik.a_limits, TRANSIT_FRACTION, tips, TRANSIT_TIP_SPEED)[0]
                 wrist = abs(qs[-1, -1] - qs[0, -1])
                 kind = ("half turn" if abs(turn) > 3.0 else "quarter turn") if wrist < 3.0 else "long way round"
-                out.append((kind, T))
+                out.append((kind, T, wall))
     return out
 
 
@@ -78,17 +82,19 @@ def main(argv=None) -> int:
     for name, whole in tqdm([("whole arm", True), ("wrist-led (least squares)", False)], desc="plans"):
         runs[name] = _turns(ik, q0, z, POINTS[: args.points], whole)
     kinds = ["quarter turn", "half turn", "long way round", "no plan"]
-    print("| turns | kind | n | median s | min–max s |")
-    print("|---|---|---:|---:|---|")
+    print("| turns | kind | n | median s | min–max s | planning, median ms |")
+    print("|---|---|---:|---:|---|---:|")
     for name, rows in runs.items():
         for kind in kinds:
-            ts = np.array([t for k, t in rows if k == kind])
+            ts = np.array([t for k, t, _ in rows if k == kind])
+            ms = 1e3 * np.median([w for k, _, w in rows if k == kind]) if ts.size else 0.0
             if ts.size == 0:
                 continue
             if kind == "no plan":
-                print(f"| {name} | {kind} | {ts.size} | | |")
+                print(f"| {name} | {kind} | {ts.size} | | | {ms:.0f} |")
             else:
-                print(f"| {name} | {kind} | {ts.size} | {np.median(ts):.3f} | {ts.min():.3f}–{ts.max():.3f} |")
+                spread = f"{ts.min():.3f}–{ts.max():.3f}"
+                print(f"| {name} | {kind} | {ts.size} | {np.median(ts):.3f} | {spread} | {ms:.0f} |")
     fast, slow = (runs[n] for n in runs)
     both = [(a[1], b[1]) for a, b in zip(fast, slow) if math.isfinite(a[1]) and math.isfinite(b[1])]
     tf, ts = sum(a for a, _ in both), sum(b for _, b in both)
