@@ -81,8 +81,10 @@ def fastest_yaw_step(J, dyaw: float, v_max, q=None, q_lower=None, q_upper=None) 
 
     Least squares on dq (an IK kept near the previous waypoint) leaves most of the
     turn to the last wrist joint; the fastest turn drives two joints at their
-    limits and shares the rest (the shoulder and elbow rolls), about a third
-    faster on the iiwa.
+    limits and shares the rest (on the iiwa joints 3 and 7, with 1 and 5): up to
+    a quarter more yaw rate, and with the joints' ramps a turn about 7 % shorter
+    (``scripts/bench_turns.py``). Pass limits already lowered where a joint's
+    ramp must not outlast the others' (``FingertipIk``'s turn rates).
 
     Args:
         J: (6, n) spatial velocity Jacobian of the fingertip in world,
