@@ -1,6 +1,7 @@
 """The hand's turns in place: the whole arm shares the yaw (core.motion.fastest_yaw_step), and a
 sweep that keeps its heading has no turn phase of its own."""
 
+import json
 import math
 import subprocess
 import sys
@@ -102,3 +103,44 @@ def test_the_turn_benchmark_prints_both_ways_and_names_a_bad_option():
     assert ratio > 1.02, run.stdout
     bad = subprocess.run([sys.executable, str(script), "--points", "0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--points must be in 1..8" in bad.stderr
+
+
+def _winding():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "wrist_winding.py"
+    spec = importlib.util.spec_from_file_location("wrist_winding", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_wrist_model_forces_the_fourth_quarter_turn_the_same_way_the_long_way_round():
+    ww = _winding()
+    # +x, +y, -x, -y, +x: four quarter turns the same way (a block circled), 70 deg of joint 7
+    # each from 0 at the start: the third reaches -210 < -173, so it goes the long way (+200)
+    cells = [(0, 0), (0, 1), (1, 1), (1, 0), (0, 0), (0, 1)]
+    hs = ww.headings(cells)
+    assert hs == [0.0, 90.0, 180.0, -90.0, 0.0]
+    assert ww.long_turns(hs, 0.0, 70.0, 200.0, 173.0, lookahead=False) == 1
+    # mounted so that the wrist starts at +150 (offset 150): room for all four the short way
+    assert ww.long_turns(hs, 150.0, 70.0, 200.0, 173.0, lookahead=False) == 0
+    # back and forth across the wrist's range: lookahead can do no better than 1 here
+    assert ww.long_turns(hs, 0.0, 70.0, 200.0, 173.0, lookahead=True) == 1
+    # a hop (not neighbours) is skipped: the wrist keeps where it was
+    assert ww.headings([(0, 0), (0, 1), (3, 3), (3, 4)]) == [0.0, None, 0.0]
+
+
+def test_the_wrist_script_names_a_file_that_is_not_a_run(tmp_path):
+    bad = tmp_path / "measurements.jsonl"
+    bad.write_text('{"index": 1}\n')
+    script = Path(__file__).resolve().parents[1] / "scripts" / "wrist_winding.py"
+    run = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and "not a run's measurements.jsonl" in run.stderr
+    good = tmp_path / "run" / "measurements.jsonl"
+    good.parent.mkdir()
+    good.write_text("\n".join(json.dumps({"cell": c}) for c in [(0, 0), (0, 1), (1, 1), (1, 0), (0, 0), (0, 1)]))
+    bad.unlink()
+    run = subprocess.run([sys.executable, str(script), str(tmp_path), "--step", "90"], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 0 and "| +0 | 1 |" in run.stdout, run.stdout
