@@ -27,7 +27,7 @@ class Rig:
     def __init__(self, **planner_args):
         planner_args = {"budget": 50, **planner_args}
         self.planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0),
-                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, settle_time=0.04,
+                                          np.ones(SPEC.shape, bool), fingertip_z=0.77, settle_ticks=2,
                                           **planner_args)
         self.ctx = self.planner.CreateDefaultContext()
         self.motion = MotionStatus.AT_TARGET
@@ -119,7 +119,7 @@ def test_contact_and_ik_failure(rig):
 
 def test_first_cell_is_put_down_in_from_above_where_vision_saw_free():
     planner = ExplorationPlanner(SPEC, make_planner(PlannerConfig("stc")), (0, 0), np.ones(SPEC.shape, bool),
-                                 fingertip_z=0.77, budget=50, settle_time=0.04)
+                                 fingertip_z=0.77, budget=50, settle_ticks=2)
     ctx = planner.CreateDefaultContext()
     prob = np.full(SPEC.shape, 0.2)
     prob[0, 1] = 0.9                       # an object next to the start posture's cell

@@ -45,11 +45,8 @@ from scenex_drake.systems.grid_estimator import GridEstimator
 from scenex_drake.systems.planner import ExplorationPlanner, reachable_cells
 from scenex_drake.systems.tactile_array import TactileArray
 
-#: period of the grid estimator and GP predictor (s)
+#: period of the planner, grid estimator and GP predictor (s)
 LOOP_PERIOD = 0.02
-#: period of the planner (s): the controller's tick, so that a measurement is taken and the next
-#: target sent within a tick of the arm's arrival (at 20 ms the hand-off averaged 30 ms a cell)
-PLANNER_PERIOD = 0.005
 #: a re-look fixates the touched cell this high above the table top (m): about mid-height
 #: of a tabletop object, so the segmentation's seed region holds some of it
 RELOOK_HEIGHT = 0.04
@@ -115,7 +112,7 @@ def build_closed_loop(scenario, meshcat=None, strategy: str | None = None, budge
     reachable = reachable_cells(spec_W, p_WB[:2], e.reach_radius, e.reach_inner_radius)
     planner = builder.AddSystem(ExplorationPlanner(
         spec_W, make_planner(planner_config(scenario, strategy)), start, reachable,
-        fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=PLANNER_PERIOD, seed=e.seed,
+        fingertip_z=scenario.table.height + e.fingertip_height, budget=budget, period=LOOP_PERIOD, seed=e.seed,
         relook_every=scenario.head.relook_every, relook_after_contact=scenario.head.relook_after_contact,
         relook_z=scenario.table.height + RELOOK_HEIGHT, speed_near_objects=e.speed_near_objects))
     builder.Connect(est.GetOutputPort("coarse_grid"), planner.GetInputPort("coarse_grid"))

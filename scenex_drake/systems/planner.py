@@ -133,7 +133,7 @@ class ExplorationPlanner(LeafSystem):
     """
 
     def __init__(self, spec: GridSpec, planner, start_cell, reachable, fingertip_z: float,
-                 budget=None, period: float = 0.02, seed: int = 0, settle_time: float = 0.06,
+                 budget=None, period: float = 0.02, seed: int = 0, settle_ticks: int = 3,
                  contact_timeout: float = 1.0, relook_every: int = 0, relook_after_contact: bool = False,
                  relook_z: float | None = None, stall_timeout: float = STALL_TIMEOUT,
                  speed_near_objects: float = 1.0):
@@ -145,8 +145,7 @@ class ExplorationPlanner(LeafSystem):
         self._gentle_scale = float(speed_near_objects)
         self._spec, self._planner, self._seed = spec, planner, int(seed)
         self._z = float(fingertip_z)
-        # a target's first ticks measure nothing (the controller has not yet taken it up)
-        self._settle = max(1, int(round(float(settle_time) / self._checked_period(period))))
+        self._settle = int(settle_ticks)
         self._relook_every, self._relook_contact = int(relook_every), bool(relook_after_contact)
         self._relook_z = self._z if relook_z is None else float(relook_z)
         self._timeout = max(self._settle, int(round(contact_timeout / period)))
@@ -181,12 +180,6 @@ class ExplorationPlanner(LeafSystem):
     def session(self, context) -> ExplorationSession:
         """A copy of the session held in ``context``."""
         return copy.deepcopy(self._x(context).session)
-
-    @staticmethod
-    def _checked_period(period: float) -> float:
-        if not period > 0:
-            raise ScenexError(f"the planner's period must be > 0 s, got {period!r}")
-        return float(period)
 
     @property
     def speed_near_objects(self) -> float:
