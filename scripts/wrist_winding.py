@@ -56,18 +56,22 @@ def long_turns(hs: list, offset: float, quarter: float, long: float, limit: floa
     return _fewest(tuple(turns), q0, quarter, long, limit) if lookahead else _greedy(turns, q0, quarter, long, limit)
 
 
+def _ways(d: float, quarter: float, long: float) -> list[tuple[float, int]]:
+    """The ways joint 7 can make the turn ``d`` (deg): (its move, 1 if the long way round),
+    the loop's first choice first."""
+    if abs(abs(d) - 180.0) < 1.0:  # a half turn, either way
+        return [(-2 * quarter, 0), (2 * quarter, 0)]
+    step = -math.copysign(quarter, d)
+    return [(step, 0), (-math.copysign(long, step), 1)]
+
+
 def _greedy(turns, q, quarter, long, limit) -> int:
+    """The loop's rule: the first way that keeps joint 7 in range, else the last."""
     n = 0
     for d in turns:
-        if abs(abs(d) - 180.0) < 1.0:
-            q = q - 2 * quarter if abs(q - 2 * quarter) <= limit else q + 2 * quarter
-            continue
-        step = -math.copysign(quarter, d)
-        if abs(q + step) <= limit:
-            q += step
-        else:
-            q -= math.copysign(long, step)
-            n += 1
+        ways = _ways(d, quarter, long)
+        dq, is_long = next(((w, k) for w, k in ways if abs(q + w) <= limit), ways[-1])
+        q, n = q + dq, n + is_long
     return n
 
 
@@ -76,14 +80,9 @@ def _fewest(turns: tuple, q0: float, quarter, long, limit) -> int:
     def best(i: int, q2: int) -> float:
         if i == len(turns):
             return 0.0
-        q, d = q2 / 2.0, turns[i]
-        if abs(abs(d) - 180.0) < 1.0:
-            options = [(2 * quarter, 0), (-2 * quarter, 0)]
-        else:
-            step = -math.copysign(quarter, d)
-            options = [(step, 0), (-math.copysign(long, step), 1)]
+        q = q2 / 2.0
         found = math.inf
-        for dq, cost in options:
+        for dq, cost in _ways(turns[i], quarter, long):
             if abs(q + dq) <= limit:
                 found = min(found, cost + best(i + 1, round(2 * (q + dq))))
         return found

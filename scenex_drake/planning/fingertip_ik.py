@@ -270,12 +270,11 @@ class FingertipIk:
     def _turn_lead(self, q, p_WF, yaw: float) -> np.ndarray:
         """Where a turn in place from ``q`` to ``yaw`` at ``p_WF`` goes fastest (the IK stays near
         it: ``core.motion.fastest_yaw_step``); ``q`` itself for any other step."""
+        if not self.whole_arm_turns or float(np.linalg.norm(self.fingertip_pose(q).translation() - p_WF)) > 1e-3:
+            return q  # not a turn in place: most waypoints are a sweep's, and cost one kinematics call
         dyaw = wrap_angle(yaw - self.pad_yaw(q))
-        if (not self.whole_arm_turns or abs(dyaw) < 1e-6
-                or float(np.linalg.norm(self.fingertip_pose(q).translation() - p_WF)) > 1e-3):
-            return q
-        J = self.jacobian(q)
-        dq = fastest_yaw_step(J, dyaw, self._turn_rates, q, self.q_lower_ik, self.q_upper_ik)
+        dq = None if abs(dyaw) < 1e-6 else fastest_yaw_step(self.jacobian(q), dyaw, self._turn_rates, q,
+                                                            self.q_lower_ik, self.q_upper_ik)
         return q if dq is None else q + dq
 
     def plan_move(self, q_now, p_WF, yaw: float, lift_height: float = 0.15,
@@ -359,8 +358,8 @@ class FingertipIk:
             # its own would be a 0.05 s stop)
             slide = cartesian_waypoints(p0, yaw, p_WF, yaw, max_step, max_yaw_step)
             ok2, q_slide, reason = self.solve_chain(q_now, slide)
-            if ok2 and clear([phase(q_now, q_slide, slide)]):
-                return True, [phase(q_now, q_slide, slide)], ""
+            if ok2 and clear(phases := [phase(q_now, q_slide, slide)]):
+                return True, phases, ""
         for long_way in (False, True):
             turn = cartesian_waypoints(p0, yaw0, p0, yaw, max_step, max_yaw_step, long_way=long_way)
             ok1, q_turn, reason = self.solve_chain(q_now, turn)

@@ -274,7 +274,9 @@ class FingertipController(LeafSystem):
                                         f"(external joint torques), on the way to {where}")
             return self._set(state, replace(x, report=felt))
         at_plan = rebased(x.contacts_at_plan, contacts) if same else x.contacts_at_plan
-        let_go, x = at_plan != x.contacts_at_plan, replace(x, contacts_at_plan=at_plan)
+        let_go = at_plan != x.contacts_at_plan
+        if let_go:
+            x = replace(x, contacts_at_plan=at_plan)
         if same and new_to_move(at_plan, contacts):
             # the reflex: stop where the arm is, now, and hold (retreat_delay) before backing off
             tau = tuple(self._tau_in.Eval(context)) if self._tau_in.HasValue(context) else ()
